@@ -1,0 +1,206 @@
+"""Car-like (tricycle) vehicle model, SPEC 1 / paper eq. (1).
+
+State of vehicle ``i`` (reference point = rear-axle centre, world frame):
+``pose[i] = (x [m], y [m], theta [rad])``, with speed ``v [m/s]`` and steering angle ``gamma [rad]``.
+
+Kinematics, eq. (1)::
+
+    x' = v cos(theta),   y' = v sin(theta),   theta' = v tan(gamma) / l_b
+
+For a step of length ``dt`` with constant ``(v, gamma)`` the reference point moves along a circular arc of
+curvature ``kappa = tan(gamma) / l_b`` and length ``ds = v dt``; :func:`arc_pose` integrates it exactly.
+It is the one kinematics function of the project: the world, the leader's trajectory buffer, the
+controllers and any vectorised path all call it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Sample time of the paper's experiment, Sec. VI-A.
+T_S = 0.1  # [s]
+
+
+def _positive(name: str, value: float) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value <= 0.0:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """Optional actuator limits beyond the paper's kinematic model (SPEC 1). ``None`` = unlimited.
+
+    Attributes:
+        max_accel: bound on |dv/dt| [m/s^2].
+        max_steer_rate: bound on |dgamma/dt| [rad/s].
+    """
+
+    max_accel: float | None = None
+    max_steer_rate: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("max_accel", "max_steer_rate"):
+            value = getattr(self, name)
+            if value is not None:
+                _positive(f"actuator.{name}", value)
+
+    @property
+    def active(self) -> bool:
+        return self.max_accel is not None or self.max_steer_rate is not None
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Vehicle parameters; defaults are the VIPALAB numbers of SPEC 1 (Table I, Sec. VI-A).
+
+    Attributes:
+        wheelbase: l_b [m], distance rear axle -> front wheel.
+        v_max: top speed [m/s]; the model is forward only, v in [0, v_max].
+        r_c_min: minimum turning radius of the reference point [m]; gamma_max = atan(l_b / r_c_min).
+        length, width: footprint box [m] (Table I).
+        rear_overhang: distance from the rear axle back to the rear bumper [m]; the default centres the
+            footprint on the wheelbase.
+        actuator: optional acceleration / steering-rate limits, off by default.
+    """
+
+    wheelbase: float = 1.63  # [m]
+    v_max: float = 2.5  # [m/s]
+    r_c_min: float = 2.83  # [m]
+    length: float = 1.96  # [m]
+    width: float = 1.30  # [m]
+    rear_overhang: float = 0.165  # [m] = (length - wheelbase) / 2
+    actuator: ActuatorLimits = field(default_factory=ActuatorLimits)
+
+    def __post_init__(self) -> None:
+        for name in ("wheelbase", "v_max", "r_c_min", "length", "width"):
+            _positive(name, getattr(self, name))
+        overhang = float(self.rear_overhang)
+        if not math.isfinite(overhang) or not 0.0 <= overhang <= self.length:
+            raise ValueError(f"rear_overhang must lie in [0, length={self.length}], got {overhang!r}")
+        if not isinstance(self.actuator, ActuatorLimits):
+            raise ValueError(f"actuator must be an ActuatorLimits, got {type(self.actuator).__name__}")
+
+    @property
+    def gamma_max(self) -> float:
+        """Steering bound [rad]: atan(l_b / r_c_min) (~30 deg for VIPALAB)."""
+        return math.atan(self.wheelbase / self.r_c_min)
+
+    @property
+    def kappa_max(self) -> float:
+        """Largest path curvature [1/m] = tan(gamma_max) / l_b = 1 / r_c_min."""
+        return 1.0 / self.r_c_min
+
+    @property
+    def center_offset(self) -> float:
+        """Distance [m] from the rear axle forward to the footprint's centre."""
+        return self.length / 2.0 - self.rear_overhang
+
+    @property
+    def enclosing_radius(self) -> float:
+        """R_v [m]: half-diagonal of the footprint around its centre (Fig. 3)."""
+        return 0.5 * math.hypot(self.length, self.width)
+
+    def footprint_local(self) -> np.ndarray:
+        """Footprint corners (4, 2) in the vehicle frame (origin at the rear axle, x forward), CCW."""
+        rear = -self.rear_overhang
+        front = self.length - self.rear_overhang
+        half_w = self.width / 2.0
+        return np.array([[rear, -half_w], [front, -half_w], [front, half_w], [rear, half_w]])
+
+
+def wrap_angle(angle):
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(angle, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def arc_pose(x, y, theta, kappa, ds):
+    """Exact integration of eq. (1) along an arc of curvature ``kappa`` [1/m] and length ``ds`` [m].
+
+    With constant (v, gamma) over a step, ``kappa = tan(gamma) / l_b`` and ``ds = v dt``. The chord has
+    length ``ds * sinc(kappa ds / 2)`` and direction ``theta + kappa ds / 2``; this form is exact for every
+    ``kappa`` (straight line at ``kappa = 0``, circle of radius ``1 / kappa`` otherwise) with no division
+    by the curvature. ``ds`` may be negative (travel backwards along the same arc). All arguments
+    broadcast; returns ``(x, y, theta)`` with theta wrapped to [-pi, pi).
+    """
+    dtheta = np.multiply(kappa, ds)
+    chord = ds * np.sinc(dtheta / (2.0 * np.pi))  # np.sinc(u) = sin(pi u) / (pi u)
+    heading = theta + 0.5 * dtheta
+    return x + chord * np.cos(heading), y + chord * np.sin(heading), wrap_angle(theta + dtheta)
+
+
+def curvature(gamma, wheelbase: float):
+    """Path curvature [1/m] of the reference point for steering angle gamma, eq. (1): tan(gamma) / l_b."""
+    return np.tan(gamma) / wheelbase
+
+
+def clip_commands(v, gamma, params: VehicleParams):
+    """Clip commands to the model's range: v in [0, v_max], |gamma| <= gamma_max (SPEC 1)."""
+    return (
+        np.clip(np.asarray(v, dtype=float), 0.0, params.v_max),
+        np.clip(np.asarray(gamma, dtype=float), -params.gamma_max, params.gamma_max),
+    )
+
+
+def apply_actuator_limits(v_cmd, gamma_cmd, v_prev, gamma_prev, params: VehicleParams, dt: float):
+    """Commands after the optional acceleration and steering-rate limits (identity when they are off)."""
+    limits = params.actuator
+    v_prev = np.asarray(v_prev, dtype=float)
+    gamma_prev = np.asarray(gamma_prev, dtype=float)
+    v_cmd = np.asarray(v_cmd, dtype=float)
+    gamma_cmd = np.asarray(gamma_cmd, dtype=float)
+    if limits.max_accel is not None:
+        dv = limits.max_accel * dt
+        v_cmd = np.clip(v_cmd, v_prev - dv, v_prev + dv)
+    if limits.max_steer_rate is not None:
+        dg = limits.max_steer_rate * dt
+        gamma_cmd = np.clip(gamma_cmd, gamma_prev - dg, gamma_prev + dg)
+    return v_cmd, gamma_cmd
+
+
+def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: float = T_S):
+    """Advance all vehicles one step of ``dt`` [s] (vectorised over the leading axis).
+
+    Args:
+        pose: (N, 3) array of (x, y, theta).
+        v_prev, gamma_prev: (N,) speed and steering applied over the previous step (used only by the
+            actuator limits).
+        v_cmd, gamma_cmd: (N,) requested commands.
+
+    Returns:
+        ``(new_pose, v, gamma)``: the new (N, 3) poses and the (v, gamma) actually applied, after clipping
+        to [0, v_max] x [-gamma_max, gamma_max] and the optional actuator limits. (v, gamma) are held
+        constant over the step and integrated exactly with :func:`arc_pose`.
+    """
+    pose = np.asarray(pose, dtype=float)
+    if pose.ndim != 2 or pose.shape[1] != 3:
+        raise ValueError(f"pose must have shape (N, 3), got {pose.shape}")
+    _positive("dt", dt)
+    v, gamma = clip_commands(v_cmd, gamma_cmd, params)
+    if params.actuator.active:
+        v, gamma = apply_actuator_limits(v, gamma, v_prev, gamma_prev, params, dt)
+        v, gamma = clip_commands(v, gamma, params)
+    v = np.broadcast_to(v, pose.shape[:1]).astype(float)
+    gamma = np.broadcast_to(gamma, pose.shape[:1]).astype(float)
+    x, y, theta = arc_pose(pose[:, 0], pose[:, 1], pose[:, 2], curvature(gamma, params.wheelbase), v * dt)
+    return np.stack([x, y, theta], axis=1), v, gamma
+
+
+def footprints(pose, params: VehicleParams) -> np.ndarray:
+    """World-frame footprint corners (N, 4, 2) for (N, 3) poses."""
+    pose = np.asarray(pose, dtype=float)
+    local = params.footprint_local()
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (N, 2, 2)
+    return np.einsum("nij,kj->nki", rot, local) + pose[:, None, :2]
+
+
+def footprint_centres(pose, params: VehicleParams) -> np.ndarray:
+    """World-frame centres (N, 2) of the footprints (the lidar origin and the R_v circle centre)."""
+    pose = np.asarray(pose, dtype=float)
+    off = params.center_offset
+    return pose[:, :2] + off * np.stack([np.cos(pose[:, 2]), np.sin(pose[:, 2])], axis=1)

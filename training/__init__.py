@@ -1,0 +1,1 @@
+"""Training of learned followers (stable-baselines3); needs the ``train`` extra."""
