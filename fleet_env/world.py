@@ -1,0 +1,390 @@
+"""The physical world: a pymunk 7 Space of static obstacles and one kinematic body per vehicle.
+
+A :class:`Scene` describes the static geometry as data (boxes, circles, convex polygons, road-boundary
+segments). :class:`World` builds a fresh ``pymunk.Space`` from it on every :meth:`World.reset` (pymunk caches
+contact state, so a Space is never reused across episodes).
+
+One physics step (:meth:`World.step`):
+
+1. the commands are clipped and integrated exactly along arcs by :func:`fleet_env.vehicle.step`
+   (the only kinematics in the project);
+2. each vehicle's kinematic body gets the linear and angular velocity that carries it to its new pose in
+   one ``space.step(dt)``; pymunk reports every overlap through ``space.on_collision`` callbacks
+   (vehicle-obstacle and vehicle-vehicle: which vehicles, which obstacle, where);
+3. collision response: a vehicle whose new pose touches an obstacle or another vehicle is *held*: it is
+   put back at its last free pose and its speed and steering are set to zero. Holding can free a vehicle's
+   old spot only for vehicles that are also held, so the check repeats until no held vehicle overlaps
+   anything. A vehicle therefore never ends a step inside an obstacle or another vehicle.
+
+What a contact means for an episode (termination, penalty) is the caller's decision; the world only
+reports it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymunk
+
+from fleet_env import vehicle as vm
+
+_OBSTACLE = 1  # pymunk collision types
+_VEHICLE = 2
+
+
+def _point(name: str, value) -> tuple[float, float]:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite (x, y) pair, got {value!r}")
+    return float(arr[0]), float(arr[1])
+
+
+def _positive(name: str, value) -> float:
+    value = float(value)
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class Box:
+    """Rectangle of ``size = (w, h)`` [m] centred at ``center`` [m], rotated by ``angle`` [rad]."""
+
+    center: tuple[float, float]
+    size: tuple[float, float]
+    angle: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _point("Box.center", self.center))
+        w, h = _point("Box.size", self.size)
+        _positive("Box.size[0]", w), _positive("Box.size[1]", h)
+        object.__setattr__(self, "size", (w, h))
+        if not math.isfinite(float(self.angle)):
+            raise ValueError(f"Box.angle must be finite, got {self.angle!r}")
+
+    def vertices(self) -> np.ndarray:
+        w, h = self.size
+        local = np.array([[-w / 2, -h / 2], [w / 2, -h / 2], [w / 2, h / 2], [-w / 2, h / 2]])
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        return local @ np.array([[c, s], [-s, c]]) + np.asarray(self.center)
+
+
+@dataclass(frozen=True)
+class Circle:
+    """Disc of ``radius`` [m] centred at ``center`` [m]."""
+
+    center: tuple[float, float]
+    radius: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _point("Circle.center", self.center))
+        object.__setattr__(self, "radius", _positive("Circle.radius", self.radius))
+
+
+@dataclass(frozen=True)
+class Polygon:
+    """Convex polygon from its ``vertices`` [m] (any winding; stored counter-clockwise)."""
+
+    vertices: tuple[tuple[float, float], ...]
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.vertices, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3 or not np.all(np.isfinite(pts)):
+            raise ValueError(f"Polygon.vertices must be >= 3 finite (x, y) points, got {self.vertices!r}")
+        edges = np.roll(pts, -1, axis=0) - pts
+        cross = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
+        if np.all(cross < 0):
+            pts = pts[::-1]
+        elif not np.all(cross > 0):
+            raise ValueError("Polygon.vertices must describe a strictly convex polygon (split concave shapes)")
+        object.__setattr__(self, "vertices", tuple(map(tuple, pts.tolist())))
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Road boundary from ``a`` to ``b`` [m], a capsule of ``radius`` [m]."""
+
+    a: tuple[float, float]
+    b: tuple[float, float]
+    radius: float = 0.05
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "a", _point("Segment.a", self.a))
+        object.__setattr__(self, "b", _point("Segment.b", self.b))
+        if self.a == self.b:
+            raise ValueError("Segment.a and Segment.b must differ")
+        object.__setattr__(self, "radius", _positive("Segment.radius", self.radius))
+
+
+Obstacle = Box | Circle | Polygon
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Static geometry of a world: obstacles (index = obstacle id in contacts) and road boundaries."""
+
+    obstacles: tuple[Obstacle, ...] = ()
+    boundaries: tuple[Segment, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "obstacles", tuple(self.obstacles))
+        object.__setattr__(self, "boundaries", tuple(self.boundaries))
+        for i, ob in enumerate(self.obstacles):
+            if not isinstance(ob, (Box, Circle, Polygon)):
+                raise ValueError(f"scene.obstacles[{i}] must be a Box, Circle or Polygon, got {type(ob).__name__}")
+        for i, seg in enumerate(self.boundaries):
+            if not isinstance(seg, Segment):
+                raise ValueError(f"scene.boundaries[{i}] must be a Segment, got {type(seg).__name__}")
+
+    @staticmethod
+    def boundary_polyline(points, radius: float = 0.05) -> tuple[Segment, ...]:
+        """Segments joining consecutive ``points`` (a road edge)."""
+        pts = [tuple(p) for p in points]
+        return tuple(Segment(a, b, radius) for a, b in zip(pts[:-1], pts[1:]))
+
+
+@dataclass(frozen=True)
+class StaticGeometry:
+    """Scene geometry as arrays for vectorised sensing (see :mod:`fleet_env.sensors`).
+
+    ``edges`` (E, 2, 2): polygon and box edges; ``edge_owner`` (E,): owner id (obstacle index);
+    ``capsules`` (K, 2, 2) with ``capsule_radius`` (K,) and ``capsule_owner``: road boundaries, owner id
+    ``n_obstacles + boundary index``; ``circles`` (C, 3) rows (x, y, r) with ``circle_owner``.
+    """
+
+    edges: np.ndarray
+    edge_owner: np.ndarray
+    capsules: np.ndarray
+    capsule_radius: np.ndarray
+    capsule_owner: np.ndarray
+    circles: np.ndarray
+    circle_owner: np.ndarray
+
+    @classmethod
+    def from_scene(cls, scene: Scene) -> "StaticGeometry":
+        edges, edge_owner, circles, circle_owner = [], [], [], []
+        for i, ob in enumerate(scene.obstacles):
+            if isinstance(ob, Circle):
+                circles.append((*ob.center, ob.radius))
+                circle_owner.append(i)
+            else:
+                pts = ob.vertices() if isinstance(ob, Box) else np.asarray(ob.vertices)
+                for a, b in zip(pts, np.roll(pts, -1, axis=0)):
+                    edges.append((a, b))
+                    edge_owner.append(i)
+        n = len(scene.obstacles)
+        caps = [(seg.a, seg.b) for seg in scene.boundaries]
+        return cls(
+            edges=np.asarray(edges, dtype=float).reshape(-1, 2, 2),
+            edge_owner=np.asarray(edge_owner, dtype=int),
+            capsules=np.asarray(caps, dtype=float).reshape(-1, 2, 2),
+            capsule_radius=np.asarray([seg.radius for seg in scene.boundaries], dtype=float),
+            capsule_owner=np.arange(n, n + len(scene.boundaries), dtype=int),
+            circles=np.asarray(circles, dtype=float).reshape(-1, 3),
+            circle_owner=np.asarray(circle_owner, dtype=int),
+        )
+
+
+@dataclass(frozen=True)
+class Contact:
+    """One contact found in a step.
+
+    Attributes:
+        kind: ``"obstacle"`` (``other`` = obstacle index; road boundary ``k`` has index
+            ``len(scene.obstacles) + k``) or ``"vehicle"`` (``other`` = the other vehicle's index).
+        vehicle: index of the vehicle.
+        other: see ``kind``.
+        point: a contact point (x, y) [m] in the world frame, at the pose the vehicle tried to reach.
+    """
+
+    kind: str
+    vehicle: int
+    other: int
+    point: tuple[float, float]
+
+
+@dataclass
+class StepResult:
+    """What one :meth:`World.step` did: the contacts and which vehicles were held (boolean (N,))."""
+
+    contacts: list[Contact] = field(default_factory=list)
+    held: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+
+class World:
+    """Vehicles and static obstacles in a pymunk Space; state is the numpy arrays ``pose``, ``v``, ``gamma``.
+
+    Args:
+        scene: the static geometry.
+        params: vehicle parameters (one model for every vehicle).
+        dt: physics step [s] (the paper's T_s = 0.1 s by default).
+    """
+
+    def __init__(self, scene: Scene, params: vm.VehicleParams | None = None, dt: float = vm.T_S):
+        self.scene = scene
+        self.params = params if params is not None else vm.VehicleParams()
+        self.dt = _positive("dt", dt)
+        self.geometry = StaticGeometry.from_scene(scene)
+        self.space: pymunk.Space | None = None
+        self.pose = np.zeros((0, 3))
+        self.v = np.zeros(0)
+        self.gamma = np.zeros(0)
+        self._bodies: list[pymunk.Body] = []
+        self._shapes: list[pymunk.Poly] = []
+        self._contacts: list[Contact] = []
+
+    @property
+    def n_vehicles(self) -> int:
+        return len(self.pose)
+
+    # ------------------------------------------------------------------ building
+    def _build_space(self) -> None:
+        space = pymunk.Space()
+        static = space.static_body
+        n_obs = len(self.scene.obstacles)
+        for i, ob in enumerate(self.scene.obstacles):
+            if isinstance(ob, Circle):
+                shape = pymunk.Circle(static, ob.radius, offset=ob.center)
+            else:
+                verts = ob.vertices() if isinstance(ob, Box) else np.asarray(ob.vertices)
+                shape = pymunk.Poly(static, [tuple(p) for p in verts])
+            shape.collision_type = _OBSTACLE
+            shape.obstacle_id = i
+            space.add(shape)
+        for k, seg in enumerate(self.scene.boundaries):
+            shape = pymunk.Segment(static, seg.a, seg.b, seg.radius)
+            shape.collision_type = _OBSTACLE
+            shape.obstacle_id = n_obs + k
+            space.add(shape)
+        self._bodies, self._shapes = [], []
+        local = [tuple(p) for p in self.params.footprint_local()]
+        for i, (x, y, th) in enumerate(self.pose):
+            body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            body.position = (x, y)  # placement at build time only; steps move bodies by velocity
+            body.angle = th
+            shape = pymunk.Poly(body, local)
+            shape.collision_type = _VEHICLE
+            shape.vehicle_id = i
+            shape.filter = pymunk.ShapeFilter(group=i + 1)  # lidar queries skip their own body
+            space.add(body, shape)
+            self._bodies.append(body)
+            self._shapes.append(shape)
+        space.on_collision(_VEHICLE, _OBSTACLE, pre_solve=self._on_obstacle)
+        space.on_collision(_VEHICLE, _VEHICLE, pre_solve=self._on_vehicle)
+        self.space = space
+
+    def _on_obstacle(self, arbiter, space, data) -> None:
+        veh, obs = arbiter.shapes
+        if veh.collision_type != _VEHICLE:
+            veh, obs = obs, veh
+        self._contacts.append(Contact("obstacle", veh.vehicle_id, obs.obstacle_id, _arbiter_point(arbiter)))
+
+    def _on_vehicle(self, arbiter, space, data) -> None:
+        a, b = arbiter.shapes
+        point = _arbiter_point(arbiter)
+        self._contacts.append(Contact("vehicle", a.vehicle_id, b.vehicle_id, point))
+        self._contacts.append(Contact("vehicle", b.vehicle_id, a.vehicle_id, point))
+
+    def reset(self, pose, v=None, gamma=None) -> None:
+        """Place the vehicles at ``pose`` (N, 3) and rebuild the Space from the scene.
+
+        Raises ValueError naming the vehicle if a start pose overlaps an obstacle or another vehicle.
+        """
+        pose = np.array(pose, dtype=float)
+        if pose.ndim != 2 or pose.shape[1] != 3 or not np.all(np.isfinite(pose)):
+            raise ValueError(f"pose must be a finite (N, 3) array of (x, y, theta), got shape {pose.shape}")
+        n = len(pose)
+        self.pose = pose
+        self.v = np.zeros(n) if v is None else np.broadcast_to(np.asarray(v, float), (n,)).copy()
+        self.gamma = np.zeros(n) if gamma is None else np.broadcast_to(np.asarray(gamma, float), (n,)).copy()
+        self._build_space()
+        for shape in self._shapes:
+            shape.cache_bb()
+        for i, shape in enumerate(self._shapes):
+            for hit in self.space.shape_query(shape):
+                other = hit.shape
+                if getattr(other, "collision_type", None) == _OBSTACLE:
+                    raise ValueError(f"vehicle {i} starts inside obstacle {other.obstacle_id}")
+                if getattr(other, "collision_type", None) == _VEHICLE:
+                    raise ValueError(f"vehicle {i} starts overlapping vehicle {other.vehicle_id}")
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, v_cmd, gamma_cmd) -> StepResult:
+        """Apply commands (N,) for one step of ``dt``; returns the contacts and the held vehicles."""
+        if self.space is None:
+            raise RuntimeError("World.step() called before World.reset()")
+        n = self.n_vehicles
+        v_cmd = np.broadcast_to(np.asarray(v_cmd, dtype=float), (n,))
+        gamma_cmd = np.broadcast_to(np.asarray(gamma_cmd, dtype=float), (n,))
+        if not (np.all(np.isfinite(v_cmd)) and np.all(np.isfinite(gamma_cmd))):
+            bad = np.flatnonzero(~(np.isfinite(v_cmd) & np.isfinite(gamma_cmd)))
+            raise ValueError(f"non-finite command for vehicle(s) {bad.tolist()}")
+        new_pose, v, gamma = vm.step(self.pose, self.v, self.gamma, v_cmd, gamma_cmd, self.params, self.dt)
+        old_pose = self.pose
+        dt = self.dt
+        for body, (x, y, th) in zip(self._bodies, new_pose):
+            # Velocities that carry the body from where it is to the exact arc end pose in one step.
+            px, py = body.position
+            body.velocity = ((x - px) / dt, (y - py) / dt)
+            body.angular_velocity = float(vm.wrap_angle(th - body.angle)) / dt
+        self._contacts = []
+        self.space.step(dt)
+        contacts = self._contacts
+        held = np.zeros(n, dtype=bool)
+        for c in contacts:
+            held[c.vehicle] = True
+        if held.any():
+            self._hold(held, old_pose, contacts)
+        for body in self._bodies:
+            body.velocity = (0.0, 0.0)
+            body.angular_velocity = 0.0
+        self.pose = np.where(held[:, None], old_pose, new_pose)
+        self.v = np.where(held, 0.0, v)
+        self.gamma = np.where(held, 0.0, gamma)
+        return StepResult(contacts=contacts, held=held)
+
+    def _hold(self, held: np.ndarray, old_pose: np.ndarray, contacts: list[Contact]) -> None:
+        """Put held vehicles back at their last free pose; repeat while that uncovers new overlaps.
+
+        A vehicle whose new pose overlaps a held vehicle's old pose is held too, and that contact is
+        appended to ``contacts``.
+        """
+        pending = np.flatnonzero(held)
+        while len(pending):
+            for i in pending:
+                body = self._bodies[i]
+                body.position = tuple(old_pose[i, :2])  # collision response: back to the last free pose
+                body.angle = float(old_pose[i, 2])
+                self.space.reindex_shapes_for_body(body)
+            newly = []
+            for i in pending:
+                for hit in self.space.shape_query(self._shapes[i]):
+                    j = getattr(hit.shape, "vehicle_id", None)
+                    if j is not None and j != i and not held[j]:
+                        held[j] = True
+                        newly.append(j)
+                        pts = hit.contact_point_set.points
+                        point = (float(pts[0].point_a[0]), float(pts[0].point_a[1])) if pts else (math.nan, math.nan)
+                        contacts.append(Contact("vehicle", int(j), int(i), point))
+                        contacts.append(Contact("vehicle", int(i), int(j), point))
+            pending = np.asarray(newly, dtype=int)
+
+    # ------------------------------------------------------------------ queries
+    def body_pose(self, i: int) -> tuple[float, float, float]:
+        """Pose of vehicle ``i``'s pymunk body (agrees with ``pose[i]`` to rounding)."""
+        b = self._bodies[i]
+        return float(b.position[0]), float(b.position[1]), float(b.angle)
+
+    def vehicle_filter(self, i: int) -> pymunk.ShapeFilter:
+        """Shape filter that excludes vehicle ``i``'s own body (for ray casts from inside it)."""
+        return pymunk.ShapeFilter(group=i + 1)
+
+
+def _arbiter_point(arbiter) -> tuple[float, float]:
+    points = arbiter.contact_point_set.points
+    if not points:
+        return (math.nan, math.nan)
+    p = points[0].point_a
+    return float(p[0]), float(p[1])

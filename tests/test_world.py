@@ -1,0 +1,150 @@
+"""The pymunk world: contacts through on_collision, collision response (hold), rebuild on reset."""
+
+import math
+
+import numpy as np
+import pymunk
+import pytest
+
+from fleet_env import vehicle as vm
+from fleet_env.world import Box, Circle, Polygon, Scene, Segment, World
+
+P = vm.VehicleParams()
+
+
+def _overlapping(world):
+    """Pairs (vehicle, thing) whose shapes overlap at the current poses, by pymunk's own query."""
+    found = []
+    for i, shape in enumerate(world._shapes):
+        for hit in world.space.shape_query(shape):
+            if hit.contact_point_set.points and min(p.distance for p in hit.contact_point_set.points) < -1e-9:
+                found.append((i, getattr(hit.shape, "obstacle_id", None), getattr(hit.shape, "vehicle_id", None)))
+    return found
+
+
+def test_vehicle_driving_into_a_box_is_held_outside_it():
+    world = World(Scene(obstacles=(Box((10.0, 0.0), (2.0, 4.0)),)), P)
+    world.reset([[0.0, 0.0, 0.0]])
+    held_at = None
+    for k in range(60):
+        result = world.step([2.5], [0.0])
+        assert _overlapping(world) == []
+        if result.contacts:
+            assert result.held[0]
+            c = result.contacts[0]
+            assert (c.kind, c.vehicle, c.other) == ("obstacle", 0, 0)
+            assert 8.9 <= c.point[0] <= 9.3  # the box's near face is at x = 9
+            assert world.v[0] == 0.0 and world.gamma[0] == 0.0
+            held_at = world.pose[0].copy() if held_at is None else held_at
+            np.testing.assert_array_equal(world.pose[0], held_at)  # stays at its last free pose
+    assert held_at is not None
+    front = held_at[0] + P.length - P.rear_overhang
+    assert 9.0 - 0.25 - 1e-9 <= front <= 9.0  # within one step's travel of the face, not inside
+
+
+def test_free_motion_matches_the_kinematic_model_and_the_bodies():
+    world = World(Scene(), P)
+    pose = np.array([[0.0, 0.0, 0.0], [0.0, 10.0, 1.0]])
+    world.reset(pose)
+    expected = pose
+    for k in range(100):
+        result = world.step([2.0, 1.0], [0.3, -0.2])
+        expected, *_ = vm.step(expected, np.zeros(2), np.zeros(2), [2.0, 1.0], [0.3, -0.2], P, world.dt)
+        assert not result.contacts and not result.held.any()
+    np.testing.assert_array_equal(world.pose, expected)
+    for i in range(2):
+        bx, by, ba = world.body_pose(i)
+        assert (bx, by) == pytest.approx(tuple(expected[i, :2]), abs=1e-9)
+        assert float(vm.wrap_angle(ba - expected[i, 2])) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_vehicle_vehicle_contact_reports_both_and_holds_them():
+    world = World(Scene(), P)
+    world.reset([[0.0, 0.0, 0.0], [6.0, 0.0, math.pi]])  # head-on, fronts 2.4 m apart
+    contacts = []
+    for _ in range(20):
+        result = world.step([2.0, 2.0], [0.0, 0.0])
+        assert _overlapping(world) == []
+        contacts += result.contacts
+    pairs = {(c.vehicle, c.other) for c in contacts if c.kind == "vehicle"}
+    assert pairs == {(0, 1), (1, 0)}
+    assert world.v.tolist() == [0.0, 0.0]
+
+
+def test_rear_end_chain_is_resolved_without_overlap():
+    """A held vehicle's old spot can block the one behind it: that one is held too."""
+    world = World(Scene(obstacles=(Box((5.0, 0.0), (1.0, 1.0)),)), P)
+    world.reset([[2.0, 0.0, 0.0], [-0.02, 0.0, 0.0]])  # vehicle 1 right behind vehicle 0
+    for _ in range(10):
+        world.step([2.5, 2.5], [0.0, 0.0])
+        assert _overlapping(world) == []
+
+
+def test_road_boundaries_and_circles_and_polygons_are_obstacles():
+    scene = Scene(
+        obstacles=(Circle((0.0, 8.0), 1.0), Polygon(((7.0, -1.0), (9.0, 0.0), (7.0, 1.0)))),
+        boundaries=Scene.boundary_polyline([(-5.0, -3.0), (5.0, -3.0)]),
+    )
+    for start, gamma, other in [((0.0, 0.0, math.pi / 2), 0.0, 0), ((0.0, 0.0, 0.0), 0.0, 1), ((0.0, 0.0, -math.pi / 2), 0.0, 2)]:
+        world = World(scene, P)
+        world.reset([start])
+        hits = []
+        for _ in range(60):
+            hits += world.step([2.5], [gamma]).contacts
+            assert _overlapping(world) == []
+        assert hits and {c.other for c in hits} == {other}
+
+
+def test_space_is_rebuilt_on_reset():
+    world = World(Scene(obstacles=(Box((3.0, 0.0), (1.0, 1.0)),)), P)
+    world.reset([[0.0, 0.0, 0.0]])
+    first = world.space
+    for _ in range(10):
+        world.step([2.5], [0.0])
+    world.reset([[0.0, 0.0, 0.0]])
+    assert world.space is not first
+    np.testing.assert_array_equal(world.pose, [[0.0, 0.0, 0.0]])
+
+
+def test_start_inside_an_obstacle_or_another_vehicle_is_an_error():
+    world = World(Scene(obstacles=(Box((0.5, 0.0), (1.0, 1.0)),)), P)
+    with pytest.raises(ValueError, match="vehicle 0 starts inside obstacle 0"):
+        world.reset([[0.0, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="vehicle 0 starts overlapping vehicle 1"):
+        World(Scene(), P).reset([[0.0, 10.0, 0.0], [0.5, 10.0, 0.0]])
+
+
+def test_bad_scene_and_commands():
+    with pytest.raises(ValueError, match="Box.size"):
+        Box((0, 0), (-1, 1))
+    with pytest.raises(ValueError, match="Circle.radius"):
+        Circle((0, 0), 0.0)
+    with pytest.raises(ValueError, match="convex"):
+        Polygon(((0, 0), (2, 0), (1, 0.2), (2, 2), (0, 2)))
+    with pytest.raises(ValueError, match="Segment.a"):
+        Segment((float("nan"), 0), (1, 0))
+    with pytest.raises(ValueError, match=r"obstacles\[0\]"):
+        Scene(obstacles=("box",))
+    world = World(Scene(), P)
+    with pytest.raises(RuntimeError, match="reset"):
+        world.step([1.0], [0.0])
+    world.reset([[0.0, 0.0, 0.0], [0.0, 5.0, 0.0]])
+    with pytest.raises(ValueError, match=r"vehicle\(s\) \[1\]"):
+        world.step([1.0, float("nan")], [0.0, 0.0])
+
+
+def test_polygon_winding_is_normalised():
+    cw = Polygon(((0, 0), (0, 1), (1, 1), (1, 0)))
+    ccw = Polygon(((0, 0), (1, 0), (1, 1), (0, 1)))
+    assert set(cw.vertices) == set(ccw.vertices)
+    pts = np.asarray(cw.vertices)
+    e = np.roll(pts, -1, 0) - pts
+    assert np.all(e[:, 0] * np.roll(e, -1, 0)[:, 1] - e[:, 1] * np.roll(e, -1, 0)[:, 0] > 0)
+
+
+def test_own_filter_excludes_own_body():
+    world = World(Scene(), P)
+    world.reset([[0.0, 0.0, 0.0]])
+    hit_all = world.space.segment_query_first((0.8, 0.0), (20.0, 0.0), 0.0, pymunk.ShapeFilter())
+    hit_filtered = world.space.segment_query_first((0.8, 0.0), (20.0, 0.0), 0.0, world.vehicle_filter(0))
+    assert hit_all is not None and hit_filtered is None
