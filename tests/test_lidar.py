@@ -1,0 +1,120 @@
+"""Lidar: vectorised ray casting agrees with pymunk's segment_query_first; own body unseen; seeded noise."""
+
+import math
+
+import numpy as np
+import pymunk
+import pytest
+
+from fleet_env import vehicle as vm
+from fleet_env.sensors import Lidar, LidarConfig
+from fleet_env.world import Box, Circle, Polygon, Scene, Segment, World
+
+P = vm.VehicleParams()
+
+
+def _random_scene(rng):
+    obstacles = []
+    for _ in range(rng.integers(3, 9)):
+        kind = rng.integers(3)
+        c = tuple(rng.uniform(-15, 15, 2))
+        if kind == 0:
+            obstacles.append(Box(c, tuple(rng.uniform(0.5, 4.0, 2)), float(rng.uniform(-3, 3))))
+        elif kind == 1:
+            obstacles.append(Circle(c, float(rng.uniform(0.3, 2.5))))
+        else:
+            ang = np.sort(rng.uniform(0, 2 * math.pi, rng.integers(3, 7)))
+            r = rng.uniform(0.8, 2.5)
+            pts = [(c[0] + r * math.cos(a), c[1] + r * math.sin(a)) for a in ang]
+            try:
+                obstacles.append(Polygon(tuple(pts)))
+            except ValueError:  # degenerate draw (nearly collinear vertices)
+                pass
+    boundaries = tuple(
+        Segment(tuple(rng.uniform(-18, 18, 2)), tuple(rng.uniform(-18, 18, 2)), float(rng.uniform(0.05, 0.6)))
+        for _ in range(rng.integers(1, 4))
+    )
+    return Scene(obstacles=tuple(obstacles), boundaries=boundaries)
+
+
+def _random_world(rng, n_vehicles):
+    while True:
+        world = World(_random_scene(rng), P)
+        pose = np.column_stack([rng.uniform(-14, 14, (n_vehicles, 2)), rng.uniform(-math.pi, math.pi, n_vehicles)])
+        try:
+            world.reset(pose)
+            return world
+        except ValueError:
+            continue
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_ranges_agree_with_pymunk_segment_query(seed):
+    rng = np.random.default_rng(seed)
+    world = _random_world(rng, n_vehicles=4)
+    lidar = Lidar(LidarConfig(n_beams=90, max_range=25.0))
+    ranges = lidar.scan(world.pose, P, world.geometry)
+    origins, dirs = lidar.rays(world.pose, P)
+    hits = 0
+    for i in range(world.n_vehicles):
+        for k in range(lidar.config.n_beams):
+            start = origins[i]
+            end = start + 25.0 * dirs[i, k]
+            q = world.space.segment_query_first(tuple(start), tuple(end), 0.0, world.vehicle_filter(i))
+            expected = 25.0 if q is None else q.alpha * 25.0
+            hits += q is not None
+            assert ranges[i, k] == pytest.approx(expected, abs=1e-9), (i, k)
+    assert hits > 50  # the scenes are not empty
+
+
+def test_own_body_is_never_seen_and_others_are():
+    world = World(Scene(), P)
+    world.reset([[0.0, 0.0, 0.0], [10.0, 0.0, math.pi / 2]])
+    lidar = Lidar(LidarConfig(n_beams=8, max_range=20.0))
+    r = lidar.scan(world.pose, P, world.geometry)
+    # vehicle 0's beam 4 points along its heading (+x), at vehicle 1 (box 1.30 wide across the beam)
+    assert lidar.bearings[4] == 0.0
+    origin0 = vm.footprint_centres(world.pose, P)[0]
+    assert r[0, 4] == pytest.approx(10.0 - 0.65 - origin0[0], abs=1e-12)
+    others = np.delete(r[0], 4)
+    assert np.all(others == 20.0)
+
+
+def test_beams_are_relative_to_the_heading():
+    scene = Scene(obstacles=(Box((0.0, 10.0), (4.0, 1.0)),))
+    lidar = Lidar(LidarConfig(n_beams=4, max_range=30.0))  # bearings -pi, -pi/2, 0, pi/2
+    for heading, beam in [(0.0, 3), (math.pi / 2, 2), (math.pi, 1)]:
+        world = World(scene, P)
+        world.reset([[-P.center_offset * math.cos(heading), -P.center_offset * math.sin(heading), heading]])
+        r = lidar.scan(world.pose, P, world.geometry)[0]
+        assert r[beam] == pytest.approx(9.5, abs=1e-12)
+        assert np.sum(r < 30.0) == 1
+
+
+def test_noise_comes_from_the_given_generator():
+    world = World(Scene(obstacles=(Circle((5.0, 0.0), 1.0),)), P)
+    world.reset([[0.0, 0.0, 0.0]])
+    noisy = Lidar(LidarConfig(n_beams=16, max_range=8.0, noise_std=0.05))
+    clean = Lidar(LidarConfig(n_beams=16, max_range=8.0))
+    a = noisy.scan(world.pose, P, world.geometry, np.random.default_rng(3))
+    b = noisy.scan(world.pose, P, world.geometry, np.random.default_rng(3))
+    c = noisy.scan(world.pose, P, world.geometry, np.random.default_rng(4))
+    ideal = clean.scan(world.pose, P, world.geometry)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert np.all((a >= 0) & (a <= 8.0))
+    assert 0.01 < np.std(a - ideal) < 0.1
+    with pytest.raises(ValueError, match="Generator"):
+        noisy.scan(world.pose, P, world.geometry)
+
+
+def test_field_of_view_and_config_errors():
+    assert Lidar(LidarConfig(n_beams=3, fov=math.pi)).bearings.tolist() == pytest.approx([-math.pi / 2, 0, math.pi / 2])
+    with pytest.raises(ValueError, match="n_beams"):
+        LidarConfig(n_beams=0)
+    with pytest.raises(ValueError, match="fov"):
+        LidarConfig(fov=7.0)
+    with pytest.raises(ValueError, match="max_range"):
+        LidarConfig(max_range=-1.0)
+    with pytest.raises(ValueError, match="noise_std"):
+        LidarConfig(noise_std=-0.1)
