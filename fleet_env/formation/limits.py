@@ -1,0 +1,107 @@
+"""Leader constraints that keep every follower's target attainable, Sec. V-C, eq. (21)-(30) (SPEC 4).
+
+Targets must satisfy eq. (21) |v_Ti| <= v_max and eq. (22) |v_Ti / omega_Ti| >= r_c_min. With
+l_m = max |l_i| over the current and the requested formation:
+
+* eq. (28)/(30): the leader's turning radius must stay >= r_cL_min = r_c_min + l_m;
+* eq. (27)/(29): the paper prints v_L_max = v_max (1 - l_m / r_c_min)^-1. That sign is a slip: on a turn the
+  outer target runs at v_L (1 + l_m kappa), so the bound the derivation supports is
+  **v_L_max = v_max / (1 + l_m / r_c_min)** (used here as ``v_max``). Using r_cL_min consistently gives
+  the tighter-but-less-conservative ``v_max_tight = v_max (r_c_min + l_m) / (r_c_min + 2 l_m)``; the
+  printed value is kept as ``v_max_paper`` for reference only (it lets the outer target exceed v_max).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fleet_env.formation.shapes import as_formation
+
+
+@dataclass(frozen=True)
+class LeaderLimits:
+    """Bounds on the leader's motion for a formation (or a reconfiguration between formations).
+
+    Attributes:
+        v_max: corrected eq. (29), v_max / (1 + l_m / r_c_min) [m/s].
+        r_c_min: eq. (30), r_c_min + l_m [m].
+        l_m: largest lateral offset |l_i| [m].
+        v_max_tight: v_max (r_c_min + l_m) / (r_c_min + 2 l_m) [m/s], valid together with ``r_c_min``.
+        v_max_paper: eq. (29) as printed (inf when l_m >= r_c_min), for comparison only.
+    """
+
+    v_max: float
+    r_c_min: float
+    l_m: float
+    v_max_tight: float
+    v_max_paper: float
+
+    @property
+    def kappa_max(self) -> float:
+        """Largest leader curvature [1/m] = 1 / r_cL_min."""
+        return 1.0 / self.r_c_min
+
+
+def _formations(F) -> np.ndarray:
+    if isinstance(F, (list, tuple)) and F and np.ndim(F[0]) == 2:
+        return np.concatenate([as_formation(f, f"formation[{k}]") for k, f in enumerate(F)])
+    return as_formation(F)
+
+
+def _check(v_max: float, r_c_min: float) -> None:
+    if not (math.isfinite(v_max) and v_max > 0):
+        raise ValueError(f"v_max must be positive, got {v_max!r}")
+    if not (math.isfinite(r_c_min) and r_c_min > 0):
+        raise ValueError(f"r_c_min must be positive, got {r_c_min!r}")
+
+
+def leader_limits(F, v_max: float, r_c_min: float) -> LeaderLimits:
+    """Eq. (29) (corrected) and eq. (30) for formation ``F`` (N, 2), or a list of formations (current and
+    requested, during a reconfiguration): l_m is taken over all of them."""
+    _check(v_max, r_c_min)
+    l_m = float(np.max(np.abs(_formations(F)[:, 1])))
+    paper = v_max / (1.0 - l_m / r_c_min) if l_m < r_c_min else math.inf
+    return LeaderLimits(
+        v_max=v_max / (1.0 + l_m / r_c_min),
+        r_c_min=r_c_min + l_m,
+        l_m=l_m,
+        v_max_tight=v_max * (r_c_min + l_m) / (r_c_min + 2.0 * l_m),
+        v_max_paper=paper,
+    )
+
+
+def leader_speed_bound(F, kappa: float, v_max: float, formation_rate=None) -> float:
+    """Curvature-aware instantaneous bound on v_L from eq. (21) with the targets' velocities (3)-(4).
+
+    Target i moves at (v_L + h_i')(1 - l_i kappa) along its heading and l_i' sideways, so
+    |v_Ti| <= v_max holds for every i when
+    ``v_L <= min_i [ sqrt(v_max^2 - l_i'^2) / |1 - l_i kappa| - h_i' ]`` (clipped at 0).
+    With a constant formation on a straight path this is just v_max.
+    """
+    _check(v_max, 1.0)
+    F = as_formation(F)
+    rate = np.zeros_like(F) if formation_rate is None else np.asarray(formation_rate, dtype=float)
+    if rate.shape != F.shape or not np.all(np.isfinite(rate)):
+        raise ValueError(f"formation_rate must be a finite array of shape {F.shape}")
+    if not math.isfinite(kappa):
+        raise ValueError(f"kappa must be finite, got {kappa!r}")
+    lateral = np.clip(v_max**2 - rate[:, 1] ** 2, 0.0, None)
+    scale = np.abs(1.0 - F[:, 1] * kappa)
+    with np.errstate(divide="ignore"):
+        bound = np.where(scale > 0, np.sqrt(lateral) / scale, math.inf) - rate[:, 0]
+    return float(max(0.0, bound.min()))
+
+
+def leader_curvature_bound(F, r_c_min: float) -> tuple[float, float]:
+    """Largest leader curvature to the left (kappa > 0) and to the right (magnitude) that keeps every
+    target's turning radius |1/kappa - l_i| >= r_c_min (eq. (22), (26)): ``(kappa_left, kappa_right)``.
+
+    The binding targets are the innermost: max l_i on a left turn, min l_i on a right one; both are at
+    least 1 / r_cL_min of eq. (30).
+    """
+    _check(1.0, r_c_min)
+    l = _formations(F)[:, 1]
+    return 1.0 / (r_c_min + max(0.0, float(l.max()))), 1.0 / (r_c_min + max(0.0, float(-l.min())))

@@ -1,0 +1,68 @@
+"""Virtual targets of the Deformable Virtual Structure, eq. (2)-(4) (SPEC 2)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fleet_env.formation.trajectory import TrajectoryBuffer
+
+
+@dataclass(frozen=True)
+class Targets:
+    """Set-points of the N followers' virtual targets (world frame).
+
+    Attributes:
+        pose: (N, 3) target poses (x_T, y_T, theta_T), eq. (2).
+        v: (N,) target speed along theta_T [m/s], eq. (3) (with reconfiguration rates).
+        omega: (N,) target yaw rate [rad/s], eq. (4).
+        kappa: (N,) leader path curvature at s_L + h_i [1/m].
+        velocity: (N, 2) full world-frame velocity of each target [m/s]: ``v`` along theta_T plus the
+            lateral rate ``l_i'`` along the left normal.
+    """
+
+    pose: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    kappa: np.ndarray
+    velocity: np.ndarray
+
+
+def target_poses(leader_pose, formation) -> np.ndarray:
+    """Eq. (2): target poses from the leader's poses at s_L + h_i, (N, 3), and the formation (N, 2).
+
+    x_Ti = x_L(h_i) - l_i sin(theta_L(h_i)),  y_Ti = y_L(h_i) + l_i cos(theta_L(h_i)),
+    theta_Ti = theta_L(h_i).
+    """
+    leader_pose = np.asarray(leader_pose, dtype=float)
+    l = np.asarray(formation, dtype=float)[:, 1]
+    th = leader_pose[:, 2]
+    return np.stack([leader_pose[:, 0] - l * np.sin(th), leader_pose[:, 1] + l * np.cos(th), th], axis=1)
+
+
+def target_velocities(v_leader: float, kappa, formation, formation_rate=None):
+    """Eq. (3)-(4) extended to a changing formation: returns ``(v_T, omega_T)``, each (N,).
+
+    With constant f_i: v_Ti = v_L (1 - l_i kappa), omega_Ti = v_L kappa (eq. (3)-(4), kappa the curvature
+    at s_L + h_i, so omega_L(h_i) = v_L kappa). While a reconfiguration changes f_i the target slides along
+    the path at v_L + h_i': v_Ti = (v_L + h_i')(1 - l_i kappa), omega_Ti = (v_L + h_i') kappa.
+    """
+    F = np.asarray(formation, dtype=float)
+    kappa = np.asarray(kappa, dtype=float)
+    h_dot = np.zeros(len(F)) if formation_rate is None else np.asarray(formation_rate, dtype=float)[:, 0]
+    along = v_leader + h_dot
+    return along * (1.0 - F[:, 1] * kappa), along * kappa
+
+
+def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, formation_rate=None) -> Targets:
+    """All targets for the leader's recorded trajectory, its speed ``v_leader`` [m/s], the formation
+    (N, 2) and its rate f' (N, 2) (``None`` = constant formation): eq. (2)-(4)."""
+    F = np.asarray(formation, dtype=float)
+    rate = np.zeros_like(F) if formation_rate is None else np.asarray(formation_rate, dtype=float)
+    leader, kappa = buffer.pose_at(F[:, 0])
+    pose = target_poses(leader, F)
+    v, omega = target_velocities(v_leader, kappa, F, rate)
+    th = pose[:, 2]
+    velocity = v[:, None] * np.stack([np.cos(th), np.sin(th)], 1) + rate[:, 1:2] * np.stack([-np.sin(th), np.cos(th)], 1)
+    return Targets(pose=pose, v=v, omega=omega, kappa=kappa, velocity=velocity)

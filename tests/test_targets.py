@@ -1,0 +1,137 @@
+"""Trajectory buffer and virtual targets, eq. (2)-(4), against closed forms and finite differences."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fleet_env import formation as fm
+from fleet_env import vehicle as vm
+
+DT = 0.1
+
+
+def _drive(buffer, kappa_of_t, v, t0, t1, dt=DT):
+    t = t0
+    while t < t1 - 1e-12:
+        buffer.extend(kappa_of_t(t), v * dt)
+        t += dt
+
+
+def test_prefill_is_a_straight_line_behind_the_start():
+    buf = fm.TrajectoryBuffer((2.0, 1.0, 0.5), prefill=20.0)
+    pose, kappa = buf.pose_at([-10.0, -20.0, -25.0])
+    for h, p in zip([-10.0, -20.0, -25.0], pose):
+        np.testing.assert_allclose(p, [2 + h * math.cos(0.5), 1 + h * math.sin(0.5), 0.5], atol=1e-12)
+    np.testing.assert_array_equal(kappa, 0.0)
+    with pytest.raises(ValueError, match="ahead of the leader"):
+        buf.pose_at([0.5])
+
+
+def test_buffer_is_exact_on_a_circle_and_matches_the_vehicle_model():
+    """The head follows the leader's own integration; any point on the arc is exact."""
+    P = vm.VehicleParams()
+    gamma = 0.35
+    kappa = math.tan(gamma) / P.wheelbase
+    buf = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=5.0, keep=100.0)
+    pose = np.zeros((1, 3))
+    for _ in range(80):
+        pose, v, g = vm.step(pose, [0.0], [0.0], [1.5], [gamma], P, DT)
+        buf.extend(float(vm.curvature(g[0], P.wheelbase)), float(v[0]) * DT)
+    np.testing.assert_allclose(buf.head, pose[0], atol=1e-12)
+    r = 1 / kappa
+    for h in np.linspace(-11.9, 0.0, 37):
+        s = buf.s_head + h
+        p, k = buf.query(s)
+        np.testing.assert_allclose(p[:2], [r * math.sin(s / r), r - r * math.cos(s / r)], atol=1e-9)
+        assert k == pytest.approx(kappa)
+
+
+def test_buffer_memory_is_bounded_and_exact_within_keep():
+    bounded = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=15.0, keep=20.0, capacity=16)
+    full = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=15.0, keep=1e9, capacity=16)
+    rng = np.random.default_rng(0)
+    for k in range(20_000):
+        kappa = float(rng.uniform(-0.3, 0.3))
+        bounded.extend(kappa, 0.25)
+        full.extend(kappa, 0.25)
+    assert len(full.segments) == 20_001
+    assert len(bounded.segments) <= 20.0 / 0.25 + 2  # what covers the last `keep` metres
+    assert len(bounded._data) <= 4 * (20.0 / 0.25 + 2)  # storage stays bounded too
+    assert bounded.s_tail <= bounded.s_head - 20.0
+    h = np.linspace(-20.0, 0.0, 101)
+    np.testing.assert_array_equal(bounded.pose_at(h)[0], full.pose_at(h)[0])
+    np.testing.assert_array_equal(bounded.pose_at(h)[1], full.pose_at(h)[1])
+
+
+def test_straight_motion_merges_segments():
+    buf = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=10.0)
+    for _ in range(1000):
+        buf.extend(0.0, 0.2)
+    assert len(buf.segments) == 1
+    np.testing.assert_allclose(buf.head, [200.0, 0.0, 0.0], atol=1e-9)
+
+
+def test_target_poses_eq2():
+    leader = np.array([[1.0, 2.0, 0.3], [0.0, 0.0, -1.0]])
+    F = np.array([[-5.0, 2.0], [-5.0, -3.0]])
+    T = fm.target_poses(leader, F)
+    np.testing.assert_allclose(T[0], [1 - 2 * math.sin(0.3), 2 + 2 * math.cos(0.3), 0.3])
+    np.testing.assert_allclose(T[1], [0 + 3 * math.sin(-1.0), 0 - 3 * math.cos(-1.0), -1.0])
+
+
+def _kappa_path(kind):
+    if kind == "straight":
+        return lambda t: 0.0
+    if kind == "circle":
+        return lambda t: 1.0 / 8.0
+    return lambda t: 0.2 * math.sin(0.4 * t)  # S-shaped
+
+
+@pytest.mark.parametrize("kind", ["straight", "circle", "s-curve"])
+@pytest.mark.parametrize("reconfiguring", [False, True])
+def test_target_velocities_match_finite_differences(kind, reconfiguring):
+    """eq. (3)-(4) (and their reconfiguration form) against central differences of eq. (2) poses.
+
+    The leader drives at v_L along piecewise arcs; the formation is either constant or moved by the SFR
+    (exact in time). The target's velocity along theta_T must be v_T, its lateral velocity l_i', its yaw
+    rate omega_T.
+    """
+    v_L = 1.8
+    kappa_of = _kappa_path(kind)
+    F_from, F_to = fm.PAPER_TRIANGLE, fm.PAPER_LINE
+    A = fm.PAPER_A
+    dt_fine = 1e-3  # leader recorded with fine arcs so that targets sit well inside segments
+
+    def formation(t):
+        if not reconfiguring:
+            return F_from, np.zeros_like(F_from)
+        E = fm.propagate(A, F_to - F_from, t)
+        return F_to - E, fm.formation_rate(A, E)
+
+    # targets at t = 12 s +/- eps (leader time; the SFR clock is t_c +/- eps), from buffers recorded to then
+    t_c, eps = 4.0, 0.05
+    poses = []
+    for tau in (-eps, eps):
+        b = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=30.0, keep=60.0)
+        _drive(b, kappa_of, v_L, 0.0, 12.0 + tau, dt=dt_fine)
+        F, _ = formation(t_c + tau)
+        poses.append(fm.virtual_targets(b, v_L, F).pose)
+    b = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=30.0, keep=60.0)
+    _drive(b, kappa_of, v_L, 0.0, 12.0, dt=dt_fine)
+    F, Fdot = formation(t_c)
+    tg = fm.virtual_targets(b, v_L, F, Fdot)
+    fd_xy = (poses[1][:, :2] - poses[0][:, :2]) / (2 * eps)
+    fd_th = vm.wrap_angle(poses[1][:, 2] - poses[0][:, 2]) / (2 * eps)
+    th = tg.pose[:, 2]
+    tangent = np.stack([np.cos(th), np.sin(th)], 1)
+    normal = np.stack([-np.sin(th), np.cos(th)], 1)
+    tol = 2e-3
+    np.testing.assert_allclose(np.sum(fd_xy * tangent, 1), tg.v, atol=tol)
+    np.testing.assert_allclose(np.sum(fd_xy * normal, 1), Fdot[:, 1], atol=tol)
+    np.testing.assert_allclose(fd_th, tg.omega, atol=tol)
+    np.testing.assert_allclose(tg.velocity, fd_xy, atol=tol)
+    if reconfiguring:
+        assert np.abs(Fdot).max() > 0.1  # the rates matter here
+    if kind != "straight":
+        assert np.abs(tg.kappa).max() > 0.05
