@@ -20,15 +20,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fleet_env._validate import positive as _positive
+
 #: Sample time of the paper's experiment, Sec. VI-A.
 T_S = 0.1  # [s]
-
-
-def _positive(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value <= 0.0:
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)

@@ -29,23 +29,11 @@ import numpy as np
 import pymunk
 
 from fleet_env import vehicle as vm
+from fleet_env._validate import point as _point
+from fleet_env._validate import positive as _positive
 
 _OBSTACLE = 1  # pymunk collision types
 _VEHICLE = 2
-
-
-def _point(name: str, value) -> tuple[float, float]:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be a finite (x, y) pair, got {value!r}")
-    return float(arr[0]), float(arr[1])
-
-
-def _positive(name: str, value) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be positive and finite, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,29 @@
+"""Small argument checks shared by the modules: each error names the parameter."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def positive(name: str, value) -> float:
+    """``value`` as a float, or ValueError naming ``name`` unless it is finite and > 0."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return value
+
+
+def point(name: str, value) -> tuple[float, float]:
+    """``value`` as a finite (x, y) pair, or ValueError naming ``name``."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        arr = np.zeros(0)
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite (x, y) pair, got {value!r}")
+    return float(arr[0]), float(arr[1])
