@@ -1,9 +1,39 @@
 """fleet_env: leader-follower formations of car-like vehicles (Vilca, Adouane, Mezouar, IEEE T-ITS 2018).
 
+* ``fleet_env.parallel_env(scenario="paper", render_mode=None, **overrides)``: PettingZoo ParallelEnv;
+* ``fleet_env.env(...)``: the same as an AEC env;
+* ``gymnasium.make("fleet_env/Follower-v0")``: single-agent view (follower_0 learns, the others are the expert).
+
 Modules: :mod:`fleet_env.vehicle` (kinematics, eq. (1)), :mod:`fleet_env.world` (pymunk world),
-:mod:`fleet_env.sensors` (lidar), :mod:`fleet_env.formation` (targets, SFR, leader limits).
+:mod:`fleet_env.sensors` (lidar), :mod:`fleet_env.formation` (targets, SFR, leader limits),
+:mod:`fleet_env.control` (Lyapunov law, limit cycles), :mod:`fleet_env.leader`, :mod:`fleet_env.scenarios`,
+:mod:`fleet_env.metrics`.
 """
 
 from fleet_env._version import __version__
 
-__all__ = ["__version__"]
+
+def parallel_env(scenario: str = "paper", render_mode: str | None = None, **overrides):
+    """The PettingZoo ParallelEnv (see :class:`fleet_env.parallel.FleetParallelEnv` for the spaces and options)."""
+    from fleet_env.parallel import FleetParallelEnv
+
+    return FleetParallelEnv(scenario=scenario, render_mode=render_mode, **overrides)
+
+
+def env(scenario: str = "paper", render_mode: str | None = None, **overrides):
+    """The AEC version of :func:`parallel_env` (``pettingzoo.utils.parallel_to_aec``)."""
+    from pettingzoo.utils import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(scenario=scenario, render_mode=render_mode, **overrides))
+
+
+def _register() -> None:
+    import gymnasium
+
+    if "fleet_env/Follower-v0" not in gymnasium.registry:
+        gymnasium.register(id="fleet_env/Follower-v0", entry_point="fleet_env.gym_env:FollowerEnv")
+
+
+_register()
+
+__all__ = ["__version__", "env", "parallel_env"]

@@ -59,14 +59,130 @@ def _paper_numbers(seconds: float) -> int:
     return 0
 
 
+class _Progress:
+    """A minimal progress bar on stderr (no extra dependency)."""
+
+    def __init__(self, total: int, label: str = ""):
+        self.total, self.label, self.n, self._last = max(total, 1), label, 0, -1
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        pct = int(100 * self.n / self.total)
+        if pct != self._last:
+            self._last = pct
+            bar = "#" * (pct // 4) + "." * (25 - pct // 4)
+            sys.stderr.write(f"\r{self.label} [{bar}] {pct:3d}% ({self.n}/{self.total})")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        sys.stderr.write("\n")
+
+
+def _demo(args) -> int:
+    import json
+    import os
+    from pathlib import Path
+
+    import fleet_env
+    from baselines.expert import ExpertPolicy
+    from fleet_env.metrics import EpisodeRecorder, format_table
+
+    overrides = {}
+    if args.followers is not None:
+        overrides["scenario_options"] = {"n_followers": args.followers}
+    if args.max_steps is not None:
+        overrides["max_steps"] = args.max_steps
+    gif = not args.no_gif
+    if gif or args.render:
+        try:
+            import pygame  # noqa: F401
+            import PIL  # noqa: F401
+        except ImportError:
+            print("the GIF and --render need the render extra: pip install 'fleet-env[render]' (or use --no-gif)", file=sys.stderr)
+            return 2
+        if not args.render:
+            os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    try:
+        env = fleet_env.parallel_env(args.scenario, render_mode="rgb_array" if (gif or args.render) else None, **overrides)
+    except ValueError as exc:
+        print(f"fleet-env demo: {exc}", file=sys.stderr)
+        return 2
+    policy = ExpertPolicy(env, perception=args.perception)
+    obs, infos = env.reset(seed=args.seed)
+    policy.reset(seed=args.seed)
+    rec = EpisodeRecorder(env)
+    rec.reset(infos)
+    frames, window = [], None
+    every = max(1, int(args.gif_every))
+    progress = _Progress(env.max_steps, f"{args.scenario} seed {args.seed}")
+    step = 0
+    while env.agents:
+        obs, rewards, terms, truncs, infos = env.step(policy.act(obs, infos))
+        rec.record(infos, rewards)
+        step += 1
+        progress.update()
+        if (gif and step % every == 0) or args.render:
+            frame = env.render()
+            if gif and step % every == 0:
+                frames.append(frame)
+            if args.render:
+                window = _show(frame, window, env.metadata["render_fps"])
+    progress.close()
+    summary = rec.summary()
+    summary["scenario"] = args.scenario
+    summary["seed"] = args.seed
+    summary["perception"] = args.perception
+    print(format_table(summary))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(summary, indent=2, default=float))
+    print(f"wrote {out / 'metrics.json'}")
+    if gif and frames:
+        from PIL import Image
+
+        images = [Image.fromarray(f) for f in frames]
+        path = out / "episode.gif"
+        images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 * env.dt * every / args.gif_speed), loop=0)
+        print(f"wrote {path} ({len(frames)} frames)")
+    env.close()
+    return 0
+
+
+def _show(frame, window, fps):
+    import pygame
+
+    if window is None:
+        pygame.display.init()
+        window = (pygame.display.set_mode((frame.shape[1], frame.shape[0])), pygame.time.Clock())
+    surf = pygame.surfarray.make_surface(np.transpose(frame, (1, 0, 2)))
+    window[0].blit(surf, (0, 0))
+    pygame.event.pump()
+    pygame.display.flip()
+    window[1].tick(fps)
+    return window
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="fleet-env", description=__doc__)
+    parser = argparse.ArgumentParser(prog="fleet-env", description="fleet_env command line")
     parser.add_argument("--version", action="version", version=f"fleet-env {__version__}")
     sub = parser.add_subparsers(dest="command")
-    demo = sub.add_parser("demo", help="print the paper's numbers computed by the library")
-    demo.add_argument("--seconds", type=float, default=30.0, help="simulated time [s] (default 30)")
+    demo = sub.add_parser("demo", help="run the expert on a scenario: metrics table, GIF and JSON")
+    demo.add_argument("--scenario", default="paper", help="scenario name: paper or random (default paper)")
+    demo.add_argument("--seed", type=int, default=0, help="reset seed (default 0)")
+    demo.add_argument("--followers", type=int, default=None, help="number of followers (random scenario)")
+    demo.add_argument("--perception", choices=["oracle", "lidar"], default="oracle", help="expert perception")
+    demo.add_argument("--max-steps", type=int, default=None, help="cut the episode after this many steps")
+    demo.add_argument("--render", action="store_true", help="show the episode in a window while it runs")
+    demo.add_argument("--no-gif", action="store_true", help="do not write the GIF")
+    demo.add_argument("--gif-every", type=int, default=5, help="keep every k-th frame in the GIF (default 5)")
+    demo.add_argument("--gif-speed", type=float, default=2.0, help="GIF playback speed-up (default 2)")
+    demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    nums = sub.add_parser("paper-numbers", help="print the paper's numbers computed by the formation layer")
+    nums.add_argument("--seconds", type=float, default=30.0, help="simulated time [s] (default 30)")
     args = parser.parse_args(argv)
     if args.command == "demo":
+        return _demo(args)
+    if args.command == "paper-numbers":
         if not (math.isfinite(args.seconds) and args.seconds > 0):
             parser.error("--seconds must be positive")
         return _paper_numbers(args.seconds)

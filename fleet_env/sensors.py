@@ -151,19 +151,23 @@ class Lidar:
         ang = theta[:, None] + self._bearings[None, :]
         return np.stack([np.cos(ang), np.sin(ang)], axis=-1)
 
-    def scan(self, pose, params: vm.VehicleParams, geometry: StaticGeometry, rng: np.random.Generator | None = None):
-        """Ranges (N, n_beams) [m] for all vehicles at (N, 3) ``pose``; noise needs ``rng`` when enabled."""
+    def scan(self, pose, params: vm.VehicleParams, geometry: StaticGeometry, rng: np.random.Generator | None = None, sensors=None):
+        """Ranges (S, n_beams) [m] from the vehicles ``sensors`` (indices; default all) at (N, 3) ``pose``.
+
+        Every vehicle's footprint is an obstacle to the others' beams. Noise needs ``rng`` when enabled.
+        """
         pose = np.asarray(pose, dtype=float)
-        n, k = len(pose), len(self._bearings)
-        origins, dirs = self.rays(pose, params)
+        idx = np.arange(len(pose)) if sensors is None else np.asarray(sensors, dtype=int)
+        k = len(self._bearings)
+        origins, dirs = self.rays(pose[idx], params)
         ranges = cast_rays(
             np.repeat(origins, k, axis=0),
             dirs.reshape(-1, 2),
             geometry,
             self.config.max_range,
             boxes=vm.footprints(pose, params),
-            box_owner=np.repeat(np.arange(n), k),
-        ).reshape(n, k)
+            box_owner=np.repeat(idx, k),
+        ).reshape(len(idx), k)
         if self.config.noise_std > 0.0:
             if rng is None:
                 raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")

@@ -1,0 +1,143 @@
+"""Typed configuration: frozen dataclasses, merged recursively from plain dicts, unknown keys rejected.
+
+``merge(cfg, {"reward": {"w_tracking": 2.0}})`` returns a new ``cfg`` with only that field changed;
+``merge(cfg, {"reward": {"w_trackin": 2.0}})`` raises ``ValueError: unknown config key 'reward.w_trackin';
+valid keys: ...``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from fleet_env.control.limit_cycle import LimitCycleConfig
+from fleet_env.control.lyapunov import LyapunovGains
+from fleet_env.sensors import LidarConfig
+
+
+def merge(cfg, overrides: dict[str, Any] | None, path: str = ""):
+    """Recursive override of a frozen dataclass ``cfg`` by a dict (nested dataclasses take dicts)."""
+    if not overrides:
+        return cfg
+    if not isinstance(overrides, dict):
+        raise ValueError(f"config {path or 'overrides'} must be a dict, got {type(overrides).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cfg)}
+    changes = {}
+    for key, value in overrides.items():
+        name = f"{path}.{key}" if path else str(key)
+        if key not in fields:
+            raise ValueError(f"unknown config key {name!r}; valid keys: {sorted(fields)}")
+        current = getattr(cfg, key)
+        if dataclasses.is_dataclass(current) and isinstance(value, dict):
+            changes[key] = merge(current, value, name)
+        else:
+            changes[key] = value
+    try:
+        return dataclasses.replace(cfg, **changes)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"bad value in config {path or 'overrides'}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Per-follower reward, each term reported in ``infos[agent]["reward_terms"]``.
+
+    reward = - w_tracking * min(d, tracking_clip) - w_heading * (1 - cos e_theta)
+             - w_smoothness * ((dv / v_max)^2 + (dgamma / gamma_max)^2) - collision_penalty * collision
+    """
+
+    w_tracking: float = 1.0
+    tracking_clip: float = 10.0  # [m]
+    w_heading: float = 0.2
+    w_smoothness: float = 0.1
+    collision_penalty: float = 10.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"reward.{f.name} must be a finite number >= 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class ObservationConfig:
+    """What a follower observes (see the env docstring's table).
+
+    Attributes:
+        lidar: the range sensor.
+        k_nearest: how many nearest other vehicles (leader included) are observed.
+        max_error: bound on |e_x|, |e_y| [m] (values are clipped to it).
+        max_vehicle_distance: bound on the observed relative positions [m]; missing neighbours read as
+            (max_vehicle_distance, 0) with zero velocity.
+    """
+
+    lidar: LidarConfig = field(default_factory=lambda: LidarConfig(n_beams=16, max_range=10.0))
+    k_nearest: int = 2
+    max_error: float = 20.0
+    max_vehicle_distance: float = 20.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.lidar, LidarConfig):
+            raise ValueError("observation.lidar must be a LidarConfig or a dict of its fields")
+        if not isinstance(self.k_nearest, int) or self.k_nearest < 0:
+            raise ValueError(f"observation.k_nearest must be an integer >= 0, got {self.k_nearest!r}")
+        for name in ("max_error", "max_vehicle_distance"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"observation.{name} must be positive, got {v!r}")
+
+
+@dataclass(frozen=True)
+class TerminationConfig:
+    """Episode end: ``end_on_collision`` ends it for every agent when any vehicle touches anything."""
+
+    end_on_collision: bool = True
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """Controllers of the leader and of the expert followers."""
+
+    gains: LyapunovGains = field(default_factory=LyapunovGains)
+    limit_cycle: LimitCycleConfig = field(default_factory=LimitCycleConfig)
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """Rendering only: frame size [px], scale [px/m], whether to draw the followers' lidar rays."""
+
+    width: int = 640
+    height: int = 480
+    pixels_per_meter: float = 8.0
+    lidar: bool = False
+
+    def __post_init__(self) -> None:
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 16:
+                raise ValueError(f"render.{name} must be an integer >= 16, got {v!r}")
+        if not (math.isfinite(self.pixels_per_meter) and self.pixels_per_meter > 0):
+            raise ValueError(f"render.pixels_per_meter must be positive, got {self.pixels_per_meter!r}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything an environment is built from. ``scenario`` names a registered scenario; its own fields
+    are overridden through ``scenario_options`` (validated by the scenario's spec)."""
+
+    scenario: str = "paper"
+    scenario_options: dict = field(default_factory=dict)
+    max_steps: int | None = None
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    observation: ObservationConfig = field(default_factory=ObservationConfig)
+    termination: TerminationConfig = field(default_factory=TerminationConfig)
+    control: ExpertConfig = field(default_factory=ExpertConfig)
+    render: RenderConfig = field(default_factory=RenderConfig)
+
+    def __post_init__(self) -> None:
+        if self.max_steps is not None and (not isinstance(self.max_steps, int) or self.max_steps < 1):
+            raise ValueError(f"max_steps must be a positive integer or None, got {self.max_steps!r}")
+        if not isinstance(self.scenario_options, dict):
+            raise ValueError("scenario_options must be a dict")

@@ -1,0 +1,194 @@
+"""Obstacle avoidance with elliptic limit cycles (Sec. III-B/C, refs. [53], [54], [58]; SPEC 6).
+
+In the frame of an (inflated) ellipse (centre, semi-axes A >= B, orientation Omega), with
+rho = x_s^2 / A^2 + y_s^2 / B^2, the limit cycle is::
+
+    x_s' =  m (A/B) y_s + mu x_s (1 - rho)
+    y_s' = -m (B/A) x_s + mu y_s (1 - rho)
+
+The ellipse is the stable orbit: d rho / dt = 2 mu rho (1 - rho). The vehicle follows the set-point heading
+theta_c = atan2(y_s', x_s') + Omega with omega = theta_c' + K_p wrap(theta_c - theta), and
+gamma = atan(l_b omega / v).
+
+Direction rule: in the frame centred on the obstacle whose x-axis points at the target, m = +1 (clockwise)
+when the vehicle is at y >= 0, else -1; m is kept while the same obstacle is avoided.
+
+Hierarchical action selection (:class:`AvoidanceSelector`): avoidance is active while an obstacle within
+sensing range intersects the segment vehicle -> target, and ends once the vehicle has passed it (x > 0 in
+the obstacle -> target frame) and the segment is clear; otherwise the target-reaching law acts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fleet_env.vehicle import VehicleParams, wrap_angle
+
+
+@dataclass(frozen=True)
+class LimitCycleConfig:
+    """Limit-cycle avoidance parameters.
+
+    Attributes:
+        mu: convergence rate onto the cycle (SPEC 6 field).
+        K_p: orientation gain [1/s].
+        margin: safety margin added to the vehicle's enclosing radius R_v when inflating ellipses [m].
+        sensing_range: obstacles whose inflated ellipse is farther than this are ignored [m].
+        v_min: least speed while avoiding [m/s] (the heading control needs motion).
+    """
+
+    mu: float = 1.0
+    K_p: float = 3.0
+    margin: float = 0.3
+    sensing_range: float = 10.0
+    v_min: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("mu", "K_p", "sensing_range", "v_min"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"limit_cycle.{name} must be positive, got {value!r}")
+        if not (math.isfinite(self.margin) and self.margin >= 0):
+            raise ValueError(f"limit_cycle.margin must be >= 0, got {self.margin!r}")
+
+
+def _local(ellipse, x, y):
+    cx, cy, _, _, om = ellipse
+    c, s = math.cos(om), math.sin(om)
+    dx, dy = x - cx, y - cy
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def cycle_field(xs, ys, A, B, m, mu):
+    """The limit-cycle vector field in the ellipse frame (SPEC 6): returns (x_s', y_s')."""
+    rho = xs**2 / A**2 + ys**2 / B**2
+    return m * (A / B) * ys + mu * xs * (1.0 - rho), -m * (B / A) * xs + mu * ys * (1.0 - rho)
+
+
+def rho_of(ellipse, x, y) -> float:
+    """rho = x_s^2/A^2 + y_s^2/B^2 of a world point (1 on the ellipse)."""
+    xs, ys = _local(ellipse, x, y)
+    return xs**2 / ellipse[2] ** 2 + ys**2 / ellipse[3] ** 2
+
+
+def heading_setpoint(ellipse, pose, v: float, m: int, mu: float) -> tuple[float, float]:
+    """theta_c and its time derivative theta_c' for a vehicle at ``pose`` moving at speed ``v``."""
+    cx, cy, A, B, om = ellipse
+    xs, ys = _local(ellipse, pose[0], pose[1])
+    fx, fy = cycle_field(xs, ys, A, B, m, mu)
+    # velocity of the vehicle in the ellipse frame, and the field's Jacobian
+    vx, vy = v * math.cos(pose[2] - om), v * math.sin(pose[2] - om)
+    rho = xs**2 / A**2 + ys**2 / B**2
+    drx, dry = 2 * xs / A**2, 2 * ys / B**2
+    j11 = mu * (1 - rho) - mu * xs * drx
+    j12 = m * A / B - mu * xs * dry
+    j21 = -m * B / A - mu * ys * drx
+    j22 = mu * (1 - rho) - mu * ys * dry
+    dfx, dfy = j11 * vx + j12 * vy, j21 * vx + j22 * vy
+    norm2 = fx * fx + fy * fy
+    theta_c = math.atan2(fy, fx) + om
+    dtheta_c = (fx * dfy - fy * dfx) / norm2 if norm2 > 1e-12 else 0.0
+    return float(wrap_angle(theta_c)), dtheta_c
+
+
+def avoidance_command(ellipse, pose, v: float, m: int, cfg: LimitCycleConfig, params: VehicleParams, gamma_max: float | None = None):
+    """(v, gamma) that follow the limit cycle around ``ellipse`` (SPEC 6); v at least ``cfg.v_min``."""
+    v = min(max(v, cfg.v_min), params.v_max)
+    theta_c, dtheta_c = heading_setpoint(ellipse, pose, v, m, cfg.mu)
+    omega = dtheta_c + cfg.K_p * float(wrap_angle(theta_c - pose[2]))
+    g_max = params.gamma_max if gamma_max is None else gamma_max
+    gamma = float(np.clip(math.atan(params.wheelbase * omega / v), -g_max, g_max))
+    return v, gamma
+
+
+def target_frame(ellipse, target_xy):
+    """Rotation angle of the frame centred on the obstacle whose x-axis points at the target."""
+    return math.atan2(target_xy[1] - ellipse[1], target_xy[0] - ellipse[0])
+
+
+def direction(ellipse, vehicle_xy, target_xy) -> int:
+    """Direction rule: +1 (clockwise) if the vehicle is at y >= 0 in the obstacle -> target frame, else -1."""
+    a = target_frame(ellipse, target_xy)
+    dx, dy = vehicle_xy[0] - ellipse[0], vehicle_xy[1] - ellipse[1]
+    return 1 if -math.sin(a) * dx + math.cos(a) * dy >= 0 else -1
+
+
+def passed(ellipse, vehicle_xy, target_xy) -> bool:
+    """True once the vehicle is past the obstacle: x > 0 in the obstacle -> target frame."""
+    a = target_frame(ellipse, target_xy)
+    return math.cos(a) * (vehicle_xy[0] - ellipse[0]) + math.sin(a) * (vehicle_xy[1] - ellipse[1]) > 0
+
+
+def segment_hits(ellipses, p0, p1) -> np.ndarray:
+    """Which ellipses (M, 5) the segment p0 -> p1 intersects (or lies inside), vectorised: (M,) bool."""
+    e = np.asarray(ellipses, dtype=float).reshape(-1, 5)
+    if len(e) == 0:
+        return np.zeros(0, dtype=bool)
+    c, s = np.cos(e[:, 4]), np.sin(e[:, 4])
+
+    def scaled(p):
+        dx, dy = p[0] - e[:, 0], p[1] - e[:, 1]
+        return (c * dx + s * dy) / e[:, 2], (-s * dx + c * dy) / e[:, 3]
+
+    ax, ay = scaled(p0)
+    bx, by = scaled(p1)
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = np.clip(np.where(L2 > 0, -(ax * dx + ay * dy) / np.where(L2 > 0, L2, 1.0), 0.0), 0.0, 1.0)
+    qx, qy = ax + t * dx, ay + t * dy
+    return qx * qx + qy * qy <= 1.0
+
+
+def ellipse_distance(ellipses, p) -> np.ndarray:
+    """Approximate distance [m] from point ``p`` to each ellipse's boundary (0 inside), (M,)."""
+    e = np.asarray(ellipses, dtype=float).reshape(-1, 5)
+    c, s = np.cos(e[:, 4]), np.sin(e[:, 4])
+    dx, dy = p[0] - e[:, 0], p[1] - e[:, 1]
+    xs, ys = c * dx + s * dy, -s * dx + c * dy
+    r = np.hypot(xs, ys)
+    rho = np.sqrt(xs**2 / e[:, 2] ** 2 + ys**2 / e[:, 3] ** 2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        boundary = np.where(rho > 0, r / rho, 0.0)  # radius of the ellipse along the ray to p
+    return np.maximum(r - boundary, 0.0)
+
+
+class AvoidanceSelector:
+    """Hierarchical action selection with memory for one vehicle (SPEC 6).
+
+    ``select(ellipses, ids, pose, target_xy)`` returns the ellipse to avoid and the direction m, or
+    ``None`` when the target-reaching law should act. ``ids`` identify obstacles across steps (oracle: the
+    obstacle index; lidar: matched by the caller).
+    """
+
+    def __init__(self, cfg: LimitCycleConfig):
+        self.cfg = cfg
+        self.active: int | None = None
+        self.m = 0
+
+    def reset(self) -> None:
+        self.active, self.m = None, 0
+
+    def select(self, ellipses: np.ndarray, ids, pose, target_xy):
+        xy = (float(pose[0]), float(pose[1]))
+        ids = list(ids)
+        if len(ellipses) == 0:
+            self.reset()
+            return None
+        near = ellipse_distance(ellipses, xy) <= self.cfg.sensing_range
+        blocking = segment_hits(ellipses, xy, target_xy) & near
+        if self.active is not None and self.active in ids:
+            k = ids.index(self.active)
+            if blocking[k] or not passed(ellipses[k], xy, target_xy):
+                if blocking[k] or rho_of(ellipses[k], *xy) < 1.5:
+                    return ellipses[k], self.m
+        self.reset()
+        if not blocking.any():
+            return None
+        cand = np.flatnonzero(blocking)
+        k = int(cand[np.argmin(ellipse_distance(ellipses[cand], xy))])
+        self.active = ids[k]
+        self.m = direction(ellipses[k], xy, target_xy)
+        return ellipses[k], self.m

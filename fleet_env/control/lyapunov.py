@@ -1,0 +1,141 @@
+"""Lyapunov target-reaching control law (Sec. III-B, ref. [46]; SPEC 5), vectorised over vehicles.
+
+Errors of a vehicle at (x, y, theta) to a target (x_T, y_T, theta_T) moving at (v_T, omega_T), in the
+vehicle frame::
+
+    e_x = cos(theta)(x_T - x) + sin(theta)(y_T - y),  e_y = -sin(theta)(x_T - x) + cos(theta)(y_T - y)
+    e_theta = wrap(theta_T - theta),  d = sqrt(e_x^2 + e_y^2),  e_RT = wrap(theta_T - atan2(y_T - y, x_T - x))
+    c_T = omega_T / v_T  (0 when v_T = 0)
+
+Law::
+
+    c_c = c_T / cos(e_theta) + K_theta tan(e_theta) + (K_d e_y - K_l d sin(e_RT) cos(e_theta)) / (K_o cos(e_theta))
+          + K_RT sin^2(e_RT) * s / (s^2 + eps^2),   s = sin(e_theta) cos(e_theta)
+    v_b = K_x (K_d e_x + K_l d sin(e_RT) sin(e_theta) + K_o sin(e_theta) c_c)
+    v = v_T cos(e_theta) + v_b,   gamma = atan(l_b c_c)   (then clipped to the vehicle's range)
+
+Lyapunov function V = 1/2 K_d d^2 + 1/2 K_l (d sin e_RT)^2 + K_o (1 - cos e_theta), with (unclipped)
+V' = -v_b^2 / K_x - v_T K_o (K_theta sin^2 e_theta + K_RT sin^2 e_RT s^2 / (s^2 + eps^2))
+     + K_l omega_T d^2 sin e_RT cos e_RT  <= 0 for static and straight-moving targets.
+
+The K_RT term of the original law, K_RT sin^2 e_RT / (sin e_theta cos e_theta), is singular at e_theta = 0;
+SPEC 5's regularisation s / (s^2 + eps^2) keeps V' <= 0. The law assumes |e_theta| < pi/2; e_theta is
+saturated to +/- ``e_theta_max``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fleet_env._validate import positive
+from fleet_env.vehicle import VehicleParams, clip_commands, wrap_angle
+
+
+@dataclass(frozen=True)
+class LyapunovGains:
+    """Gains of the target-reaching law. Defaults: the first set reported for the thesis (SPEC 5),
+    (K_d, K_l, K_o, K_x, K_RT, K_theta) = (1, 2.2, 8, 0.1, 0.01, 0.6), which settles to centimetres behind a
+    target moving at 1.2 m/s, except K_x raised from 0.1 to 0.5: the longitudinal error then decays with a
+    2 s time constant instead of 10 s (measured in tests/test_control.py); ``eps`` regularises the K_RT term; ``e_theta_max`` [rad] saturates e_theta."""
+
+    K_d: float = 1.0
+    K_l: float = 2.2
+    K_o: float = 8.0
+    K_x: float = 0.5
+    K_RT: float = 0.01
+    K_theta: float = 0.6
+    eps: float = 0.05
+    e_theta_max: float = 1.4
+
+    def __post_init__(self) -> None:
+        for name in ("K_d", "K_l", "K_o", "K_x", "K_theta", "eps"):
+            positive(f"gains.{name}", getattr(self, name))
+        if not (math.isfinite(self.K_RT) and self.K_RT >= 0):
+            raise ValueError(f"gains.K_RT must be >= 0, got {self.K_RT!r}")
+        if not (0 < self.e_theta_max < math.pi / 2):
+            raise ValueError(f"gains.e_theta_max must lie in (0, pi/2), got {self.e_theta_max!r}")
+
+
+@dataclass(frozen=True)
+class TrackingErrors:
+    """Errors of SPEC 5, each (N,): e_x, e_y [m] (vehicle frame), e_theta, e_RT [rad], d [m]."""
+
+    e_x: np.ndarray
+    e_y: np.ndarray
+    e_theta: np.ndarray
+    e_RT: np.ndarray
+    d: np.ndarray
+
+
+def tracking_errors(pose, target_pose) -> TrackingErrors:
+    """Errors of SPEC 5 for (N, 3) vehicle poses and (N, 3) target poses."""
+    pose = np.asarray(pose, dtype=float)
+    target_pose = np.asarray(target_pose, dtype=float)
+    dx, dy = target_pose[:, 0] - pose[:, 0], target_pose[:, 1] - pose[:, 1]
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    e_x, e_y = c * dx + s * dy, -s * dx + c * dy
+    e_theta = wrap_angle(target_pose[:, 2] - pose[:, 2])
+    return TrackingErrors(e_x, e_y, e_theta, errors_e_rt(e_x, e_y, e_theta), np.hypot(e_x, e_y))
+
+
+def errors_e_rt(e_x, e_y, e_theta):
+    """e_RT = wrap(theta_T - atan2(y_T - y, x_T - x)) = wrap(e_theta - atan2(e_y, e_x)) (vehicle frame)."""
+    return wrap_angle(np.asarray(e_theta) - np.arctan2(e_y, e_x))
+
+
+def errors_from_frame(e_x, e_y, e_theta) -> TrackingErrors:
+    """Errors from the target's position and heading in the vehicle frame (what a follower observes)."""
+    e_x, e_y, e_theta = (np.asarray(a, dtype=float) for a in (e_x, e_y, e_theta))
+    return TrackingErrors(e_x, e_y, wrap_angle(e_theta), errors_e_rt(e_x, e_y, e_theta), np.hypot(e_x, e_y))
+
+
+def curvature_command(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
+    """c_c and v_b of the law (SPEC 5), each (N,), before clipping."""
+    g = gains
+    v_T = np.asarray(v_T, dtype=float)
+    omega_T = np.asarray(omega_T, dtype=float)
+    e_th = np.clip(err.e_theta, -g.e_theta_max, g.e_theta_max)
+    se, ce = np.sin(e_th), np.cos(e_th)
+    srt = np.sin(err.e_RT)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c_T = np.where(v_T != 0.0, omega_T / np.where(v_T != 0.0, v_T, 1.0), 0.0)
+    s = se * ce
+    c_c = (
+        c_T / ce
+        + g.K_theta * se / ce
+        + (g.K_d * err.e_y - g.K_l * err.d * srt * ce) / (g.K_o * ce)
+        + g.K_RT * srt**2 * s / (s * s + g.eps**2)
+    )
+    v_b = g.K_x * (g.K_d * err.e_x + g.K_l * err.d * srt * se + g.K_o * se * c_c)
+    return c_c, v_b
+
+
+def lyapunov_control(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains, params: VehicleParams):
+    """Commands ``(v, gamma)`` (N,) of the law, clipped to v in [0, v_max], |gamma| <= gamma_max."""
+    c_c, v_b = curvature_command(err, v_T, omega_T, gains)
+    e_th = np.clip(err.e_theta, -gains.e_theta_max, gains.e_theta_max)
+    v = np.asarray(v_T, dtype=float) * np.cos(e_th) + v_b
+    return clip_commands(v, np.arctan(params.wheelbase * c_c), params)
+
+
+def lyapunov_value(err: TrackingErrors, gains: LyapunovGains):
+    """V = 1/2 K_d d^2 + 1/2 K_l (d sin e_RT)^2 + K_o (1 - cos e_theta) (SPEC 5)."""
+    g = gains
+    return 0.5 * g.K_d * err.d**2 + 0.5 * g.K_l * (err.d * np.sin(err.e_RT)) ** 2 + g.K_o * (1.0 - np.cos(err.e_theta))
+
+
+def lyapunov_derivative(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
+    """Closed-form V' for the unclipped law (SPEC 5, with the regularised K_RT term)."""
+    g = gains
+    c_c, v_b = curvature_command(err, v_T, omega_T, gains)
+    se, ce = np.sin(err.e_theta), np.cos(err.e_theta)
+    s = se * ce
+    srt, crt = np.sin(err.e_RT), np.cos(err.e_RT)
+    return (
+        -(v_b**2) / g.K_x
+        - np.asarray(v_T) * g.K_o * (g.K_theta * se**2 + g.K_RT * srt**2 * s * s / (s * s + g.eps**2))
+        + g.K_l * np.asarray(omega_T) * err.d**2 * srt * crt
+    )

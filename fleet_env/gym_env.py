@@ -1,0 +1,57 @@
+"""``fleet_env/Follower-v0``: the single-agent view of the fleet.
+
+``follower_0`` is the learner; every other follower is driven by the expert (oracle perception). The
+observation and action spaces are follower_0's; the reward is its reward; the episode ends when the
+ParallelEnv's does (any collision: terminated; horizon: truncated). Keyword arguments go to
+:func:`fleet_env.parallel_env` (``scenario``, ``scenario_options``, ``reward``, ...).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+LEARNER = "follower_0"
+
+
+class FollowerEnv(gym.Env):
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(self, scenario: str = "paper", render_mode: str | None = None, **overrides):
+        from baselines.expert import ExpertPolicy
+        from fleet_env.parallel import FleetParallelEnv
+
+        self.par = FleetParallelEnv(scenario=scenario, render_mode=render_mode, **overrides)
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, render_fps=self.par.metadata["render_fps"])
+        self.observation_space = self.par.observation_space(LEARNER)
+        self.action_space = self.par.action_space(LEARNER)
+        self.expert = ExpertPolicy(self.par, perception="oracle")
+        self._obs = self._infos = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        # the parallel env draws from its own generator, seeded from this env's one on the first reset
+        if seed is not None or self.par._np_random is None:
+            seed = int(self.np_random.integers(2**31 - 1)) if seed is None else seed
+        self._obs, self._infos = self.par.reset(seed=seed, options=options)
+        self.expert.reset()
+        return self._obs[LEARNER], self._infos[LEARNER]
+
+    def step(self, action):
+        if self._obs is None:
+            raise RuntimeError("step() called before reset()")
+        others = {a: o for a, o in self._obs.items() if a != LEARNER}
+        actions = self.expert.act(others, self._infos) if others else {}
+        actions[LEARNER] = action
+        obs, rewards, terms, truncs, infos = self.par.step(actions)
+        self._obs, self._infos = obs, infos
+        out = (obs[LEARNER], rewards[LEARNER], terms[LEARNER], truncs[LEARNER], infos[LEARNER])
+        if terms[LEARNER] or truncs[LEARNER]:
+            self._obs = None
+        return out
+
+    def render(self):
+        return self.par.render()
+
+    def close(self) -> None:
+        self.par.close()

@@ -1,0 +1,197 @@
+"""The leader (part of the environment, not an agent): waypoints, limits, avoidance, reconfiguration (SPEC 7).
+
+Each step the leader
+
+1. tracks its current waypoint as a static target with the Lyapunov law (SPEC 5; switching to the next
+   waypoint within ``waypoint_threshold``), or follows a limit cycle around an obstacle that blocks the way
+   (SPEC 6, oracle ellipses);
+2. obeys the leader limits of Sec. V-C for the current and the requested formation: speed
+   <= corrected eq. (29) and the curvature-aware bound with the SFR rates, turning radius >= eq. (30);
+3. after the physics step, records its arc in the trajectory buffer (SPEC 2), advances the SFR (SPEC 3),
+   and decides on reconfigurations: it asks for the narrow formation when a stretch of route that the
+   nominal formation cannot pass (an obstacle within the formation's width, or a planned corridor) comes
+   within ``lookahead`` metres, and for the nominal one once the rearmost target has passed it.
+   A reconfiguration always runs to completion before the next starts, so each one starts from the
+   formation its matrix was certified for.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fleet_env import formation as fm
+from fleet_env.control.ellipses import inflate, scene_ellipses
+from fleet_env.control.limit_cycle import AvoidanceSelector, LimitCycleConfig, avoidance_command, ellipse_distance
+from fleet_env.control.lyapunov import LyapunovGains, lyapunov_control, tracking_errors
+from fleet_env.scenarios.base import NarrowZone, Scenario
+from fleet_env.vehicle import curvature
+
+_PASS_MARGIN = 2.0  # [m] the rearmost target must clear a narrow zone by this much
+
+
+class Route:
+    """The polyline start -> waypoints, with arc-length projection."""
+
+    def __init__(self, start_xy, waypoints):
+        pts = np.asarray([start_xy] + [(w.x, w.y) for w in waypoints], dtype=float)
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
+        self.points = pts[keep]
+        seg = np.diff(self.points, axis=0)
+        self.lengths = np.linalg.norm(seg, axis=1)
+        self.cum = np.concatenate([[0.0], np.cumsum(self.lengths)])
+        self.length = float(self.cum[-1])
+
+    def project(self, xy, k_hint: int = 0) -> tuple[float, int]:
+        """Arc length of the closest point on segments k_hint.. k_hint + 2 (monotone progress)."""
+        if len(self.lengths) == 0:
+            return 0.0, 0
+        best = (math.inf, 0.0, k_hint)
+        for k in range(k_hint, min(k_hint + 3, len(self.lengths))):
+            a, d = self.points[k], self.points[k + 1] - self.points[k]
+            t = float(np.clip(np.dot(np.asarray(xy) - a, d) / self.lengths[k] ** 2, 0.0, 1.0))
+            dist = float(np.linalg.norm(a + t * d - xy))
+            if dist < best[0] - 1e-12:
+                best = (dist, self.cum[k] + t * self.lengths[k], k)
+        return best[1], best[2]
+
+    def sample(self, step: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+        """Points (K, 2) every ``step`` metres along the route and their arc lengths (K,)."""
+        s = np.linspace(0.0, self.length, max(2, int(self.length / step) + 1))
+        k = np.clip(np.searchsorted(self.cum, s, side="right") - 1, 0, len(self.lengths) - 1)
+        t = (s - self.cum[k]) / self.lengths[k]
+        return self.points[k] + t[:, None] * (self.points[k + 1] - self.points[k]), s
+
+
+def obstacle_zones(route: Route, ellipses: np.ndarray, reach: float) -> list[NarrowZone]:
+    """Stretches of route where an (inflated) obstacle ellipse comes within ``reach`` [m] of the route:
+    the nominal formation, whose targets reach ``reach`` metres sideways, cannot pass there."""
+    zones = []
+    if len(ellipses) == 0 or route.length == 0:
+        return zones
+    pts, s = route.sample()
+    for k, e in enumerate(ellipses):
+        d = np.array([ellipse_distance(e[None], p)[0] for p in pts])
+        close = np.flatnonzero(d < reach)
+        if len(close):
+            zones.append(NarrowZone(float(s[close[0]]) - float(e[2]), float(s[close[-1]]) + float(e[2]), f"obstacle {k}"))
+    return zones
+
+
+class Leader:
+    """Leader behaviour over a :class:`Scenario`; ``buffer`` is its recorded trajectory (for the targets)."""
+
+    def __init__(self, scenario: Scenario, gains: LyapunovGains, limit_cycle: LimitCycleConfig):
+        self.sc = scenario
+        self.params = scenario.vehicle
+        self.gains = gains
+        self.lc = limit_cycle
+        self.route = Route(scenario.leader_start[:2], scenario.route)
+        margin = self.params.enclosing_radius + limit_cycle.margin
+        self.ellipses = inflate(scene_ellipses(scenario.scene), margin)
+        self.ellipse_ids = list(range(len(self.ellipses)))
+        nominal = scenario.formations[scenario.nominal]
+        reach = float(np.max(np.abs(nominal[:, 1])))
+        zones = list(scenario.zones)
+        if scenario.narrow is not None and scenario.narrow != scenario.nominal:
+            narrow_reach = float(np.max(np.abs(scenario.formations[scenario.narrow][:, 1])))
+            if reach > narrow_reach:
+                zones += obstacle_zones(self.route, self.ellipses, reach)
+        self.zones = sorted(zones, key=lambda z: z.s_start)
+        prefill = float(max(-np.min(F[:, 0]) for F in scenario.formations.values())) + 10.0
+        self._prefill = prefill
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        sc = self.sc
+        self.buffer = fm.TrajectoryBuffer(sc.leader_start, prefill=self._prefill, keep=self._prefill)
+        self.formation_name = sc.nominal
+        self.formation = sc.formations[sc.nominal].copy()
+        self.sfr: fm.Reconfiguration | None = None
+        self.sfr_target: str | None = None
+        self.waypoint = 0
+        self.progress = 0.0
+        self._segment = 0
+        self.selector = AvoidanceSelector(self.lc)
+        self.events: list[dict] = []  # reconfiguration log: start/end step, from, to
+        self.step_count = 0
+        self.done = False
+
+    @property
+    def reconfiguring(self) -> bool:
+        return self.sfr is not None
+
+    @property
+    def formation_rate(self) -> np.ndarray:
+        return self.sfr.rate if self.sfr is not None else np.zeros_like(self.formation)
+
+    def wanted_formation(self) -> str:
+        sc = self.sc
+        if sc.narrow is None:
+            return sc.nominal
+        rear = float(np.min(self.formation[:, 0]))
+        for z in self.zones:
+            if z.s_start - sc.lookahead <= self.progress and self.progress + rear <= z.s_end + _PASS_MARGIN:
+                return sc.narrow
+        return sc.nominal
+
+    def limits(self) -> fm.LeaderLimits:
+        forms = [self.formation]
+        want = self.sfr_target or self.wanted_formation()
+        if want != self.formation_name or self.sfr is not None:
+            forms.append(self.sc.formations[want])
+        return fm.leader_limits(forms, self.params.v_max, self.params.r_c_min)
+
+    # ------------------------------------------------------------------ control
+    def command(self, pose: np.ndarray) -> tuple[float, float]:
+        """(v, gamma) for the leader at ``pose`` = (x, y, theta)."""
+        sc, p = self.sc, self.params
+        route = sc.route
+        while self.waypoint < len(route) - 1 and math.hypot(route[self.waypoint].x - pose[0], route[self.waypoint].y - pose[1]) < sc.waypoint_threshold:
+            self.waypoint += 1
+        wp = route[self.waypoint]
+        last = self.waypoint == len(route) - 1
+        if last and math.hypot(wp.x - pose[0], wp.y - pose[1]) < sc.waypoint_threshold and wp.v == 0.0:
+            self.done = True
+        if self.done:
+            return 0.0, 0.0
+        lim = self.limits()
+        v_cap = min(sc.leader_speed, lim.v_max)
+        rate = self.formation_rate
+        for k in (lim.kappa_max, -lim.kappa_max):
+            v_cap = min(v_cap, fm.leader_speed_bound(self.formation, k, p.v_max, rate))
+        g_max = math.atan(p.wheelbase / lim.r_c_min)
+        target = np.array([[wp.x, wp.y, wp.theta]])
+        avoid = self.selector.select(self.ellipses, self.ellipse_ids, pose, (wp.x, wp.y))
+        if avoid is not None:
+            ellipse, m = avoid
+            v, gamma = avoidance_command(ellipse, pose, v_cap, m, self.lc, p, gamma_max=g_max)
+            return min(v, v_cap), gamma
+        err = tracking_errors(pose[None], target)
+        v, gamma = lyapunov_control(err, [wp.v], [0.0], self.gains, p)
+        return float(min(v[0], v_cap)), float(np.clip(gamma[0], -g_max, g_max))
+
+    def after_step(self, pose: np.ndarray, v: float, gamma: float, dt: float) -> None:
+        """Record the step the leader actually made, advance the SFR, decide on reconfigurations."""
+        self.step_count += 1
+        self.buffer.extend(float(curvature(gamma, self.params.wheelbase)), float(v) * dt)
+        self.progress, self._segment = self.route.project(pose[:2], self._segment)
+        if self.sfr is not None:
+            self.formation = self.sfr.step(dt)
+            if self.sfr.done:
+                self.formation_name = self.sfr_target
+                self.events[-1]["end_step"] = self.step_count
+                self.sfr, self.sfr_target = None, None
+        if self.sfr is None:
+            want = self.wanted_formation()
+            if want != self.formation_name:
+                A = self.sc.matrices[(self.formation_name, want)]
+                self.sfr = fm.Reconfiguration(A, self.formation, self.sc.formations[want], tol=self.sc.sfr_tolerance)
+                self.sfr_target = want
+                self.events.append({"from": self.formation_name, "to": want, "start_step": self.step_count, "end_step": None})
+
+    def targets(self, v_leader: float) -> fm.Targets:
+        """The followers' virtual targets now (eq. (2)-(4))."""
+        return fm.virtual_targets(self.buffer, v_leader, self.formation, self.formation_rate)

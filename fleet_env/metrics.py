@@ -1,0 +1,128 @@
+"""Episode metrics per follower and for the fleet, recorded from the ParallelEnv's infos.
+
+Use::
+
+    rec = EpisodeRecorder(env)
+    obs, infos = env.reset(seed=0); rec.reset(infos)
+    while env.agents:
+        obs, rewards, terms, truncs, infos = env.step(policy.act(obs, infos))
+        rec.record(infos, rewards)
+    summary = rec.summary()      # {"followers": {agent: {...}}, "fleet": {...}}
+
+| metric | meaning |
+|---|---|
+| mean_tracking_error, max_tracking_error | distance to the virtual target [m] |
+| min_vehicle_distance | closest centre-to-centre distance to any vehicle [m] |
+| collisions | steps with a contact |
+| smoothness | mean squared step change of the normalised command ((dv/v_max)^2 + (dgamma/gamma_max)^2) |
+| saturation | fraction of steps with v at 0 or v_max, or |gamma| at gamma_max |
+| return | sum of rewards |
+| fleet: reconfigurations | list of {from, to, start_s, end_s, settling_time_s} (settling: 5 % of the initial formation error) |
+| fleet: route_completion | leader's progress along its route, 0..1 |
+| fleet: steps, collision_free | |
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+class EpisodeRecorder:
+    def __init__(self, env):
+        self.env = env
+        while not hasattr(self.env, "leader") and hasattr(self.env, "env"):
+            self.env = self.env.env
+        self.reset()
+
+    def reset(self, infos: dict | None = None) -> None:
+        self.rows: dict[str, dict[str, list]] = {}
+        self.formations: list[np.ndarray] = []
+        self.progress = 0.0
+        self.steps = 0
+        if infos:
+            self.formations.append(next(iter(infos.values()))["fleet"]["formation"])
+
+    def record(self, infos: dict, rewards: dict | None = None) -> None:
+        self.steps += 1
+        for agent, info in infos.items():
+            row = self.rows.setdefault(agent, {"err": [], "near": [], "coll": [], "cmd": [], "rew": []})
+            row["err"].append(info["tracking_error"])
+            row["near"].append(info["nearest_vehicle_distance"])
+            row["coll"].append(bool(info["collision"]))
+            row["cmd"].append(np.asarray(info["command"], dtype=float))
+            row["rew"].append(0.0 if rewards is None else float(rewards.get(agent, 0.0)))
+        if infos:
+            fleet = next(iter(infos.values()))["fleet"]
+            self.formations.append(fleet["formation"])
+            self.progress = float(fleet["route_progress"])
+
+    def summary(self) -> dict:
+        p = self.env.params
+        dt = self.env.dt
+        followers = {}
+        for agent, row in self.rows.items():
+            cmd = np.asarray(row["cmd"])
+            d = np.diff(cmd, axis=0) if len(cmd) > 1 else np.zeros((0, 2))
+            smooth = float(np.mean((d[:, 0] / p.v_max) ** 2 + (d[:, 1] / p.gamma_max) ** 2)) if len(d) else 0.0
+            sat = (cmd[:, 0] <= 1e-9) | (cmd[:, 0] >= p.v_max - 1e-9) | (np.abs(cmd[:, 1]) >= p.gamma_max - 1e-9)
+            followers[agent] = {
+                "mean_tracking_error": float(np.mean(row["err"])),
+                "max_tracking_error": float(np.max(row["err"])),
+                "min_vehicle_distance": float(np.min(row["near"])),
+                "collisions": int(np.sum(row["coll"])),
+                "smoothness": smooth,
+                "saturation": float(np.mean(sat)),
+                "return": float(np.sum(row["rew"])),
+            }
+        recs = []
+        F = np.asarray(self.formations) if self.formations else np.zeros((0, 0, 2))
+        for ev in getattr(self.env.leader, "events", []):
+            start, end = ev["start_step"], ev["end_step"]
+            settle = math.nan
+            if len(F) > start:
+                target = self.env.scenario.formations[ev["to"]]
+                err = np.linalg.norm((F[start:] - target).reshape(len(F) - start, -1), axis=1)
+                below = np.flatnonzero(err <= 0.05 * err[0]) if err[0] > 0 else np.array([0])
+                if len(below):
+                    settle = float(below[0] * dt)
+            recs.append({
+                "from": ev["from"],
+                "to": ev["to"],
+                "start_s": start * dt,
+                "end_s": None if end is None else end * dt,
+                "settling_time_s": settle,
+            })
+        fleet = {
+            "steps": self.steps,
+            "mean_tracking_error": float(np.mean([f["mean_tracking_error"] for f in followers.values()])) if followers else math.nan,
+            "max_tracking_error": float(np.max([f["max_tracking_error"] for f in followers.values()])) if followers else math.nan,
+            "min_vehicle_distance": float(np.min([f["min_vehicle_distance"] for f in followers.values()])) if followers else math.nan,
+            "collisions": int(np.sum([f["collisions"] for f in followers.values()])),
+            "collision_free": all(f["collisions"] == 0 for f in followers.values()),
+            "smoothness": float(np.mean([f["smoothness"] for f in followers.values()])) if followers else math.nan,
+            "saturation": float(np.mean([f["saturation"] for f in followers.values()])) if followers else math.nan,
+            "reconfigurations": recs,
+            "route_completion": self.progress,
+        }
+        return {"followers": followers, "fleet": fleet}
+
+
+def format_table(summary: dict) -> str:
+    """The summary as a plain-text table."""
+    cols = ["mean_tracking_error", "max_tracking_error", "min_vehicle_distance", "collisions", "smoothness", "saturation"]
+    head = ["agent", "mean err [m]", "max err [m]", "min dist [m]", "collisions", "smoothness", "saturation"]
+    rows = [head]
+    for agent, m in summary["followers"].items():
+        rows.append([agent] + [f"{m[c]:.3f}" if isinstance(m[c], float) else str(m[c]) for c in cols])
+    fl = summary["fleet"]
+    rows.append(["fleet"] + [f"{fl[c]:.3f}" if isinstance(fl[c], float) else str(fl[c]) for c in cols])
+    widths = [max(len(r[k]) for r in rows) for k in range(len(head))]
+    lines = ["  ".join(cell.rjust(w) for cell, w in zip(r, widths)) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    extra = [f"route completion {fl['route_completion']:.1%}, steps {fl['steps']}"]
+    for r in fl["reconfigurations"]:
+        end = "not finished" if r["end_s"] is None else f"done {r['end_s']:.1f} s"
+        extra.append(f"reconfiguration {r['from']} -> {r['to']}: start {r['start_s']:.1f} s, settled (5 %) after {r['settling_time_s']:.1f} s, {end}")
+    return "\n".join(lines + extra)

@@ -1,0 +1,333 @@
+"""FleetParallelEnv: N learned or scripted followers keep a deformable formation behind a scripted leader.
+
+## Description
+
+A leader (part of the environment) drives a waypoint route, avoids obstacles with elliptic limit cycles and
+reconfigures the formation with the SFR of Vilca, Adouane & Mezouar (IEEE T-ITS 2018) when an obstacle or a
+corridor is too narrow for it. Each follower ``follower_i`` steers a car-like vehicle (eq. (1), exact arcs,
+T_s = 0.1 s) and should track its virtual target (eq. (2)-(4)) without touching anything.
+
+## Action space
+
+``Box(-1, 1, (2,), float32)`` per agent, mapped linearly (finite values outside [-1, 1] are clipped):
+
+| index | meaning | maps to |
+|---|---|---|
+| 0 | speed | v = (a0 + 1) / 2 * v_max, in [0, v_max] (forward only) |
+| 1 | steering | gamma = a1 * gamma_max |
+
+## Observation space
+
+float32 Box with finite bounds; ``env.observation_layout`` maps each name to its slice. Vehicle-frame
+quantities are in the follower's frame (x forward, y left), positions of vehicles are footprint centres.
+
+| index | name | meaning | bounds |
+|---|---|---|---|
+| 0 | e_x | target position ahead [m] | +/- max_error |
+| 1 | e_y | target position left [m] | +/- max_error |
+| 2 | sin_e_theta | sin(theta_T - theta) | +/- 1 |
+| 3 | cos_e_theta | cos(theta_T - theta) | +/- 1 |
+| 4 | target_speed | v_T [m/s] (eq. (3)) | +/- 2 v_max |
+| 5 | target_yaw_rate | omega_T [rad/s] (eq. (4)) | +/- 2 v_max / r_c_min |
+| 6 | speed | own v applied last step [m/s] | [0, v_max] |
+| 7 | steering | own gamma applied last step [rad] | +/- gamma_max |
+| 8 .. 8+B-1 | lidar | ranges of B beams from -pi (behind) counter-clockwise [m] | [0, max_range] |
+| next 4k | neighbours | k nearest other vehicles (leader included), nearest first: (dx, dy, dvx, dvy) | +/- max_vehicle_distance, +/- 2 v_max |
+| last | reconfiguring | 1 while the SFR changes the formation, else 0 | [0, 1] |
+
+Missing neighbours (fewer than k other vehicles) read (max_vehicle_distance, 0, 0, 0).
+
+## Rewards
+
+Per follower, each term in ``infos[agent]["reward_terms"]`` (weights in ``RewardConfig``):
+``tracking = -w_tracking * min(d, tracking_clip)``, ``heading = -w_heading (1 - cos e_theta)``,
+``smoothness = -w_smoothness ((dv / v_max)^2 + (dgamma / gamma_max)^2)``,
+``collision = -collision_penalty`` on a step with any contact of this follower.
+
+## Episode end
+
+* terminated (all agents): any vehicle touches an obstacle or another vehicle
+  (``termination.end_on_collision``, default True; otherwise the colliders are held and the episode goes on);
+* truncated (all agents): after ``max_steps`` steps (default: the scenario's horizon).
+
+## Infos
+
+``infos[agent]``: ``target_pose`` (3,), ``target_velocity`` (v_T, omega_T), ``tracking_error`` [m],
+``nearest_vehicle_distance`` [m, centre to centre], ``collision`` (bool, this step, any contact of this
+follower), ``command`` (v, gamma) applied, ``reward_terms``, ``fleet`` (shared: step, formation (N, 2),
+reconfiguring, route_progress [0, 1], leader_done) and ``privileged`` = {``obstacle_ellipses``: (M, 5)
+enclosing ellipses (cx, cy, A, B, Omega) in the follower's frame} (true shapes; a policy that uses them is
+not sensor-only).
+
+## Arguments
+
+``fleet_env.parallel_env(scenario="paper", render_mode=None, **overrides)``: ``overrides`` are
+:class:`fleet_env.config.EnvConfig` fields (``scenario_options``, ``max_steps``, ``reward``,
+``observation``, ``termination``, ``control``, ``render``) merged recursively; unknown keys raise ValueError listing
+the valid ones.
+
+## Version history
+
+* v0: initial release.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from fleet_env import config as cfgmod
+from fleet_env import vehicle as vm
+from fleet_env.control.ellipses import scene_ellipses, to_frame
+from fleet_env.leader import Leader
+from fleet_env.scenarios import make_spec
+from fleet_env.sensors import Lidar
+from fleet_env.world import World
+
+
+class FleetParallelEnv(ParallelEnv):
+    metadata = {"name": "fleet_v0", "render_modes": ["human", "rgb_array"], "render_fps": 10, "is_parallelizable": True}
+
+    def __init__(self, scenario: str = "paper", render_mode: str | None = None, **overrides):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        self.config = cfgmod.merge(cfgmod.EnvConfig(scenario=scenario), overrides)
+        self.spec_ = make_spec(self.config.scenario, self.config.scenario_options)
+        self.render_mode = render_mode
+        self.n_followers = self.spec_.n_followers
+        self.possible_agents = [f"follower_{i}" for i in range(self.n_followers)]
+        self.agents: list[str] = []
+        self.params = vm.VehicleParams()  # replaced by the scenario's at reset; sets the space bounds now
+        self.lidar = Lidar(self.config.observation.lidar)
+        self._build_spaces()
+        self._np_random = None
+        self._renderer = None
+        self.scenario = None
+        self.metadata = dict(self.metadata, render_fps=int(round(1.0 / vm.T_S)))
+
+    # ------------------------------------------------------------------ spaces
+    def _build_spaces(self) -> None:
+        p, oc = self.params, self.config.observation
+        B, k = oc.lidar.n_beams, oc.k_nearest
+        v2 = 2.0 * p.v_max
+        w_max = 2.0 * p.v_max / p.r_c_min
+        low = [-oc.max_error, -oc.max_error, -1, -1, -v2, -w_max, 0.0, -p.gamma_max] + [0.0] * B
+        high = [oc.max_error, oc.max_error, 1, 1, v2, w_max, p.v_max, p.gamma_max] + [oc.lidar.max_range] * B
+        D = oc.max_vehicle_distance
+        low += [-D, -D, -v2, -v2] * k + [0.0]
+        high += [D, D, v2, v2] * k + [1.0]
+        self._obs_low = np.asarray(low, dtype=np.float32)
+        self._obs_high = np.asarray(high, dtype=np.float32)
+        names = ["e_x", "e_y", "sin_e_theta", "cos_e_theta", "target_speed", "target_yaw_rate", "speed", "steering"]
+        layout = {name: slice(i, i + 1) for i, name in enumerate(names)}
+        layout["lidar"] = slice(8, 8 + B)
+        layout["neighbours"] = slice(8 + B, 8 + B + 4 * k)
+        layout["reconfiguring"] = slice(8 + B + 4 * k, 9 + B + 4 * k)
+        self.observation_layout = layout
+        self._obs_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
+        self._act_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        return self._obs_space
+
+    def action_space(self, agent: str) -> spaces.Box:
+        self._check_agent(agent)
+        return self._act_space
+
+    def _check_agent(self, agent) -> None:
+        if agent not in self.possible_agents:
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        if self._np_random is None:
+            self._np_random, _ = seeding.np_random()
+        return self._np_random
+
+    # ------------------------------------------------------------------ episode
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._np_random, _ = seeding.np_random(seed)
+        # ``options`` is accepted for API compatibility and unused: layouts come from the scenario config
+        rng = self.np_random
+        if self.scenario is None or self.spec_.seeded:  # a fixed layout is built once
+            self.scenario = self.spec_.build(rng)
+        sc = self.scenario
+        if sc.n_followers != self.n_followers:
+            raise ValueError(f"scenario built {sc.n_followers} followers, the env has {self.n_followers}")
+        self.params = sc.vehicle
+        self.dt = sc.dt
+        self.max_steps = self.config.max_steps or sc.horizon
+        self.world = World(sc.scene, sc.vehicle, sc.dt)
+        self.world.reset(sc.start_poses())
+        ctrl = self.config.control
+        self.leader = Leader(sc, ctrl.gains, ctrl.limit_cycle)
+        self._ellipses = scene_ellipses(sc.scene)
+        self.step_count = 0
+        self.agents = list(self.possible_agents)
+        self._prev_cmd = np.zeros((self.n_followers, 2))
+        self.targets = self.leader.targets(0.0)
+        self._last_contacts = []
+        obs, infos, _ = self._observe(np.zeros(self.n_followers, dtype=bool), first=True)
+        return obs, infos
+
+    def _actions_to_commands(self, actions) -> tuple[np.ndarray, np.ndarray]:
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
+        unknown = [a for a in actions if a not in self.agents]
+        if unknown:
+            raise ValueError(f"actions for unknown or inactive agent(s) {unknown}; active agents are {self.agents}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"missing actions for agent(s) {missing}")
+        arr = np.empty((self.n_followers, 2))
+        for i, agent in enumerate(self.agents):
+            a = np.asarray(actions[agent], dtype=float)
+            if a.shape != (2,):
+                raise ValueError(f"action for {agent} must have shape (2,), got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"action for {agent} is not finite: {a.tolist()}")
+            arr[i] = a
+        arr = np.clip(arr, -1.0, 1.0)
+        p = self.params
+        return (arr[:, 0] + 1.0) * 0.5 * p.v_max, arr[:, 1] * p.gamma_max
+
+    def step(self, actions):
+        if not self.agents:
+            raise RuntimeError("step() called on an ended episode (or before reset()); call reset() first")
+        v_f, g_f = self._actions_to_commands(actions)
+        world, leader = self.world, self.leader
+        v_l, g_l = leader.command(world.pose[0])
+        result = world.step(np.concatenate([[v_l], v_f]), np.concatenate([[g_l], g_f]))
+        leader.after_step(world.pose[0], world.v[0], world.gamma[0], self.dt)
+        self.targets = leader.targets(float(world.v[0]))
+        self.step_count += 1
+        self._last_contacts = result.contacts
+        hit = np.zeros(self.n_followers + 1, dtype=bool)
+        for c in result.contacts:
+            hit[c.vehicle] = True
+        obs, infos, reward = self._observe(hit[1:], first=False)
+        rewards = {a: float(reward[i]) for i, a in enumerate(self.agents)}
+        end = bool(self.config.termination.end_on_collision and hit.any())
+        trunc = self.step_count >= self.max_steps
+        terminations = {a: end for a in self.agents}
+        truncations = {a: bool(trunc and not end) for a in self.agents}
+        if end or trunc:
+            self.agents = []
+        return obs, rewards, terminations, truncations, infos
+
+    # ------------------------------------------------------------------ observation
+    def _observe(self, collided: np.ndarray, first: bool):
+        """Observations, infos and rewards (N,) of the current state (``first``: just reset)."""
+        p, oc, rc = self.params, self.config.observation, self.config.reward
+        world, tg = self.world, self.targets
+        pose = world.pose
+        fp = pose[1:]
+        n = self.n_followers
+        # target errors in each follower's frame
+        c, s = np.cos(fp[:, 2]), np.sin(fp[:, 2])
+        dx, dy = tg.pose[:, 0] - fp[:, 0], tg.pose[:, 1] - fp[:, 1]
+        e_x, e_y = c * dx + s * dy, -s * dx + c * dy
+        e_th = tg.pose[:, 2] - fp[:, 2]
+        d = np.hypot(e_x, e_y)
+        ranges = self.lidar.scan(pose, p, world.geometry, self.np_random if oc.lidar.noise_std > 0 else None, sensors=np.arange(1, n + 1))
+        # neighbours: footprint centres and their velocities
+        centres = vm.footprint_centres(pose, p)
+        omega = world.v * np.tan(world.gamma) / p.wheelbase
+        th = pose[:, 2]
+        vel = np.column_stack([world.v * np.cos(th), world.v * np.sin(th)]) + (omega * p.center_offset)[:, None] * np.column_stack([-np.sin(th), np.cos(th)])
+        diff = centres[None, :, :] - centres[:, None, :]  # [i, j] = c_j - c_i
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        np.fill_diagonal(dist, np.inf)
+        nearest = dist[1:].min(axis=1)
+        k = oc.k_nearest
+        obs_mat = np.empty((n, self._obs_low.size))
+        obs_mat[:, 0], obs_mat[:, 1] = e_x, e_y
+        obs_mat[:, 2], obs_mat[:, 3] = np.sin(e_th), np.cos(e_th)
+        obs_mat[:, 4], obs_mat[:, 5] = tg.v, tg.omega
+        obs_mat[:, 6], obs_mat[:, 7] = world.v[1:], world.gamma[1:]
+        B = ranges.shape[1]
+        obs_mat[:, 8 : 8 + B] = ranges
+        if k:
+            order = np.argsort(dist[1:], axis=1, kind="stable")[:, :k]
+            nb = np.zeros((n, k, 4))
+            nb[:, :, 0] = oc.max_vehicle_distance
+            kk = min(k, n)  # other vehicles available: n (leader + n - 1 followers)
+            rows = np.arange(n)[:, None]
+            j = order[:, :kk]
+            rel = diff[1:][rows, j]  # (n, kk, 2)
+            dv = vel[j] - vel[1:][:, None, :]
+            cc, ss = c[:, None], s[:, None]
+            nb[:, :kk, 0] = cc * rel[..., 0] + ss * rel[..., 1]
+            nb[:, :kk, 1] = -ss * rel[..., 0] + cc * rel[..., 1]
+            nb[:, :kk, 2] = cc * dv[..., 0] + ss * dv[..., 1]
+            nb[:, :kk, 3] = -ss * dv[..., 0] + cc * dv[..., 1]
+            obs_mat[:, 8 + B : 8 + B + 4 * k] = nb.reshape(n, 4 * k)
+        obs_mat[:, -1] = 1.0 if self.leader.reconfiguring else 0.0
+        obs_f = np.clip(obs_mat.astype(np.float32), self._obs_low, self._obs_high)
+        # rewards
+        cmd = np.column_stack([world.v[1:], world.gamma[1:]])
+        dcmd = cmd - self._prev_cmd
+        self._prev_cmd = cmd
+        r_track = -rc.w_tracking * np.minimum(d, rc.tracking_clip)
+        r_head = -rc.w_heading * (1.0 - np.cos(e_th))
+        r_smooth = -rc.w_smoothness * ((dcmd[:, 0] / p.v_max) ** 2 + (dcmd[:, 1] / p.gamma_max) ** 2)
+        if first:
+            r_smooth = np.zeros(n)
+        r_coll = -rc.collision_penalty * collided
+        reward = r_track + r_head + r_smooth + r_coll
+        fleet = {
+            "step": self.step_count,
+            "formation": self.leader.formation.copy(),
+            "reconfiguring": self.leader.reconfiguring,
+            "route_progress": min(1.0, self.leader.progress / max(self.leader.route.length, 1e-9)),
+            "leader_done": self.leader.done,
+            "leader_pose": pose[0].copy(),
+        }
+        obs, infos = {}, {}
+        ell = self._ellipses
+        for i, agent in enumerate(self.agents):
+            obs[agent] = obs_f[i]
+            infos[agent] = {
+                "target_pose": tg.pose[i].copy(),
+                "target_velocity": np.array([tg.v[i], tg.omega[i]]),
+                "tracking_error": float(d[i]),
+                "nearest_vehicle_distance": float(nearest[i]),
+                "collision": bool(collided[i]),
+                "command": cmd[i].copy(),
+                "reward_terms": {
+                    "tracking": float(r_track[i]),
+                    "heading": float(r_head[i]),
+                    "smoothness": float(r_smooth[i]),
+                    "collision": float(r_coll[i]),
+                },
+                "fleet": fleet,
+                "privileged": {"obstacle_ellipses": to_frame(ell, fp[i]) if len(ell) else np.zeros((0, 5))},
+            }
+        return obs, infos, reward
+
+    # ------------------------------------------------------------------ rendering
+    def render(self):
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            from fleet_env.render import Renderer
+
+            rc = self.config.render
+            self._renderer = Renderer(self.render_mode, self.metadata["render_fps"], rc.width, rc.height, rc.pixels_per_meter, rc.lidar)
+        return self._renderer.draw(self)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # pygame surfaces do not pickle; a new one opens on the next render()
+        return state

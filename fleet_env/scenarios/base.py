@@ -1,0 +1,167 @@
+"""Scenario data: what an episode is made of (vehicles, scene, route, formations, matrices, horizon)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fleet_env import formation as fm
+from fleet_env.vehicle import T_S, VehicleParams
+from fleet_env.world import Scene
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A leader waypoint: pose (x, y [m], theta [rad]) and set-point speed v [m/s] (SPEC 5)."""
+
+    x: float
+    y: float
+    theta: float
+    v: float
+
+    def __post_init__(self) -> None:
+        for name in ("x", "y", "theta", "v"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"waypoint.{name} must be finite, got {getattr(self, name)!r}")
+        if self.v < 0:
+            raise ValueError(f"waypoint.v must be >= 0, got {self.v!r}")
+
+
+@dataclass(frozen=True)
+class NarrowZone:
+    """A stretch of the route [s_start, s_end] (route arc length, m) that the nominal formation cannot pass;
+    the leader asks for the narrow formation before it and restores the nominal one once the rearmost
+    target is past it. ``reason`` names the obstacle or corridor."""
+
+    s_start: float
+    s_end: float
+    reason: str = ""
+
+
+def _as_rows(F) -> tuple[tuple[float, float], ...]:
+    return tuple((float(h), float(l)) for h, l in np.asarray(F, dtype=float))
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A fully specified episode layout.
+
+    Attributes:
+        name: scenario name.
+        vehicle: vehicle parameters (shared by every vehicle).
+        scene: static obstacles and road boundaries.
+        leader_start: leader pose (x, y, theta).
+        follower_starts: (N,) follower poses.
+        formations: name -> (N, 2) formation.
+        nominal: formation used on a clear route; narrow: formation asked for in narrow zones (or None).
+        matrices: (from, to) -> reconfiguration matrix (certified for d_min at construction).
+        route: the leader's waypoints.
+        zones: planned narrow stretches of the route (corridors); obstacles on the route add their own.
+        horizon: episode length [steps].
+        d_min: authorised minimum inter-target distance d_T_min [m].
+        dt: sample time T_s [s].
+        leader_speed: the leader's cruise cap [m/s] (the leader limits of eq. (29) may lower it).
+        waypoint_threshold: the leader switches to the next waypoint within this distance [m].
+        lookahead: route distance [m] ahead of the leader at which a narrow stretch is detected.
+        min_leader_speed: a formation whose leader bound (eq. (29)) is below this is infeasible [m/s].
+        max_rate: formation-rate bound used when a matrix is designed [m/s].
+        sfr_tolerance: a reconfiguration is complete when |E| <= this [m]; the targets then snap onto the
+            new formation (a jump of at most this much).
+    """
+
+    name: str
+    vehicle: VehicleParams
+    scene: Scene
+    leader_start: tuple[float, float, float]
+    follower_starts: tuple[tuple[float, float, float], ...]
+    formations: dict
+    nominal: str
+    narrow: str | None
+    matrices: dict
+    route: tuple[Waypoint, ...]
+    zones: tuple[NarrowZone, ...] = ()
+    horizon: int = 1500
+    d_min: float = 2.0
+    dt: float = T_S
+    leader_speed: float = 1.0
+    waypoint_threshold: float = 1.5
+    lookahead: float = 28.0
+    min_leader_speed: float = 0.3
+    max_rate: float = 0.715
+    sfr_tolerance: float = 0.05
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.follower_starts)
+        if n < 1:
+            raise ValueError("a scenario needs at least one follower (follower_starts is empty)")
+        forms = {str(k): fm.as_formation(v, f"formations[{k!r}]", n=n) for k, v in dict(self.formations).items()}
+        object.__setattr__(self, "formations", forms)
+        for key in ("nominal", "narrow"):
+            name = getattr(self, key)
+            if name is not None and name not in forms:
+                raise ValueError(f"{key} formation {name!r} is not among the scenario's formations {sorted(forms)}")
+        if not self.route:
+            raise ValueError("route must hold at least one waypoint")
+        if not isinstance(self.horizon, int) or self.horizon < 1:
+            raise ValueError(f"horizon must be a positive integer, got {self.horizon!r}")
+        for name, F in forms.items():
+            check_formation(F, name, self.vehicle, self.d_min, self.min_leader_speed)
+        mats = {}
+        pairs = {(a, b) for a, b in dict(self.matrices)}
+        if self.narrow is not None and self.narrow != self.nominal:
+            pairs |= {(self.nominal, self.narrow), (self.narrow, self.nominal)}
+        for a, b in sorted(pairs):
+            if a not in forms or b not in forms:
+                raise ValueError(f"matrices key ({a!r}, {b!r}) names an unknown formation; known: {sorted(forms)}")
+            given = dict(self.matrices).get((a, b))
+            if given is None:
+                A, cert = fm.design(forms[a], forms[b], self.d_min, self.max_rate)
+            else:
+                A = fm.validate_matrix(given, f"matrices[({a!r}, {b!r})]")
+                cert = fm.certify(A, forms[a], forms[b], self.d_min)
+                if not cert.safe:
+                    raise fm.InfeasibleReconfiguration(
+                        f"matrices[({a!r}, {b!r})] brings targets {cert.pair} to {cert.min_distance:.2f} m < "
+                        f"d_min = {self.d_min} m",
+                        cert.pair,
+                        cert.min_distance,
+                    )
+            mats[(a, b)] = A
+        object.__setattr__(self, "matrices", mats)
+        object.__setattr__(self, "leader_start", tuple(float(v) for v in self.leader_start))
+        object.__setattr__(self, "follower_starts", tuple(tuple(float(v) for v in p) for p in self.follower_starts))
+
+    @property
+    def n_followers(self) -> int:
+        return len(self.follower_starts)
+
+    def start_poses(self) -> np.ndarray:
+        """(N + 1, 3) start poses, leader first."""
+        return np.asarray((self.leader_start,) + self.follower_starts, dtype=float)
+
+
+def check_formation(F, name: str, vehicle: VehicleParams, d_min: float, min_leader_speed: float) -> None:
+    """Raise ValueError if formation ``F`` is infeasible: targets (or a target and the leader, at (0, 0))
+    closer than d_min, or lateral offsets so large that the leader bound of eq. (29) falls below
+    ``min_leader_speed``."""
+    d, pair = fm.min_pair(F)
+    if d < d_min:
+        raise ValueError(f"formation {name!r} is infeasible: targets {pair} are {d:.2f} m apart < d_T_min = {d_min} m")
+    to_leader = np.hypot(F[:, 0], F[:, 1])
+    if to_leader.min() < d_min:
+        i = int(np.argmin(to_leader))
+        raise ValueError(f"formation {name!r} is infeasible: target {i} is {to_leader[i]:.2f} m from the leader < d_T_min")
+    lim = fm.leader_limits(F, vehicle.v_max, vehicle.r_c_min)
+    if lim.v_max < min_leader_speed:
+        raise ValueError(
+            f"formation {name!r} is infeasible for the vehicle limits: l_m = {lim.l_m:.2f} m gives a leader bound "
+            f"v_L_max = {lim.v_max:.2f} m/s (eq. (29)) < min_leader_speed = {min_leader_speed} m/s"
+        )
+
+
+def formation_rows(F) -> tuple[tuple[float, float], ...]:
+    """A formation as nested tuples (for frozen spec dataclasses)."""
+    return _as_rows(F)

@@ -1,0 +1,225 @@
+"""Seeded procedural scenarios: N followers (1-6), a formation from the shape library, a waypoint route,
+obstacles on the route (the leader asks for a line to pass them), obstacle fields beside it, corridors
+(planned narrow stretches with road boundaries).
+
+Feasible by construction for the expert: field obstacles stay clear of the route by the nominal formation's
+lateral reach plus R_v and a margin; everything closer to the route lies in a narrow zone that the leader
+passes in line formation; every reconfiguration matrix is designed and certified (:func:`fleet_env.formation.design`).
+Everything random is drawn from the generator passed to :meth:`RandomSpec.build` (the env's ``np_random``).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from fleet_env import formation as fm
+from fleet_env.scenarios.base import NarrowZone, Scenario, Waypoint, check_formation, formation_rows
+from fleet_env.vehicle import VehicleParams
+from fleet_env.world import Box, Circle, Polygon, Scene, Segment
+
+_SHAPES = ("triangle", "line", "echelon", "diamond")
+
+
+@functools.lru_cache(maxsize=256)
+def _designed(F_from: tuple, F_to: tuple, d_min: float, max_rate: float) -> tuple:
+    A, _ = fm.design(np.asarray(F_from), np.asarray(F_to), d_min, max_rate)
+    return tuple(map(tuple, A))
+
+
+@dataclass(frozen=True)
+class RandomSpec:
+    """Options of the ``random`` scenario.
+
+    Attributes:
+        n_followers: number of followers (1-6).
+        shapes: formation shapes to draw from.
+        n_waypoints: (min, max) number of route legs.
+        route_obstacles: at most this many obstacles on the route (each forces the narrow formation).
+        field_obstacles: obstacles drawn beside the route (those too close to it are dropped).
+        corridor_probability: chance of a corridor (two road boundaries) on one leg.
+        leader_speed: the leader's cruise cap [m/s].
+        horizon: episode length [steps]; None = from the route length and the leader's speed.
+    """
+
+    seeded: ClassVar[bool] = True  # does build() draw from the generator?
+
+    n_followers: int = 3
+    shapes: tuple[str, ...] = _SHAPES
+    n_waypoints: tuple[int, int] = (2, 4)
+    route_obstacles: int = 2
+    field_obstacles: int = 8
+    corridor_probability: float = 0.3
+    leader_speed: float = 1.0
+    horizon: int | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.n_followers, int) or not 1 <= self.n_followers <= 6:
+            raise ValueError(f"n_followers must be an integer from 1 to 6, got {self.n_followers!r}")
+        bad = [s for s in self.shapes if s not in _SHAPES]
+        if bad or not self.shapes:
+            raise ValueError(f"shapes must be a non-empty subset of {_SHAPES}, got {self.shapes!r}")
+        lo, hi = self.n_waypoints
+        if not (1 <= lo <= hi):
+            raise ValueError(f"n_waypoints must be (min, max) with 1 <= min <= max, got {self.n_waypoints!r}")
+        if not 0.0 <= self.corridor_probability <= 1.0:
+            raise ValueError(f"corridor_probability must lie in [0, 1], got {self.corridor_probability!r}")
+
+    # ------------------------------------------------------------------ pieces
+    def _formation(self, rng, vehicle: VehicleParams, d_min: float):
+        n = self.n_followers
+        for _ in range(50):
+            shape = self.shapes[int(rng.integers(len(self.shapes)))]
+            spacing = 0.5 * int(rng.integers(9, 13))  # 4.5 .. 6 m
+            arms = {"triangle": (n + 1) // 2, "echelon": n, "diamond": 1, "line": 1}[shape]
+            lateral = min(0.5 * int(rng.integers(5, 8)), 6.0 / arms)  # 2.5 .. 3.5 m, l_m <= 6 m
+            kwargs = {"spacing": spacing} if shape == "line" else {"spacing": spacing, "lateral": lateral}
+            if shape == "echelon":
+                kwargs["side"] = "left" if rng.random() < 0.5 else "right"
+            F = fm.make(shape, n, **kwargs)
+            narrow = fm.line(n, spacing)
+            try:
+                check_formation(F, shape, vehicle, d_min, 0.3)
+                if shape != "line":
+                    mats = {
+                        ("nominal", "narrow"): _designed(formation_rows(F), formation_rows(narrow), d_min, 0.6),
+                        ("narrow", "nominal"): _designed(formation_rows(narrow), formation_rows(F), d_min, 0.6),
+                    }
+                else:
+                    mats = {}
+            except ValueError:  # infeasible draw (InfeasibleReconfiguration included): draw again
+                continue
+            return shape, F, narrow, mats
+        raise RuntimeError("could not draw a feasible formation")  # pragma: no cover
+
+    @staticmethod
+    def _route(rng, n_legs: int):
+        pts, heading = [np.zeros(2)], 0.0
+        legs = []
+        for k in range(n_legs):
+            length = float(rng.uniform(30.0, 40.0)) if k else float(rng.uniform(55.0, 65.0))
+            end = pts[-1] + length * np.array([math.cos(heading), math.sin(heading)])
+            legs.append((pts[-1].copy(), end.copy(), heading, length))
+            pts.append(end)
+            turn = 0.0 if rng.random() < 0.25 else float(rng.uniform(-math.pi / 3, math.pi / 3))
+            heading += turn
+        waypoints = []
+        for k, (a, b, h, _) in enumerate(legs):
+            nxt = legs[k + 1][2] if k + 1 < len(legs) else h
+            theta = h + 0.5 * float(np.angle(np.exp(1j * (nxt - h))))
+            waypoints.append(Waypoint(float(b[0]), float(b[1]), float(theta), 1.0 if k + 1 < len(legs) else 0.0))
+        return tuple(waypoints), legs
+
+    def build(self, rng: np.random.Generator) -> Scenario:
+        if rng is None:
+            raise ValueError("the random scenario needs a numpy Generator (reset(seed=...))")
+        vehicle = VehicleParams()
+        d_min = 2.0
+        shape, F, narrow, mats = self._formation(rng, vehicle, d_min)
+        n_legs = int(rng.integers(self.n_waypoints[0], self.n_waypoints[1] + 1))
+        route, legs = self._route(rng, n_legs)
+        reach = float(np.max(np.abs(F[:, 1])))
+        R_v = vehicle.enclosing_radius
+        obstacles, zones, boundaries = [], [], []
+        cum = np.concatenate([[0.0], np.cumsum([leg[3] for leg in legs])])
+        used_legs = set()
+        rear = float(-np.min(F[:, 0]))
+        last_zone_end = -math.inf
+        # obstacles on the route, in the middle of long legs
+        if shape != "line":
+            for k, (a, b, h, length) in enumerate(legs):
+                if len(used_legs) >= self.route_obstacles or length < 30.0:
+                    continue
+                s_mid = cum[k] + length * float(rng.uniform(0.45, 0.6))
+                if s_mid < 45.0 or s_mid - last_zone_end < 40.0 + rear or rng.random() < 0.3:
+                    continue
+                t = (s_mid - cum[k]) / length
+                c = a + t * (b - a) + float(rng.uniform(-0.5, 0.5)) * np.array([-math.sin(h), math.cos(h)])
+                size = float(rng.uniform(1.0, 2.2))
+                obstacles.append(Box((float(c[0]), float(c[1])), (size, size), float(rng.uniform(0, math.pi))))
+                used_legs.add(k)
+                last_zone_end = s_mid + 5.0
+        # a corridor on a free leg: the narrow formation fits, the nominal does not
+        corridor_rects = []
+        if shape != "line" and rng.random() < self.corridor_probability:
+            free = [k for k, leg in enumerate(legs) if k not in used_legs and k > 0 and leg[3] >= 30.0]
+            if free:
+                k = free[int(rng.integers(len(free)))]
+                a, b, h, length = legs[k]
+                s0, s1 = cum[k] + 12.0, cum[k] + length - 6.0
+                if s0 - last_zone_end >= 40.0 + rear:
+                    half = 3.5
+                    u, nrm = np.array([math.cos(h), math.sin(h)]), np.array([-math.sin(h), math.cos(h)])
+                    p0, p1 = a + 12.0 * u, a + (length - 6.0) * u
+                    for side in (1.0, -1.0):
+                        boundaries.append(Segment(tuple(p0 + side * half * nrm), tuple(p1 + side * half * nrm), 0.1))
+                    zones.append(NarrowZone(float(s0), float(s1), "corridor"))
+                    corridor_rects.append((p0, p1, half + 1.0))
+        # obstacle field beside the route, clear of the formation's reach
+        samples = []
+        for a, b, _, length in legs:
+            for t in np.linspace(0.0, 1.0, max(2, int(length / 1.0))):
+                samples.append(a + t * (b - a))
+        samples = np.asarray(samples)
+        lo, hi = samples.min(axis=0) - 20.0, samples.max(axis=0) + 20.0
+        for _ in range(self.field_obstacles):
+            c = rng.uniform(lo, hi)
+            kind = int(rng.integers(3))
+            size = float(rng.uniform(0.8, 3.0))
+            radius = size / math.sqrt(2) if kind != 1 else size / 2
+            clear = reach + R_v + 3.0 + radius
+            if np.min(np.linalg.norm(samples - c, axis=1)) < clear or np.linalg.norm(c) < 15.0 + rear:
+                continue
+            if any(_near_rect(c, p0, p1, w + radius) for p0, p1, w in corridor_rects):
+                continue
+            if any(np.linalg.norm(c - np.asarray(_centre(o))) < radius + 3.0 for o in obstacles):
+                continue
+            if kind == 0:
+                obstacles.append(Box((float(c[0]), float(c[1])), (size, float(rng.uniform(0.8, 3.0))), float(rng.uniform(0, math.pi))))
+            elif kind == 1:
+                obstacles.append(Circle((float(c[0]), float(c[1])), size / 2))
+            else:
+                ang = np.sort(rng.uniform(0, 2 * math.pi, 5))
+                pts = tuple((float(c[0] + size / 2 * math.cos(t)), float(c[1] + size / 2 * math.sin(t))) for t in ang)
+                try:
+                    obstacles.append(Polygon(pts))
+                except ValueError:
+                    pass
+        formations = {"nominal": F} if shape == "line" else {"nominal": F, "narrow": narrow}
+        starts = tuple((float(h - 1.0), float(l), 0.0) for h, l in F)
+        v_eff = min(self.leader_speed, fm.leader_limits(list(formations.values()), vehicle.v_max, vehicle.r_c_min).v_max)
+        horizon = self.horizon or int(1.25 * float(cum[-1]) / v_eff / 0.1) + 300
+        return Scenario(
+            name="random",
+            vehicle=vehicle,
+            scene=Scene(obstacles=tuple(obstacles), boundaries=tuple(boundaries)),
+            leader_start=(0.0, 0.0, 0.0),
+            follower_starts=starts,
+            formations=formations,
+            nominal="nominal",
+            narrow=None if shape == "line" else "narrow",
+            matrices={key: np.asarray(A) for key, A in mats.items()},
+            route=route,
+            zones=tuple(zones),
+            horizon=horizon,
+            d_min=d_min,
+            leader_speed=self.leader_speed,
+            max_rate=0.6,
+            extra={"shape": shape},
+        )
+
+
+def _centre(ob):
+    if isinstance(ob, Polygon):
+        return tuple(np.mean(np.asarray(ob.vertices), axis=0))
+    return ob.center
+
+
+def _near_rect(c, p0, p1, w) -> bool:
+    d = p1 - p0
+    t = float(np.clip(np.dot(c - p0, d) / np.dot(d, d), -0.2, 1.2))
+    return float(np.linalg.norm(p0 + t * d - c)) < w

@@ -1,0 +1,222 @@
+"""The ParallelEnv against PettingZoo's and Gymnasium's checkers, determinism, spaces, bad input."""
+
+import pickle
+import warnings
+
+import numpy as np
+import pytest
+
+import fleet_env
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", DeprecationWarning)
+    from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+
+
+def _random_actions(env, rng):
+    return {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents}
+
+
+def test_parallel_api():
+    parallel_api_test(fleet_env.parallel_env("paper", max_steps=200), num_cycles=300)
+
+
+def test_aec_api():
+    api_test(fleet_env.env("paper", max_steps=100), num_cycles=150)
+
+
+def test_parallel_seed():
+    parallel_seed_test(lambda: fleet_env.parallel_env("random", scenario_options={"n_followers": 3}, max_steps=50))
+
+
+def _rollout(env, seed, steps, rng_seed):
+    rng = np.random.default_rng(rng_seed)
+    obs, infos = env.reset(seed=seed)
+    trace = [(obs, infos)]
+    for _ in range(steps):
+        if not env.agents:
+            obs, infos = env.reset()
+            trace.append((obs, infos))
+            continue
+        out = env.step(_random_actions(env, rng))
+        trace.append(out)
+    return trace
+
+
+def _assert_same(a, b, path="") -> None:
+    if isinstance(a, dict):
+        assert a.keys() == b.keys(), path
+        for k in a:
+            _assert_same(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, (tuple, list)):
+        assert len(a) == len(b), path
+        for k, (x, y) in enumerate(zip(a, b)):
+            _assert_same(x, y, f"{path}[{k}]")
+    elif isinstance(a, np.ndarray):
+        np.testing.assert_array_equal(a, b, err_msg=path)
+    else:
+        assert a == b, path
+
+
+@pytest.mark.parametrize("scenario, options", [("paper", {}), ("random", {"n_followers": 4})])
+def test_determinism_over_hundreds_of_steps(scenario, options):
+    """Two envs, same seed, 600 steps (crossing episode ends on the random one): exactly equal."""
+    kwargs = {"scenario_options": options, "observation": {"lidar": {"noise_std": 0.05}}}
+    if scenario == "random":
+        kwargs["max_steps"] = 250
+    a = _rollout(fleet_env.parallel_env(scenario, **kwargs), seed=7, steps=600, rng_seed=1)
+    b = _rollout(fleet_env.parallel_env(scenario, **kwargs), seed=7, steps=600, rng_seed=1)
+    _assert_same(a, b)
+    c = _rollout(fleet_env.parallel_env(scenario, **kwargs), seed=8, steps=50, rng_seed=1)
+    assert not np.array_equal(a[5][0]["follower_0"], c[5][0]["follower_0"])
+
+
+@pytest.mark.parametrize("scenario, n", [("paper", 2), ("random", 1), ("random", 3), ("random", 6)])
+def test_observations_in_space_and_finite_under_random_actions(scenario, n):
+    opts = {} if scenario == "paper" else {"scenario_options": {"n_followers": n}}
+    env = fleet_env.parallel_env(scenario, max_steps=300, **opts)
+    rng = np.random.default_rng(0)
+    for seed in range(2):
+        obs, _ = env.reset(seed=seed)
+        assert sorted(obs) == [f"follower_{i}" for i in range(n)]
+        while env.agents:
+            for a, o in obs.items():
+                space = env.observation_space(a)
+                assert o.dtype == np.float32 and o.shape == space.shape
+                assert np.all(np.isfinite(o)) and space.contains(o), a
+            obs, *_ = env.step(_random_actions(env, rng))
+
+
+def test_observations_do_not_depend_on_render_mode():
+    pytest.importorskip("pygame")
+    a = fleet_env.parallel_env("paper", max_steps=60)
+    b = fleet_env.parallel_env("paper", render_mode="rgb_array", max_steps=60)
+    oa, _ = a.reset(seed=3)
+    ob, _ = b.reset(seed=3)
+    rng_a, rng_b = np.random.default_rng(5), np.random.default_rng(5)
+    while a.agents:
+        _assert_same(oa, ob)
+        frame = b.render()
+        assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+        oa, *_ = a.step(_random_actions(a, rng_a))
+        ob, *_ = b.step(_random_actions(b, rng_b))
+    pickle.loads(pickle.dumps(b))  # picklable after rendering
+    b.close()
+
+
+def test_layout_covers_the_observation():
+    env = fleet_env.parallel_env("paper", observation={"k_nearest": 3, "lidar": {"n_beams": 10}})
+    layout = env.observation_layout
+    size = env.observation_space("follower_0").shape[0]
+    covered = np.zeros(size, dtype=int)
+    for sl in layout.values():
+        covered[sl] += 1
+    assert np.all(covered == 1)
+    assert layout["lidar"].stop - layout["lidar"].start == 10
+    assert layout["neighbours"].stop - layout["neighbours"].start == 12
+    assert np.all(np.isfinite(env.observation_space("follower_0").low))
+
+
+def test_action_mapping_and_infos():
+    env = fleet_env.parallel_env("paper")
+    env.reset(seed=0)
+    _, rewards, _, _, infos = env.step({"follower_0": np.array([1.0, -1.0]), "follower_1": np.array([-1.0, 0.5])})
+    p = env.params
+    np.testing.assert_allclose(infos["follower_0"]["command"], [p.v_max, -p.gamma_max])
+    np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.5 * p.gamma_max])
+    info = infos["follower_0"]
+    for key in ("target_pose", "target_velocity", "tracking_error", "nearest_vehicle_distance", "collision", "reward_terms", "privileged"):
+        assert key in info
+    assert rewards["follower_0"] == pytest.approx(sum(info["reward_terms"].values()))
+    assert info["privileged"]["obstacle_ellipses"].shape == (1, 5)
+
+
+def test_collision_ends_the_episode_for_all_and_can_be_disabled():
+    for end in (True, False):
+        env = fleet_env.parallel_env("paper", termination={"end_on_collision": end}, max_steps=300)
+        env.reset(seed=0)
+        # follower_1 (left, at y = +3) steers hard right into follower_0's path
+        hit = None
+        for k in range(200):
+            _, rewards, terms, truncs, infos = env.step({"follower_0": np.array([-1.0, 0.0]), "follower_1": np.array([1.0, -1.0])})
+            if any(i["collision"] for i in infos.values()):
+                hit = k
+                break
+        assert hit is not None
+        assert rewards["follower_1"] < -5  # the collision penalty
+        if end:
+            assert all(terms.values()) and not env.agents
+        else:
+            assert not any(terms.values()) and env.agents
+
+
+def test_truncation_at_the_horizon():
+    env = fleet_env.parallel_env("paper", max_steps=5)
+    env.reset(seed=0)
+    for k in range(5):
+        _, _, terms, truncs, _ = env.step({a: np.zeros(2) for a in env.agents})
+    assert all(truncs.values()) and not any(terms.values())
+    assert env.agents == []
+
+
+@pytest.mark.parametrize(
+    "actions, match",
+    [
+        ({"follower_0": [np.nan, 0.0], "follower_1": [0.0, 0.0]}, "follower_0 is not finite"),
+        ({"follower_0": [0.0, 0.0], "follower_1": [np.inf, 0.0]}, "follower_1 is not finite"),
+        ({"follower_0": [0.0, 0.0, 0.0], "follower_1": [0.0, 0.0]}, r"follower_0 must have shape \(2,\)"),
+        ({"follower_0": [0.0, 0.0], "follower_1": [0.0, 0.0], "follower_7": [0.0, 0.0]}, "unknown or inactive agent.*follower_7"),
+        ({"follower_0": [0.0, 0.0]}, r"missing actions for agent\(s\) \['follower_1'\]"),
+        ([0.0, 0.0], "must be a dict"),
+    ],
+)
+def test_bad_actions_are_clear_errors(actions, match):
+    env = fleet_env.parallel_env("paper")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(actions)
+
+
+def test_step_after_the_end_and_before_reset():
+    env = fleet_env.parallel_env("paper", max_steps=1)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step({})
+    env.reset(seed=0)
+    env.step({a: np.zeros(2) for a in env.agents})
+    with pytest.raises(RuntimeError, match="ended episode"):
+        env.step({"follower_0": np.zeros(2), "follower_1": np.zeros(2)})
+
+
+def test_unknown_agent_for_spaces():
+    env = fleet_env.parallel_env("paper")
+    with pytest.raises(ValueError, match="unknown agent 'leader'"):
+        env.observation_space("leader")
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"reward": {"w_trackin": 1.0}}, r"unknown config key 'reward.w_trackin'; valid keys: \['collision_penalty'"),
+        ({"rewards": {}}, "unknown config key 'rewards'"),
+        ({"observation": {"lidar": {"beams": 3}}}, "observation.lidar.beams"),
+        ({"scenario_options": {"n_followers": 3}}, "exactly 2 followers"),
+        ({"reward": {"w_tracking": -1.0}}, "reward.w_tracking"),
+        ({"max_steps": 0}, "max_steps"),
+    ],
+)
+def test_bad_config_is_a_clear_error(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        fleet_env.parallel_env("paper", **kwargs)
+
+
+def test_unknown_scenario_and_render_mode():
+    with pytest.raises(ValueError, match=r"unknown scenario 'papr'; valid scenarios: \['paper', 'random'\]"):
+        fleet_env.parallel_env("papr")
+    with pytest.raises(ValueError, match="render_mode"):
+        fleet_env.parallel_env("paper", render_mode="ascii")
+
+
+def test_recursive_override_keeps_the_other_fields():
+    env = fleet_env.parallel_env("paper", observation={"lidar": {"n_beams": 8}})
+    lid = env.config.observation.lidar
+    assert lid.n_beams == 8 and lid.max_range == 10.0 and env.config.observation.k_nearest == 2
