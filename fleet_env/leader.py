@@ -29,6 +29,8 @@ from fleet_env.scenarios.base import NarrowZone, Scenario
 from fleet_env.vehicle import curvature
 
 _PASS_MARGIN = 2.0  # [m] the rearmost target must clear a narrow zone by this much
+_WAIT_MARGIN = 2.0  # [m] the leader waits this far before a narrow zone for the narrow formation
+_STOP_DISTANCE = 0.3  # [m] the route is done when the leader is this close to a final waypoint with v = 0
 
 
 class Route:
@@ -101,6 +103,15 @@ class Leader:
         self.zones = sorted(zones, key=lambda z: z.s_start)
         prefill = float(max(-np.min(F[:, 0]) for F in scenario.formations.values())) + 10.0
         self._prefill = prefill
+        # route length the leader covers while the nominal formation is restored (so as not to start a
+        # restore that cannot finish before the next narrow zone)
+        self._restore_length = 0.0
+        if scenario.narrow is not None and scenario.narrow != scenario.nominal:
+            F_n, F_w = scenario.formations[scenario.narrow], nominal
+            E0 = float(np.linalg.norm(F_w - F_n))
+            if E0 > scenario.sfr_tolerance:
+                cert = fm.certify(scenario.matrices[(scenario.narrow, scenario.nominal)], F_n, F_w, 1e-9, settle_fraction=scenario.sfr_tolerance / E0)
+                self._restore_length = scenario.leader_speed * cert.settling_time
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -128,6 +139,8 @@ class Leader:
         return self.sfr.rate if self.sfr is not None else np.zeros_like(self.formation)
 
     def wanted_formation(self) -> str:
+        """The narrow formation from ``lookahead`` before a zone until the rearmost target has passed it, and
+        also between two zones too close together to restore the nominal formation in between."""
         sc = self.sc
         if sc.narrow is None:
             return sc.nominal
@@ -135,7 +148,21 @@ class Leader:
         for z in self.zones:
             if z.s_start - sc.lookahead <= self.progress and self.progress + rear <= z.s_end + _PASS_MARGIN:
                 return sc.narrow
+            if self.formation_name == sc.narrow and self.progress < z.s_start <= self.progress + sc.lookahead + self._restore_length:
+                return sc.narrow
         return sc.nominal
+
+    def _settled_narrow(self) -> bool:
+        """The narrow formation is in place: done, or within 5 % of its initial error (SPEC 3's settling)."""
+        if self.sfr is None:
+            return self.formation_name == self.sc.narrow
+        return self.sfr_target == self.sc.narrow and self.sfr.error_norm <= 0.05 * self._E0
+
+    def _must_wait(self) -> bool:
+        """Hold the leader at the entrance of a narrow zone until the narrow formation has settled."""
+        if self.sc.narrow is None or self._settled_narrow():
+            return False
+        return any(z.s_start - _WAIT_MARGIN <= self.progress <= z.s_end for z in self.zones)
 
     def limits(self) -> fm.LeaderLimits:
         forms = [self.formation]
@@ -153,12 +180,12 @@ class Leader:
             self.waypoint += 1
         wp = route[self.waypoint]
         last = self.waypoint == len(route) - 1
-        if last and math.hypot(wp.x - pose[0], wp.y - pose[1]) < sc.waypoint_threshold and wp.v == 0.0:
-            self.done = True
+        if last and wp.v == 0.0 and math.hypot(wp.x - pose[0], wp.y - pose[1]) < _STOP_DISTANCE:
+            self.done = True  # the law has brought it to rest at its final waypoint (v_T = 0)
         if self.done:
             return 0.0, 0.0
         lim = self.limits()
-        v_cap = min(sc.leader_speed, lim.v_max)
+        v_cap = 0.0 if self._must_wait() else min(sc.leader_speed, lim.v_max)
         rate = self.formation_rate
         for k in (lim.kappa_max, -lim.kappa_max):
             v_cap = min(v_cap, fm.leader_speed_bound(self.formation, k, p.v_max, rate))
@@ -190,6 +217,7 @@ class Leader:
                 A = self.sc.matrices[(self.formation_name, want)]
                 self.sfr = fm.Reconfiguration(A, self.formation, self.sc.formations[want], tol=self.sc.sfr_tolerance)
                 self.sfr_target = want
+                self._E0 = self.sfr.error_norm
                 self.events.append({"from": self.formation_name, "to": want, "start_step": self.step_count, "end_step": None})
 
     def targets(self, v_leader: float) -> fm.Targets:

@@ -15,7 +15,7 @@ Use::
 | min_vehicle_distance | closest centre-to-centre distance to any vehicle [m] |
 | collisions | steps with a contact |
 | smoothness | mean squared step change of the normalised command ((dv/v_max)^2 + (dgamma/gamma_max)^2) |
-| saturation | fraction of steps with v at 0 or v_max, or |gamma| at gamma_max |
+| saturation | fraction of steps with v at v_max or |gamma| at gamma_max |
 | return | sum of rewards |
 | fleet: reconfigurations | list of {from, to, start_s, end_s, settling_time_s} (settling: 5 % of the initial formation error) |
 | fleet: route_completion | leader's progress along its route, 0..1 |
@@ -66,7 +66,7 @@ class EpisodeRecorder:
             cmd = np.asarray(row["cmd"])
             d = np.diff(cmd, axis=0) if len(cmd) > 1 else np.zeros((0, 2))
             smooth = float(np.mean((d[:, 0] / p.v_max) ** 2 + (d[:, 1] / p.gamma_max) ** 2)) if len(d) else 0.0
-            sat = (cmd[:, 0] <= 1e-9) | (cmd[:, 0] >= p.v_max - 1e-9) | (np.abs(cmd[:, 1]) >= p.gamma_max - 1e-9)
+            sat = (cmd[:, 0] >= p.v_max - 1e-9) | (np.abs(cmd[:, 1]) >= p.gamma_max - 1e-9)
             followers[agent] = {
                 "mean_tracking_error": float(np.mean(row["err"])),
                 "max_tracking_error": float(np.max(row["err"])),

@@ -64,11 +64,27 @@ def scene_ellipses(scene: Scene) -> np.ndarray:
     return np.asarray([obstacle_ellipse(o) for o in scene.obstacles], dtype=float).reshape(-1, 5)
 
 
+_T = np.linspace(0.0, 2.0 * np.pi, 96, endpoint=False)
+
+
 def inflate(ellipses, margin: float) -> np.ndarray:
-    """Ellipses with both semi-axes grown by ``margin`` [m] (R_v + a safety margin); the result contains
-    every point within ``margin`` of the original ellipse."""
+    """Ellipses grown to contain every point within ``margin`` [m] of the originals (R_v + a safety margin).
+
+    Adding the margin to both semi-axes is not enough where the curvature is high, so both axes are then
+    scaled by the largest rho of the offset curve (sampled at 96 points, plus 0.1 %).
+    """
     e = np.array(ellipses, dtype=float).reshape(-1, 5)
-    e[:, 2:4] += margin
+    if len(e) == 0 or margin <= 0:
+        return e
+    A, B = e[:, 2:3], e[:, 3:4]
+    c, s = np.cos(_T)[None, :], np.sin(_T)[None, :]
+    nx, ny = c / A, s / B
+    nrm = np.hypot(nx, ny)
+    px, py = A * c + margin * nx / nrm, B * s + margin * ny / nrm  # offset curve in the ellipse frame
+    A2, B2 = A + margin, B + margin
+    k = np.sqrt(np.max((px / A2) ** 2 + (py / B2) ** 2, axis=1, keepdims=True)) * 1.001
+    k = np.maximum(k, 1.0)
+    e[:, 2:3], e[:, 3:4] = A2 * k, B2 * k
     return e
 
 

@@ -26,7 +26,7 @@ from scipy.linalg import expm
 from scipy.optimize import brentq, minimize, minimize_scalar
 
 from fleet_env.formation.sfr import formation_rate, validate_matrix
-from fleet_env.formation.shapes import as_formation, min_pair
+from fleet_env.formation.shapes import as_formation
 
 
 class InfeasibleReconfiguration(ValueError):
@@ -44,7 +44,7 @@ class Certificate:
 
     Attributes:
         min_distance: closest approach of any two targets over t >= 0 [m].
-        pair: the pair (i, j), i < j, that reaches it.
+        pair: the pair (i, j), i < j, that reaches it; (i, -1) when it is target i and the leader.
         time: when [s].
         max_rate: largest formation rate component max_t,i (|h_i'|, |l_i'|) [m/s] (the paper bounds h_i'
             and l_i' each by the vehicle speed, Sec. V-B).
@@ -95,24 +95,42 @@ def _trajectory(A: np.ndarray, E0: np.ndarray, T: float, n: int):
     return np.linspace(0.0, T, n), E
 
 
-def _pair_gaps(F: np.ndarray):
+def _pair_gaps(F: np.ndarray, leader: bool):
+    """Distances (..., P) of every target pair (i, j), i < j, and with ``leader`` of every target to the
+    leader at f = (0, 0), listed as pair (i, -1)."""
     n = F.shape[-2]
     iu, ju = np.triu_indices(n, 1)
     diff = F[..., iu, :] - F[..., ju, :]
-    return np.sqrt(np.sum(diff * diff, axis=-1)), iu, ju
+    gaps = np.sqrt(np.sum(diff * diff, axis=-1))
+    if leader:
+        gaps = np.concatenate([gaps, np.sqrt(np.sum(F * F, axis=-1))], axis=-1)
+        iu = np.concatenate([iu, np.arange(n)])
+        ju = np.concatenate([ju, np.full(n, -1)])
+    return gaps, iu, ju
 
 
-def _closest(A: np.ndarray, F_to: np.ndarray, E0: np.ndarray) -> float:
-    """Grid-resolved closest approach of any two targets over the exact trajectory [m] (for the search)."""
-    if len(F_to) < 2:
+def _end_gap(F: np.ndarray, leader: bool) -> tuple[float, tuple[int, int]]:
+    gaps, iu, ju = _pair_gaps(F, leader)
+    if gaps.size == 0:
+        return math.inf, (-1, -1)
+    k = int(np.argmin(gaps))
+    return float(gaps[k]), (int(iu[k]), int(ju[k]))
+
+
+def _closest(A: np.ndarray, F_to: np.ndarray, E0: np.ndarray, leader: bool) -> float:
+    """Grid-resolved closest approach over the exact trajectory [m] (for the search)."""
+    if len(F_to) < 2 and not leader:
         return math.inf
     t, E = _trajectory(A, E0, *_grid(A, decay=1e-4, resolution=0.2, n_min=128, n_max=4096))
-    gaps, _, _ = _pair_gaps(F_to[None] - E)
+    gaps, _, _ = _pair_gaps(F_to[None] - E, leader)
     return float(gaps.min())
 
 
-def certify(A, F_from, F_to, d_min: float, settle_fraction: float = 0.05) -> Certificate:
+def certify(A, F_from, F_to, d_min: float, settle_fraction: float = 0.05, leader: bool = True) -> Certificate:
     """Certificate of the SFR from ``F_from`` to ``F_to`` with matrix ``A`` against ``d_min`` [m].
+
+    The leader is a vehicle too: it sits at f = (0, 0) in formation coordinates, and with ``leader`` (the
+    default) every target's distance to it counts as well (reported as pair (i, -1)).
 
     The trajectory is exact (expm); extrema are located on a fine time grid and refined with a bounded
     scalar search on the closed form, so they are exact to the refinement tolerance (~1e-10 s).
@@ -129,7 +147,7 @@ def certify(A, F_from, F_to, d_min: float, settle_fraction: float = 0.05) -> Cer
     E0 = F_to - F_from
     norm0 = float(np.linalg.norm(E0))
     if norm0 == 0.0:
-        d, pair = min_pair(F_to)
+        d, pair = _end_gap(F_to, leader)
         return Certificate(d, pair, 0.0, 0.0, 0.0, 0.0, d >= d_min, float(d_min))
 
     def E_at(t):
@@ -137,14 +155,14 @@ def certify(A, F_from, F_to, d_min: float, settle_fraction: float = 0.05) -> Cer
 
     t, E = _trajectory(A, E0, *_grid(A, decay=1e-7, resolution=0.02, n_min=2048, n_max=100_000))
     dt = t[1] - t[0]
-    if len(F_to) > 1:
-        gaps, iu, ju = _pair_gaps(F_to[None] - E)
+    if len(F_to) > 1 or leader:
+        gaps, iu, ju = _pair_gaps(F_to[None] - E, leader)
         kt, kp = np.unravel_index(int(np.argmin(gaps)), gaps.shape)
         i, j, t_min = int(iu[kp]), int(ju[kp]), float(t[kt])
 
         def gap(tt):
             F = F_to - E_at(tt)
-            return float(np.linalg.norm(F[i] - F[j]))
+            return float(np.linalg.norm(F[i] - (F[j] if j >= 0 else 0.0)))
 
         res = minimize_scalar(gap, bounds=(max(0.0, t_min - dt), t_min + dt), method="bounded", options={"xatol": 1e-10})
         dist = float(gaps[kt, kp])
@@ -213,7 +231,16 @@ def _shape_matrix(p: np.ndarray, n: int) -> np.ndarray:
 
 
 def design(
-    F_from, F_to, d_min: float, max_rate: float, *, samples: int = 400, restarts: int = 4, margin: float = 0.02, seed: int = 0
+    F_from,
+    F_to,
+    d_min: float,
+    max_rate: float,
+    *,
+    samples: int = 400,
+    restarts: int = 4,
+    margin: float = 0.02,
+    seed: int = 0,
+    leader: bool = True,
 ):
     """Find a reconfiguration matrix A (eq. (8)) safe for d_min, scaled so the max rate equals ``max_rate``.
 
@@ -223,6 +250,7 @@ def design(
         max_rate: bound on every |h_i'| and |l_i'| [m/s] (keep it well below v_max, Sec. V-B).
         samples: random matrix shapes tried by the global search (seeded by ``seed``: deterministic).
         restarts: local (Nelder-Mead) refinements started from the best samples.
+        leader: keep every target d_min from the leader (at f = (0, 0)) too, as :func:`certify` does.
         margin: relative safety margin aimed for (min distance >= d_min (1 + margin)); a matrix that clears
             d_min without it is still accepted when the search finds nothing better.
 
@@ -242,7 +270,7 @@ def design(
         raise ValueError(f"max_rate must be positive, got {max_rate!r}")
     n = len(F_from)
     for name, F in (("F_from", F_from), ("F_to", F_to)):
-        d, pair = min_pair(F)
+        d, pair = _end_gap(F, leader)
         if d < d_min:
             raise InfeasibleReconfiguration(
                 f"targets {pair} of {name} are {d:.3f} m apart, below d_min = {d_min} m", pair, d
@@ -250,7 +278,7 @@ def design(
     E0 = F_to - F_from
     if not np.any(E0):
         A = -max_rate * np.eye(n)
-        return A, certify(A, F_from, F_to, d_min)
+        return A, certify(A, F_from, F_to, d_min, leader=leader)
     proof = _frozen_coordinate_proof(F_from, F_to, d_min)
     if proof is not None:
         pair, gap, coord = proof
@@ -266,7 +294,7 @@ def design(
     n_par = n + n * (n - 1) // 2
 
     def score(p):
-        return _closest(_shape_matrix(p, n), F_to, E0)
+        return _closest(_shape_matrix(p, n), F_to, E0, leader)
 
     bound = np.concatenate([np.full(n, _P_DIAG), np.full(n_par - n, _P_SKEW)])
 
@@ -278,7 +306,7 @@ def design(
         return -min(score(clip(p)), goal) + 1e-4 * float(np.mean(p * p))
 
     best_p, best = np.zeros(n_par), score(np.zeros(n_par))
-    if n > 1 and best < goal:
+    if n > 1 and best < goal:  # one target moves on a straight line whatever A is
         # global: seeded random shapes; local: Nelder-Mead from the best few
         rng = np.random.default_rng(seed)
         cands = np.concatenate(
@@ -297,9 +325,9 @@ def design(
             if sc > best:
                 best_p, best = p, sc
     A = _shape_matrix(best_p, n)
-    cert = certify(A, F_from, F_to, d_min)
+    cert = certify(A, F_from, F_to, d_min, leader=leader)
     A = A * (max_rate / cert.max_rate)
-    cert = certify(A, F_from, F_to, d_min)
+    cert = certify(A, F_from, F_to, d_min, leader=leader)
     if not cert.safe:
         raise InfeasibleReconfiguration(
             f"no reconfiguration matrix found that keeps targets {cert.pair} {d_min} m apart "

@@ -30,7 +30,7 @@ class PaperSpec:
 
     seeded: ClassVar[bool] = False  # does build() draw from the generator?
 
-    horizon: int = 1700
+    horizon: int = 1400
     leader_speed: float = 1.0
     obstacle_x: float = 45.0
     obstacle_size: tuple[float, float] = (2.0, 2.0)

@@ -23,6 +23,7 @@ from fleet_env.vehicle import VehicleParams
 from fleet_env.world import Box, Circle, Polygon, Scene, Segment
 
 _SHAPES = ("triangle", "line", "echelon", "diamond")
+_ZONE_GAP = 60.0  # [m] between narrow stretches, beyond the formation's depth (the leader stays narrow if closer)
 
 
 @functools.lru_cache(maxsize=256)
@@ -107,18 +108,17 @@ class RandomSpec:
             pts.append(end)
             turn = 0.0 if rng.random() < 0.25 else float(rng.uniform(-math.pi / 3, math.pi / 3))
             heading += turn
-        waypoints = []
-        for k, (a, b, h, _) in enumerate(legs):
-            nxt = legs[k + 1][2] if k + 1 < len(legs) else h
-            theta = h + 0.5 * float(np.angle(np.exp(1j * (nxt - h))))
-            waypoints.append(Waypoint(float(b[0]), float(b[1]), float(theta), 1.0 if k + 1 < len(legs) else 0.0))
+        # each waypoint's heading is its leg's: the leader arrives straight and turns after it, in one
+        # direction (a bisector heading makes it swerve out and back before the waypoint)
+        waypoints = [Waypoint(float(b[0]), float(b[1]), float(h), 1.0 if k + 1 < len(legs) else 0.0) for k, (a, b, h, _) in enumerate(legs)]
         return tuple(waypoints), legs
 
     def build(self, rng: np.random.Generator) -> Scenario:
         if rng is None:
             raise ValueError("the random scenario needs a numpy Generator (reset(seed=...))")
         vehicle = VehicleParams()
-        d_min = 2.0
+        # d_T_min between rear axles: two footprints (R_v = 1.18 m) plus room for tracking errors
+        d_min = 3.5
         shape, F, narrow, mats = self._formation(rng, vehicle, d_min)
         n_legs = int(rng.integers(self.n_waypoints[0], self.n_waypoints[1] + 1))
         route, legs = self._route(rng, n_legs)
@@ -127,7 +127,7 @@ class RandomSpec:
         obstacles, zones, boundaries = [], [], []
         cum = np.concatenate([[0.0], np.cumsum([leg[3] for leg in legs])])
         used_legs = set()
-        rear = float(-np.min(F[:, 0]))
+        rear = float(-min(np.min(F[:, 0]), np.min(narrow[:, 0])))  # depth of the deeper formation [m]
         last_zone_end = -math.inf
         # obstacles on the route, in the middle of long legs
         if shape != "line":
@@ -135,7 +135,8 @@ class RandomSpec:
                 if len(used_legs) >= self.route_obstacles or length < 30.0:
                     continue
                 s_mid = cum[k] + length * float(rng.uniform(0.45, 0.6))
-                if s_mid < 45.0 or s_mid - last_zone_end < 40.0 + rear or rng.random() < 0.3:
+                too_late = s_mid + rear + 20.0 > cum[-1]  # the whole narrow formation must pass it before the end
+                if s_mid < 45.0 or too_late or s_mid - last_zone_end < _ZONE_GAP + rear or rng.random() < 0.3:
                     continue
                 t = (s_mid - cum[k]) / length
                 c = a + t * (b - a) + float(rng.uniform(-0.5, 0.5)) * np.array([-math.sin(h), math.cos(h)])
@@ -151,7 +152,7 @@ class RandomSpec:
                 k = free[int(rng.integers(len(free)))]
                 a, b, h, length = legs[k]
                 s0, s1 = cum[k] + 12.0, cum[k] + length - 6.0
-                if s0 - last_zone_end >= 40.0 + rear:
+                if s0 - last_zone_end >= _ZONE_GAP + rear and s1 + rear + 20.0 <= cum[-1]:
                     half = 3.5
                     u, nrm = np.array([math.cos(h), math.sin(h)]), np.array([-math.sin(h), math.cos(h)])
                     p0, p1 = a + 12.0 * u, a + (length - 6.0) * u
