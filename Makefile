@@ -1,25 +1,27 @@
-# `make demo` and `make test` each create the virtual environment and install what they need.
+# `make demo` and `make test` each create the virtual environment and install everything they need.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
-EXTRAS ?= test
 
 .PHONY: demo test bench clean
 
-$(VENV)/.installed-$(EXTRAS): pyproject.toml
+$(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[$(EXTRAS)]"
+	# the pinned torch first: it is the CPU wheel where one is provided locally (no multi-GB CUDA pull)
+	$(BIN)/python -m pip install --quiet "torch==2.13.0"
+	$(BIN)/python -m pip install --quiet -e ".[all]"
 	touch $@
 
-demo: $(VENV)/.installed-$(EXTRAS)
-	$(BIN)/fleet-env demo
+demo: $(VENV)/.installed
+	SDL_VIDEODRIVER=$${SDL_VIDEODRIVER:-dummy} $(BIN)/fleet-env demo --out out/demo
 
-test: $(VENV)/.installed-$(EXTRAS)
-	$(BIN)/python -m pytest
+test: $(VENV)/.installed
+	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest
 
-bench: $(VENV)/.installed-$(EXTRAS)
+bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/physics_speed.py
+	$(BIN)/python benchmarks/env_speed.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .hypothesis out

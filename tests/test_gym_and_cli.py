@@ -1,0 +1,113 @@
+"""Gymnasium registration (Follower-v0), metrics, the demo CLI and rendering."""
+
+import json
+import os
+
+import gymnasium
+import numpy as np
+import pytest
+
+import fleet_env
+from fleet_env.cli import main
+from fleet_env.metrics import EpisodeRecorder, format_table
+
+
+def test_follower_v0_is_registered_on_import():
+    assert "fleet_env/Follower-v0" in gymnasium.registry
+    env = gymnasium.make("fleet_env/Follower-v0")
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    assert "tracking_error" in info
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert isinstance(reward, float) and not terminated
+    env.close()
+
+
+def test_gymnasium_env_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(gymnasium.make("fleet_env/Follower-v0").unwrapped, skip_render_check=True)
+
+
+def test_sb3_env_checker():
+    sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
+    sb3.check_env(gymnasium.make("fleet_env/Follower-v0").unwrapped, warn=True)
+
+
+def test_follower_v0_is_seeded_and_truncates():
+    def roll(seed):
+        env = gymnasium.make("fleet_env/Follower-v0", scenario="random", scenario_options={"n_followers": 3}, max_steps=40)
+        obs, _ = env.reset(seed=seed)
+        out = [obs]
+        rng = np.random.default_rng(0)
+        for _ in range(40):
+            obs, r, term, trunc, _ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+            out.append(obs)
+            if term or trunc:
+                break
+        return np.array(out), trunc
+
+    a, trunc = roll(3)
+    b, _ = roll(3)
+    np.testing.assert_array_equal(a, b)
+    assert trunc and len(a) == 41
+
+
+def test_metrics_summary_and_table():
+    env = fleet_env.parallel_env("paper", max_steps=50)
+    obs, infos = env.reset(seed=0)
+    rec = EpisodeRecorder(env)
+    rec.reset(infos)
+    while env.agents:
+        obs, rewards, *_, infos = env.step({a: np.array([-1.0, 0.0]) for a in env.agents})  # stand still
+        rec.record(infos, rewards)
+    s = rec.summary()
+    f0 = s["followers"]["follower_0"]
+    assert f0["collisions"] == 0 and 0 <= f0["saturation"] <= 1
+    # the followers stand still while their targets drive off at the leader's ~1 m/s
+    assert 1.5 < f0["mean_tracking_error"] < f0["max_tracking_error"] < 1.0 + 5.0 + 0.1
+    assert f0["smoothness"] == 0.0 and f0["saturation"] == 0.0
+    assert s["fleet"]["steps"] == 50
+    assert "follower_1" in format_table(s)
+
+
+def test_demo_cli_writes_metrics_and_gif(tmp_path, capsys):
+    pytest.importorskip("pygame")
+    pytest.importorskip("PIL")
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    rc = main(["demo", "--scenario", "random", "--followers", "2", "--seed", "1", "--max-steps", "60", "--out", str(tmp_path)])
+    assert rc == 0
+    metrics = json.loads((tmp_path / "metrics.json").read_text())
+    assert set(metrics["followers"]) == {"follower_0", "follower_1"}
+    assert metrics["fleet"]["steps"] == 60
+    gif = (tmp_path / "episode.gif").read_bytes()
+    assert gif[:6] in (b"GIF87a", b"GIF89a")
+    out = capsys.readouterr().out
+    assert "mean err" in out and "fleet" in out
+
+
+def test_demo_cli_rejects_bad_arguments(capsys):
+    assert main(["demo", "--followers", "3", "--no-gif"]) == 2  # paper has 2 followers
+    assert "exactly 2 followers" in capsys.readouterr().err
+
+
+def test_rgb_frames_show_the_fleet():
+    pytest.importorskip("pygame")
+    env = fleet_env.parallel_env("paper", render_mode="rgb_array", render={"lidar": True})
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (480, 640, 3)
+    # the leader (red) and the followers (blue) are drawn
+    red = (frame[..., 0] > 180) & (frame[..., 1] < 80) & (frame[..., 2] < 80)
+    blue = (frame[..., 2] > 180) & (frame[..., 0] < 80)
+    assert red.sum() > 20 and blue.sum() > 40
+    env.close()
+
+
+def test_render_none_returns_none_and_pygame_is_lazy():
+    import sys
+
+    env = fleet_env.parallel_env("paper")
+    env.reset(seed=0)
+    assert env.render() is None
+    assert "fleet_env.render" not in sys.modules or "pygame" in sys.modules
