@@ -22,11 +22,11 @@ import math
 import numpy as np
 
 from fleet_env import formation as fm
+from fleet_env.formation.limits import limits_for_offset, speed_bound
 from fleet_env.control.ellipses import inflate, scene_ellipses
-from fleet_env.control.limit_cycle import AvoidanceSelector, LimitCycleConfig, avoidance_command, ellipse_distance
+from fleet_env.control.limit_cycle import AvoidanceSelector, LimitCycleConfig, avoidance_command, ellipse_distance_points
 from fleet_env.control.lyapunov import LyapunovGains, lyapunov_control, tracking_errors
 from fleet_env.scenarios.base import NarrowZone, Scenario
-from fleet_env.vehicle import curvature
 
 _PASS_MARGIN = 2.0  # [m] the rearmost target must clear a narrow zone by this much
 _WAIT_MARGIN = 2.0  # [m] the leader waits this far before a narrow zone for the narrow formation
@@ -44,18 +44,25 @@ class Route:
         self.lengths = np.linalg.norm(seg, axis=1)
         self.cum = np.concatenate([[0.0], np.cumsum(self.lengths)])
         self.length = float(self.cum[-1])
+        # plain floats for the per-step projection
+        self._start = self.points[:-1].tolist()
+        self._dir = seg.tolist()
+        self._lens = self.lengths.tolist()
+        self._len2 = (self.lengths**2).tolist()
+        self._cum = self.cum.tolist()
 
     def project(self, xy, k_hint: int = 0) -> tuple[float, int]:
         """Arc length of the closest point on segments k_hint.. k_hint + 2 (monotone progress)."""
         if len(self.lengths) == 0:
             return 0.0, 0
+        x, y = float(xy[0]), float(xy[1])
         best = (math.inf, 0.0, k_hint)
         for k in range(k_hint, min(k_hint + 3, len(self.lengths))):
-            a, d = self.points[k], self.points[k + 1] - self.points[k]
-            t = float(np.clip(np.dot(np.asarray(xy) - a, d) / self.lengths[k] ** 2, 0.0, 1.0))
-            dist = float(np.linalg.norm(a + t * d - xy))
+            (ax, ay), (dx, dy) = self._start[k], self._dir[k]
+            t = min(max(((x - ax) * dx + (y - ay) * dy) / self._len2[k], 0.0), 1.0)
+            dist = math.hypot(ax + t * dx - x, ay + t * dy - y)
             if dist < best[0] - 1e-12:
-                best = (dist, self.cum[k] + t * self.lengths[k], k)
+                best = (dist, self._cum[k] + t * self._lens[k], k)
         return best[1], best[2]
 
     def sample(self, step: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
@@ -74,8 +81,7 @@ def obstacle_zones(route: Route, ellipses: np.ndarray, reach: float) -> list[Nar
         return zones
     pts, s = route.sample()
     for k, e in enumerate(ellipses):
-        d = np.array([ellipse_distance(e[None], p)[0] for p in pts])
-        close = np.flatnonzero(d < reach)
+        close = np.flatnonzero(ellipse_distance_points(e, pts) < reach)
         if len(close):
             zones.append(NarrowZone(float(s[close[0]]) - float(e[2]), float(s[close[-1]]) + float(e[2]), f"obstacle {k}"))
     return zones
@@ -101,17 +107,20 @@ class Leader:
             if reach > narrow_reach:
                 zones += obstacle_zones(self.route, self.ellipses, reach)
         self.zones = sorted(zones, key=lambda z: z.s_start)
+        self._reach = {name: float(np.abs(F[:, 1]).max()) for name, F in scenario.formations.items()}
+        self._turns = np.array([[1.0], [-1.0]])
         prefill = float(max(-np.min(F[:, 0]) for F in scenario.formations.values())) + 10.0
         self._prefill = prefill
         # route length the leader covers while the nominal formation is restored (so as not to start a
         # restore that cannot finish before the next narrow zone)
         self._restore_length = 0.0
         if scenario.narrow is not None and scenario.narrow != scenario.nominal:
-            F_n, F_w = scenario.formations[scenario.narrow], nominal
-            E0 = float(np.linalg.norm(F_w - F_n))
+            E0 = float(np.linalg.norm(nominal - scenario.formations[scenario.narrow]))
+            A = scenario.matrices[(scenario.narrow, scenario.nominal)]
             if E0 > scenario.sfr_tolerance:
-                cert = fm.certify(scenario.matrices[(scenario.narrow, scenario.nominal)], F_n, F_w, 1e-9, settle_fraction=scenario.sfr_tolerance / E0)
-                self._restore_length = scenario.leader_speed * cert.settling_time
+                # |E(t)| <= exp(max a_i t) |E0| (SPEC 3): an upper bound on the time to reach the tolerance
+                t_done = math.log(E0 / scenario.sfr_tolerance) / float(-np.max(np.diag(A)))
+                self._restore_length = scenario.leader_speed * t_done
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -129,6 +138,7 @@ class Leader:
         self.events: list[dict] = []  # reconfiguration log: start/end step, from, to
         self.step_count = 0
         self.done = False
+        self._bound_key, self._bound = None, math.inf
 
     @property
     def reconfiguring(self) -> bool:
@@ -165,11 +175,22 @@ class Leader:
         return any(z.s_start - _WAIT_MARGIN <= self.progress <= z.s_end for z in self.zones)
 
     def limits(self) -> fm.LeaderLimits:
-        forms = [self.formation]
+        """Eq. (29)-(30) over the current and the requested formation."""
+        l_m = float(np.abs(self.formation[:, 1]).max())
         want = self.sfr_target or self.wanted_formation()
         if want != self.formation_name or self.sfr is not None:
-            forms.append(self.sc.formations[want])
-        return fm.leader_limits(forms, self.params.v_max, self.params.r_c_min)
+            l_m = max(l_m, self._reach[want])
+        return limits_for_offset(l_m, self.params.v_max, self.params.r_c_min)
+
+    def _turn_speed_bound(self, lim: fm.LeaderLimits) -> float:
+        """The instantaneous speed bound (eq. (21) with the SFR rates) at the sharpest allowed turn, either
+        way; constant (cached) while the formation does not change."""
+        key = (self.formation_name, lim.l_m) if self.sfr is None else None
+        if key is not None and key == self._bound_key:
+            return self._bound
+        bounds = speed_bound(self.formation[:, 1], self.formation_rate, self._turns * lim.kappa_max, self.params.v_max)
+        self._bound_key, self._bound = key, float(bounds.min())
+        return self._bound
 
     # ------------------------------------------------------------------ control
     def command(self, pose: np.ndarray) -> tuple[float, float]:
@@ -185,25 +206,21 @@ class Leader:
         if self.done:
             return 0.0, 0.0
         lim = self.limits()
-        v_cap = 0.0 if self._must_wait() else min(sc.leader_speed, lim.v_max)
-        rate = self.formation_rate
-        for k in (lim.kappa_max, -lim.kappa_max):
-            v_cap = min(v_cap, fm.leader_speed_bound(self.formation, k, p.v_max, rate))
+        v_cap = 0.0 if self._must_wait() else min(sc.leader_speed, lim.v_max, self._turn_speed_bound(lim))
         g_max = math.atan(p.wheelbase / lim.r_c_min)
-        target = np.array([[wp.x, wp.y, wp.theta]])
         avoid = self.selector.select(self.ellipses, self.ellipse_ids, pose, (wp.x, wp.y))
         if avoid is not None:
             ellipse, m = avoid
             v, gamma = avoidance_command(ellipse, pose, v_cap, m, self.lc, p, gamma_max=g_max)
             return min(v, v_cap), gamma
-        err = tracking_errors(pose[None], target)
-        v, gamma = lyapunov_control(err, [wp.v], [0.0], self.gains, p)
-        return float(min(v[0], v_cap)), float(np.clip(gamma[0], -g_max, g_max))
+        err = tracking_errors(pose.tolist(), (wp.x, wp.y, wp.theta))  # one vehicle: the float path
+        v, gamma = lyapunov_control(err, wp.v, 0.0, self.gains, p)
+        return min(v, v_cap), min(max(gamma, -g_max), g_max)
 
     def after_step(self, pose: np.ndarray, v: float, gamma: float, dt: float) -> None:
         """Record the step the leader actually made, advance the SFR, decide on reconfigurations."""
         self.step_count += 1
-        self.buffer.extend(float(curvature(gamma, self.params.wheelbase)), float(v) * dt)
+        self.buffer.extend(math.tan(float(gamma)) / self.params.wheelbase, float(v) * dt)
         self.progress, self._segment = self.route.project(pose[:2], self._segment)
         if self.sfr is not None:
             self.formation = self.sfr.step(dt)

@@ -82,7 +82,7 @@ from pettingzoo import ParallelEnv
 
 from fleet_env import config as cfgmod
 from fleet_env import vehicle as vm
-from fleet_env.control.ellipses import scene_ellipses, to_frame
+from fleet_env.control.ellipses import scene_ellipses, to_frames
 from fleet_env.leader import Leader
 from fleet_env.scenarios import make_spec
 from fleet_env.sensors import Lidar
@@ -171,6 +171,8 @@ class FleetParallelEnv(ParallelEnv):
         self.step_count = 0
         self.agents = list(self.possible_agents)
         self._prev_cmd = np.zeros((self.n_followers, 2))
+        self._sensors = np.arange(1, self.n_followers + 1)
+        self._rows = np.arange(self.n_followers)
         self.targets = self.leader.targets(0.0)
         self._last_contacts = []
         obs, infos, _ = self._observe(np.zeros(self.n_followers, dtype=bool), first=True)
@@ -179,23 +181,25 @@ class FleetParallelEnv(ParallelEnv):
     def _actions_to_commands(self, actions) -> tuple[np.ndarray, np.ndarray]:
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
-        unknown = [a for a in actions if a not in self.agents]
-        if unknown:
-            raise ValueError(f"actions for unknown or inactive agent(s) {unknown}; active agents are {self.agents}")
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(f"missing actions for agent(s) {missing}")
-        arr = np.empty((self.n_followers, 2))
-        for i, agent in enumerate(self.agents):
-            a = np.asarray(actions[agent], dtype=float)
-            if a.shape != (2,):
-                raise ValueError(f"action for {agent} must have shape (2,), got {a.shape}")
-            if not np.all(np.isfinite(a)):
-                raise ValueError(f"action for {agent} is not finite: {a.tolist()}")
-            arr[i] = a
-        arr = np.clip(arr, -1.0, 1.0)
+        if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
+            unknown = [a for a in actions if a not in self.agents]
+            if unknown:
+                raise ValueError(f"actions for unknown or inactive agent(s) {unknown}; active agents are {self.agents}")
+            raise ValueError(f"missing actions for agent(s) {[a for a in self.agents if a not in actions]}")
+        try:
+            arr = np.array([actions[a] for a in self.agents], dtype=float)
+        except (TypeError, ValueError):
+            arr = None
+        if arr is None or arr.shape != (self.n_followers, 2) or not np.isfinite(arr).all():
+            for agent in self.agents:  # find the culprit for the message
+                a = np.asarray(actions[agent], dtype=float)
+                if a.shape != (2,):
+                    raise ValueError(f"action for {agent} must have shape (2,), got {a.shape}")
+                if not np.all(np.isfinite(a)):
+                    raise ValueError(f"action for {agent} is not finite: {a.tolist()}")
+        arr = np.minimum(np.maximum(arr, -1.0), 1.0)
         p = self.params
-        return (arr[:, 0] + 1.0) * 0.5 * p.v_max, arr[:, 1] * p.gamma_max
+        return (arr[:, 0] + 1.0) * (0.5 * p.v_max), arr[:, 1] * p.gamma_max
 
     def step(self, actions):
         if not self.agents:
@@ -226,90 +230,91 @@ class FleetParallelEnv(ParallelEnv):
         """Observations, infos and rewards (N,) of the current state (``first``: just reset)."""
         p, oc, rc = self.params, self.config.observation, self.config.reward
         world, tg = self.world, self.targets
-        pose = world.pose
-        fp = pose[1:]
-        n = self.n_followers
-        # target errors in each follower's frame
-        c, s = np.cos(fp[:, 2]), np.sin(fp[:, 2])
-        dx, dy = tg.pose[:, 0] - fp[:, 0], tg.pose[:, 1] - fp[:, 1]
-        e_x, e_y = c * dx + s * dy, -s * dx + c * dy
-        e_th = tg.pose[:, 2] - fp[:, 2]
-        d = np.hypot(e_x, e_y)
-        ranges = self.lidar.scan(pose, p, world.geometry, self.np_random if oc.lidar.noise_std > 0 else None, sensors=np.arange(1, n + 1))
-        # neighbours: footprint centres and their velocities
-        centres = vm.footprint_centres(pose, p)
-        omega = world.v * np.tan(world.gamma) / p.wheelbase
+        pose, v_all, g_all = world.pose, world.v, world.gamma
+        n, B, k = self.n_followers, oc.lidar.n_beams, oc.k_nearest
         th = pose[:, 2]
-        vel = np.column_stack([world.v * np.cos(th), world.v * np.sin(th)]) + (omega * p.center_offset)[:, None] * np.column_stack([-np.sin(th), np.cos(th)])
-        diff = centres[None, :, :] - centres[:, None, :]  # [i, j] = c_j - c_i
-        dist = np.hypot(diff[..., 0], diff[..., 1])
-        np.fill_diagonal(dist, np.inf)
-        nearest = dist[1:].min(axis=1)
-        k = oc.k_nearest
-        obs_mat = np.empty((n, self._obs_low.size))
-        obs_mat[:, 0], obs_mat[:, 1] = e_x, e_y
-        obs_mat[:, 2], obs_mat[:, 3] = np.sin(e_th), np.cos(e_th)
-        obs_mat[:, 4], obs_mat[:, 5] = tg.v, tg.omega
-        obs_mat[:, 6], obs_mat[:, 7] = world.v[1:], world.gamma[1:]
-        B = ranges.shape[1]
-        obs_mat[:, 8 : 8 + B] = ranges
+        c_all, s_all = np.cos(th), np.sin(th)
+        c, s = c_all[1:], s_all[1:]
+        fp = pose[1:]
+        obs = np.empty((n, self._obs_low.size))
+        # target errors in each follower's frame
+        dx, dy = tg.pose[:, 0] - fp[:, 0], tg.pose[:, 1] - fp[:, 1]
+        e_x = obs[:, 0] = c * dx + s * dy
+        e_y = obs[:, 1] = c * dy - s * dx
+        e_th = tg.pose[:, 2] - fp[:, 2]
+        cos_e = obs[:, 3] = np.cos(e_th)
+        obs[:, 2] = np.sin(e_th)
+        obs[:, 4], obs[:, 5], obs[:, 6], obs[:, 7] = tg.v, tg.omega, v_all[1:], g_all[1:]
+        obs[:, 8 : 8 + B] = self.lidar.scan(pose, p, world.geometry, self.np_random if oc.lidar.noise_std > 0 else None, sensors=self._sensors)
+        # neighbours: footprint centres and their velocities
+        off = p.center_offset
+        cx, cy = pose[:, 0] + off * c_all, pose[:, 1] + off * s_all
+        w_off = v_all * np.tan(g_all) * (off / p.wheelbase)  # omega * offset
+        vx, vy = v_all * c_all - w_off * s_all, v_all * s_all + w_off * c_all
+        rx, ry = cx - cx[1:, None], cy - cy[1:, None]  # (n, N + 1): other minus self
+        dist = np.hypot(rx, ry)
+        dist[self._rows, self._rows + 1] = np.inf
+        nearest = dist.min(axis=1)
         if k:
-            order = np.argsort(dist[1:], axis=1, kind="stable")[:, :k]
-            nb = np.zeros((n, k, 4))
-            nb[:, :, 0] = oc.max_vehicle_distance
-            kk = min(k, n)  # other vehicles available: n (leader + n - 1 followers)
-            rows = np.arange(n)[:, None]
-            j = order[:, :kk]
-            rel = diff[1:][rows, j]  # (n, kk, 2)
-            dv = vel[j] - vel[1:][:, None, :]
+            kk = min(k, n)  # other vehicles: the leader and n - 1 followers
+            j = np.argsort(dist, axis=1, kind="stable")[:, :kk]
+            nb = obs[:, 8 + B : 8 + B + 4 * k].reshape(n, k, 4)
+            if kk < k:
+                nb[:, kk:] = (oc.max_vehicle_distance, 0.0, 0.0, 0.0)
+            rows = self._rows[:, None]
+            rxj, ryj = rx[rows, j], ry[rows, j]
+            dvx, dvy = vx[j] - vx[1:, None], vy[j] - vy[1:, None]
             cc, ss = c[:, None], s[:, None]
-            nb[:, :kk, 0] = cc * rel[..., 0] + ss * rel[..., 1]
-            nb[:, :kk, 1] = -ss * rel[..., 0] + cc * rel[..., 1]
-            nb[:, :kk, 2] = cc * dv[..., 0] + ss * dv[..., 1]
-            nb[:, :kk, 3] = -ss * dv[..., 0] + cc * dv[..., 1]
-            obs_mat[:, 8 + B : 8 + B + 4 * k] = nb.reshape(n, 4 * k)
-        obs_mat[:, -1] = 1.0 if self.leader.reconfiguring else 0.0
-        obs_f = np.clip(obs_mat.astype(np.float32), self._obs_low, self._obs_high)
+            nb[:, :kk, 0], nb[:, :kk, 1] = cc * rxj + ss * ryj, cc * ryj - ss * rxj
+            nb[:, :kk, 2], nb[:, :kk, 3] = cc * dvx + ss * dvy, cc * dvy - ss * dvx
+            obs[:, 8 + B : 8 + B + 4 * k] = nb.reshape(n, 4 * k)
+        obs[:, -1] = 1.0 if self.leader.reconfiguring else 0.0
+        obs_f = np.minimum(np.maximum(obs.astype(np.float32), self._obs_low), self._obs_high)
         # rewards
-        cmd = np.column_stack([world.v[1:], world.gamma[1:]])
-        dcmd = cmd - self._prev_cmd
-        self._prev_cmd = cmd
+        d = np.hypot(e_x, e_y)
+        cmd = np.empty((n, 2))
+        cmd[:, 0], cmd[:, 1] = v_all[1:], g_all[1:]
         r_track = -rc.w_tracking * np.minimum(d, rc.tracking_clip)
-        r_head = -rc.w_heading * (1.0 - np.cos(e_th))
-        r_smooth = -rc.w_smoothness * ((dcmd[:, 0] / p.v_max) ** 2 + (dcmd[:, 1] / p.gamma_max) ** 2)
+        r_head = -rc.w_heading * (1.0 - cos_e)
         if first:
             r_smooth = np.zeros(n)
+        else:
+            dcmd = cmd - self._prev_cmd
+            r_smooth = -rc.w_smoothness * ((dcmd[:, 0] / p.v_max) ** 2 + (dcmd[:, 1] / p.gamma_max) ** 2)
+        self._prev_cmd = cmd
         r_coll = -rc.collision_penalty * collided
         reward = r_track + r_head + r_smooth + r_coll
+        leader = self.leader
         fleet = {
             "step": self.step_count,
-            "formation": self.leader.formation.copy(),
-            "reconfiguring": self.leader.reconfiguring,
-            "route_progress": min(1.0, self.leader.progress / max(self.leader.route.length, 1e-9)),
-            "leader_done": self.leader.done,
+            "formation": leader.formation.copy(),
+            "reconfiguring": leader.reconfiguring,
+            "route_progress": min(1.0, leader.progress / max(leader.route.length, 1e-9)),
+            "leader_done": leader.done,
             "leader_pose": pose[0].copy(),
         }
-        obs, infos = {}, {}
-        ell = self._ellipses
-        for i, agent in enumerate(self.agents):
-            obs[agent] = obs_f[i]
+        ell = to_frames(self._ellipses, fp) if len(self._ellipses) else np.zeros((n, 0, 5))
+        tv = np.empty((n, 2))
+        tv[:, 0], tv[:, 1] = tg.v, tg.omega
+        columns = zip(
+            tg.pose.copy(), tv, d.tolist(), nearest.tolist(), collided.tolist(), cmd,
+            r_track.tolist(), r_head.tolist(), r_smooth.tolist(), r_coll.tolist(), ell,
+        )
+        obs_out, infos = {}, {}
+        for i, (agent, col) in enumerate(zip(self.agents, columns)):
+            obs_out[agent] = obs_f[i]
             infos[agent] = {
-                "target_pose": tg.pose[i].copy(),
-                "target_velocity": np.array([tg.v[i], tg.omega[i]]),
-                "tracking_error": float(d[i]),
-                "nearest_vehicle_distance": float(nearest[i]),
-                "collision": bool(collided[i]),
-                "command": cmd[i].copy(),
-                "reward_terms": {
-                    "tracking": float(r_track[i]),
-                    "heading": float(r_head[i]),
-                    "smoothness": float(r_smooth[i]),
-                    "collision": float(r_coll[i]),
-                },
+                "target_pose": col[0],
+                "target_velocity": col[1],
+                "tracking_error": col[2],
+                "nearest_vehicle_distance": col[3],
+                "collision": col[4],
+                "command": col[5],
+                "reward_terms": {"tracking": col[6], "heading": col[7], "smoothness": col[8], "collision": col[9]},
                 "fleet": fleet,
-                "privileged": {"obstacle_ellipses": to_frame(ell, fp[i]) if len(ell) else np.zeros((0, 5))},
+                "privileged": {"obstacle_ellipses": col[10]},
             }
-        return obs, infos, reward
+        return obs_out, infos, reward
 
     # ------------------------------------------------------------------ rendering
     def render(self):

@@ -59,45 +59,25 @@ class LidarConfig:
         return np.linspace(-self.fov / 2.0, self.fov / 2.0, self.n_beams)
 
 
-def _ray_segments(origin, direction, a, b, max_range):
-    """Distance along each ray (R,) to each segment a-b (S,): (R, S), inf where missed."""
-    e = b - a  # (S, 2)
-    w = a[None, :, :] - origin[:, None, :]  # (R, S, 2)
-    dx, dy = direction[:, None, 0], direction[:, None, 1]
-    denom = dx * e[None, :, 1] - dy * e[None, :, 0]  # cross(d, e)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (w[..., 0] * e[None, :, 1] - w[..., 1] * e[None, :, 0]) / denom  # cross(w, e) / cross(d, e)
-        u = (w[..., 0] * dy - w[..., 1] * dx) / denom  # cross(w, d) / cross(d, e)
-    hit = (np.abs(denom) > _EPS) & (t >= 0.0) & (t <= max_range) & (u >= 0.0) & (u <= 1.0)
-    return np.where(hit, t, np.inf)
+def _ray_segments(ox, oy, dx, dy, a, e, max_range):
+    """Distance along each ray (origins ox, oy; unit directions dx, dy; each (R, 1)) to each segment
+    a -> a + e ((S, 2) each): (R, S), inf where missed. Needs ``np.errstate`` for parallel pairs."""
+    wx, wy = a[:, 0] - ox, a[:, 1] - oy  # (R, S)
+    ex, ey = e[:, 0], e[:, 1]
+    denom = dx * ey - dy * ex  # cross(d, e)
+    t = (wx * ey - wy * ex) / denom  # cross(w, e) / cross(d, e)
+    u = (wx * dy - wy * dx) / denom  # cross(w, d) / cross(d, e)
+    return np.where((t >= 0.0) & (t <= max_range) & (u >= 0.0) & (u <= 1.0), t, np.inf)
 
 
-def _ray_circles(origin, direction, centre, radius, max_range):
-    """Distance along each ray (R,) to the first entry into each circle (C,): (R, C), inf where missed."""
-    m = origin[:, None, :] - centre[None, :, :]  # (R, C, 2)
-    b = np.einsum("rcd,rd->rc", m, direction)
-    c = np.einsum("rcd,rcd->rc", m, m) - radius[None, :] ** 2
+def _ray_circles(ox, oy, dx, dy, circles, max_range):
+    """Distance along each ray to the first entry into each circle ((C, 3) rows x, y, r): (R, C)."""
+    mx, my = ox - circles[:, 0], oy - circles[:, 1]
+    b = mx * dx + my * dy
+    c = mx * mx + my * my - circles[:, 2] ** 2
     disc = b * b - c
-    with np.errstate(invalid="ignore"):
-        t = -b - np.sqrt(disc)
-    hit = (disc >= 0.0) & (c >= 0.0) & (t >= 0.0) & (t <= max_range)
-    return np.where(hit, t, np.inf)
-
-
-def _ray_capsules(origin, direction, a, b, radius, max_range):
-    """Distance to capsules (segment a-b swept by a disc of ``radius``): (R, K), inf where missed."""
-    e = b - a
-    n = np.stack([-e[:, 1], e[:, 0]], axis=1) / np.linalg.norm(e, axis=1, keepdims=True) * radius[:, None]
-    sides = np.concatenate(
-        [_ray_segments(origin, direction, a + n, b + n, max_range), _ray_segments(origin, direction, a - n, b - n, max_range)],
-        axis=1,
-    )
-    caps = np.concatenate(
-        [_ray_circles(origin, direction, a, radius, max_range), _ray_circles(origin, direction, b, radius, max_range)],
-        axis=1,
-    )
-    k = len(a)
-    return np.minimum(np.minimum(sides[:, :k], sides[:, k:]), np.minimum(caps[:, :k], caps[:, k:]))
+    t = -b - np.sqrt(np.maximum(disc, 0.0))
+    return np.where((disc >= 0.0) & (c >= 0.0) & (t >= 0.0) & (t <= max_range), t, np.inf)
 
 
 def cast_rays(origins, directions, geometry: StaticGeometry, max_range: float, boxes=None, box_owner=None):
@@ -107,27 +87,30 @@ def cast_rays(origins, directions, geometry: StaticGeometry, max_range: float, b
     (R,) gives, for each ray, the index of the box it must ignore (its own body), or -1.
     Rays that hit nothing return ``max_range``.
     """
-    r = len(origins)
-    best = np.full(r, float(max_range))
-    if len(geometry.edges):
-        best = np.minimum(best, _ray_segments(origins, directions, geometry.edges[:, 0], geometry.edges[:, 1], max_range).min(axis=1))
-    if len(geometry.circles):
-        best = np.minimum(best, _ray_circles(origins, directions, geometry.circles[:, :2], geometry.circles[:, 2], max_range).min(axis=1))
-    if len(geometry.capsules):
-        best = np.minimum(
-            best,
-            _ray_capsules(origins, directions, geometry.capsules[:, 0], geometry.capsules[:, 1], geometry.capsule_radius, max_range).min(axis=1),
-        )
+    segs = geometry.segments
+    a, e = segs[:, 0], segs[:, 1] - segs[:, 0]
+    mask = None
     if boxes is not None and len(boxes):
-        m = len(boxes)
-        a = boxes.reshape(-1, 2)
-        b = np.roll(boxes, -1, axis=1).reshape(-1, 2)
-        d = _ray_segments(origins, directions, a, b, max_range).reshape(r, m, 4).min(axis=2)  # (R, M)
+        ba = boxes.reshape(-1, 2)
+        be = np.roll(boxes, -1, axis=1).reshape(-1, 2) - ba
+        a, e = np.concatenate([a, ba]), np.concatenate([e, be])
         if box_owner is not None:
-            own = np.asarray(box_owner)
-            mask = own[:, None] == np.arange(m)[None, :]
-            d = np.where(mask, np.inf, d)
-        best = np.minimum(best, d.min(axis=1))
+            owner = np.concatenate([np.full(len(segs), -1), np.repeat(np.arange(len(boxes)), 4)])
+            mask = np.asarray(box_owner)[:, None] == owner[None, :]
+    return _first_hits(origins[:, 0:1], origins[:, 1:2], directions[:, 0:1], directions[:, 1:2], a, e, mask, geometry.circles, max_range)
+
+
+def _first_hits(ox, oy, dx, dy, a, e, mask, circles, max_range):
+    """Nearest hit over segments (a, e), minus the (R, S) ``mask``ed pairs, and circles: (R,)."""
+    best = np.full(len(ox), float(max_range))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if len(a):
+            d = _ray_segments(ox, oy, dx, dy, a, e, max_range)
+            if mask is not None:
+                d[mask] = np.inf
+            best = np.minimum(best, d.min(axis=1))
+        if len(circles):
+            best = np.minimum(best, _ray_circles(ox, oy, dx, dy, circles, max_range).min(axis=1))
     return best
 
 
@@ -137,6 +120,7 @@ class Lidar:
     def __init__(self, config: LidarConfig | None = None):
         self.config = config if config is not None else LidarConfig()
         self._bearings = self.config.bearings()
+        self._cache: dict = {}
 
     @property
     def bearings(self) -> np.ndarray:
@@ -157,19 +141,50 @@ class Lidar:
         Every vehicle's footprint is an obstacle to the others' beams. Noise needs ``rng`` when enabled.
         """
         pose = np.asarray(pose, dtype=float)
-        idx = np.arange(len(pose)) if sensors is None else np.asarray(sensors, dtype=int)
+        n = len(pose)
+        idx = np.arange(n) if sensors is None else np.asarray(sensors, dtype=int)
         k = len(self._bearings)
-        origins, dirs = self.rays(pose[idx], params)
-        ranges = cast_rays(
-            np.repeat(origins, k, axis=0),
-            dirs.reshape(-1, 2),
-            geometry,
-            self.config.max_range,
-            boxes=vm.footprints(pose, params),
-            box_owner=np.repeat(idx, k),
-        ).reshape(len(idx), k)
+        # footprint edges of every vehicle (start corners and edge vectors, rotated once), written after
+        # the scene's segments in preallocated buffers
+        c, s = np.cos(pose[:, 2:3]), np.sin(pose[:, 2:3])
+        (lx, ly, lex, ley), a, e, mask = self._buffers(params, geometry, n, idx)
+        S = len(geometry.segments)
+        corners, edges = a[S:].reshape(n, 4, 2), e[S:].reshape(n, 4, 2)  # views of the buffers
+        corners[..., 0] = pose[:, 0:1] + (c * lx - s * ly)
+        corners[..., 1] = pose[:, 1:2] + (s * lx + c * ly)
+        edges[..., 0] = c * lex - s * ley
+        edges[..., 1] = s * lex + c * ley
+        # rays from the footprint centres of the sensing vehicles
+        off = params.center_offset
+        ox = np.repeat(pose[idx, 0] + off * c[idx, 0], k)[:, None]
+        oy = np.repeat(pose[idx, 1] + off * s[idx, 0], k)[:, None]
+        ang = (pose[idx, 2:3] + self._bearings).reshape(-1, 1)
+        ranges = _first_hits(ox, oy, np.cos(ang), np.sin(ang), a, e, mask, geometry.circles, self.config.max_range)
+        ranges = ranges.reshape(len(idx), k)
         if self.config.noise_std > 0.0:
             if rng is None:
                 raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")
             ranges = np.clip(ranges + rng.normal(0.0, self.config.noise_std, ranges.shape), 0.0, self.config.max_range)
         return ranges
+
+    def _buffers(self, params: vm.VehicleParams, geometry: StaticGeometry, n: int, idx: np.ndarray):
+        """Cached per (params, scene, N, sensors): the footprint in the vehicle frame, the segment
+        buffers (static part filled) and the own-body mask."""
+        key = (id(params), id(geometry), n, idx.tobytes())
+        if self._cache.get("key") != key:
+            local = params.footprint_local()
+            edge = np.roll(local, -1, axis=0) - local
+            S = len(geometry.segments)
+            a, e = np.empty((S + 4 * n, 2)), np.empty((S + 4 * n, 2))
+            a[:S], e[:S] = geometry.segments[:, 0], geometry.segments[:, 1] - geometry.segments[:, 0]
+            self._cache = {
+                "key": key,
+                "refs": (params, geometry),  # keep the ids above valid
+                "value": ((local[:, 0], local[:, 1], edge[:, 0], edge[:, 1]), a, e, self._own_mask(S, n, idx)),
+            }
+        return self._cache["value"]
+
+    def _own_mask(self, n_static: int, n: int, idx: np.ndarray) -> np.ndarray:
+        """(R, S) True where a ray meets an edge of its own vehicle's footprint."""
+        owner = np.concatenate([np.full(n_static, -1), np.repeat(np.arange(n), 4)])
+        return np.repeat(idx, len(self._bearings))[:, None] == owner[None, :]

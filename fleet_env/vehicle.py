@@ -20,7 +20,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fleet_env import _xp
 from fleet_env._validate import positive as _positive
+from fleet_env._xp import namespace
 
 #: Sample time of the paper's experiment, Sec. VI-A.
 T_S = 0.1  # [s]
@@ -109,8 +111,10 @@ class VehicleParams:
 
 
 def wrap_angle(angle):
-    """Wrap angles to [-pi, pi)."""
-    return (np.asarray(angle, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+    """Wrap angles to [-pi, pi) (floats stay floats)."""
+    if not isinstance(angle, float):
+        angle = np.asarray(angle, dtype=float)
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def arc_pose(x, y, theta, kappa, ds):
@@ -120,12 +124,13 @@ def arc_pose(x, y, theta, kappa, ds):
     length ``ds * sinc(kappa ds / 2)`` and direction ``theta + kappa ds / 2``; this form is exact for every
     ``kappa`` (straight line at ``kappa = 0``, circle of radius ``1 / kappa`` otherwise) with no division
     by the curvature. ``ds`` may be negative (travel backwards along the same arc). All arguments
-    broadcast; returns ``(x, y, theta)`` with theta wrapped to [-pi, pi).
+    broadcast (Python floats in, floats out); returns ``(x, y, theta)`` with theta wrapped to [-pi, pi).
     """
-    dtheta = np.multiply(kappa, ds)
-    chord = ds * np.sinc(dtheta / (2.0 * np.pi))  # np.sinc(u) = sin(pi u) / (pi u)
-    heading = theta + 0.5 * dtheta
-    return x + chord * np.cos(heading), y + chord * np.sin(heading), wrap_angle(theta + dtheta)
+    xp = namespace(x, y, theta, kappa, ds)
+    half = kappa * ds * 0.5 if xp is _xp.scalar else np.multiply(kappa, ds) * 0.5
+    chord = ds * xp.sinc_half(half)  # sin(half) / half, exactly 1 for a straight step
+    heading = theta + half
+    return x + chord * xp.cos(heading), y + chord * xp.sin(heading), wrap_angle(heading + half)
 
 
 def curvature(gamma, wheelbase: float):
@@ -135,10 +140,9 @@ def curvature(gamma, wheelbase: float):
 
 def clip_commands(v, gamma, params: VehicleParams):
     """Clip commands to the model's range: v in [0, v_max], |gamma| <= gamma_max (SPEC 1)."""
-    return (
-        np.clip(np.asarray(v, dtype=float), 0.0, params.v_max),
-        np.clip(np.asarray(gamma, dtype=float), -params.gamma_max, params.gamma_max),
-    )
+    g_max = params.gamma_max
+    xp = namespace(v, gamma)
+    return xp.clip(v, 0.0, params.v_max), xp.clip(gamma, -g_max, g_max)
 
 
 def apply_actuator_limits(v_cmd, gamma_cmd, v_prev, gamma_prev, params: VehicleParams, dt: float):
@@ -174,24 +178,31 @@ def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: 
     pose = np.asarray(pose, dtype=float)
     if pose.ndim != 2 or pose.shape[1] != 3:
         raise ValueError(f"pose must have shape (N, 3), got {pose.shape}")
-    _positive("dt", dt)
+    if not dt > 0.0:
+        _positive("dt", dt)
+    n = len(pose)
     v, gamma = clip_commands(v_cmd, gamma_cmd, params)
     if params.actuator.active:
         v, gamma = apply_actuator_limits(v, gamma, v_prev, gamma_prev, params, dt)
         v, gamma = clip_commands(v, gamma, params)
-    v = np.broadcast_to(v, pose.shape[:1]).astype(float)
-    gamma = np.broadcast_to(gamma, pose.shape[:1]).astype(float)
-    x, y, theta = arc_pose(pose[:, 0], pose[:, 1], pose[:, 2], curvature(gamma, params.wheelbase), v * dt)
-    return np.stack([x, y, theta], axis=1), v, gamma
+    if np.shape(v) != (n,):
+        v = np.broadcast_to(v, (n,)).astype(float)
+    if np.shape(gamma) != (n,):
+        gamma = np.broadcast_to(gamma, (n,)).astype(float)
+    out = np.empty_like(pose)
+    out[:, 0], out[:, 1], out[:, 2] = arc_pose(pose[:, 0], pose[:, 1], pose[:, 2], np.tan(gamma) / params.wheelbase, v * dt)
+    return out, v, gamma
 
 
 def footprints(pose, params: VehicleParams) -> np.ndarray:
-    """World-frame footprint corners (N, 4, 2) for (N, 3) poses."""
+    """World-frame footprint corners (N, 4, 2) for (N, 3) poses (counter-clockwise)."""
     pose = np.asarray(pose, dtype=float)
     local = params.footprint_local()
-    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-    rot = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)  # (N, 2, 2)
-    return np.einsum("nij,kj->nki", rot, local) + pose[:, None, :2]
+    c, s = np.cos(pose[:, 2:3]), np.sin(pose[:, 2:3])
+    out = np.empty((len(pose), 4, 2))
+    out[:, :, 0] = pose[:, 0:1] + c * local[:, 0] - s * local[:, 1]
+    out[:, :, 1] = pose[:, 1:2] + s * local[:, 0] + c * local[:, 1]
+    return out
 
 
 def footprint_centres(pose, params: VehicleParams) -> np.ndarray:

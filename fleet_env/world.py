@@ -135,24 +135,21 @@ class Scene:
 
 @dataclass(frozen=True)
 class StaticGeometry:
-    """Scene geometry as arrays for vectorised sensing (see :mod:`fleet_env.sensors`).
+    """Scene geometry as the primitives a ray meets, for vectorised sensing (see :mod:`fleet_env.sensors`).
 
-    ``edges`` (E, 2, 2): polygon and box edges; ``edge_owner`` (E,): owner id (obstacle index);
-    ``capsules`` (K, 2, 2) with ``capsule_radius`` (K,) and ``capsule_owner``: road boundaries, owner id
-    ``n_obstacles + boundary index``; ``circles`` (C, 3) rows (x, y, r) with ``circle_owner``.
+    ``segments`` (S, 2, 2): polygon and box edges and the two straight sides of every road-boundary capsule;
+    ``circles`` (C, 3) rows (x, y, r): circular obstacles and the end caps of the capsules. ``segment_owner``
+    and ``circle_owner`` give the obstacle id (road boundary ``k``: ``len(scene.obstacles) + k``).
     """
 
-    edges: np.ndarray
-    edge_owner: np.ndarray
-    capsules: np.ndarray
-    capsule_radius: np.ndarray
-    capsule_owner: np.ndarray
+    segments: np.ndarray
+    segment_owner: np.ndarray
     circles: np.ndarray
     circle_owner: np.ndarray
 
     @classmethod
     def from_scene(cls, scene: Scene) -> "StaticGeometry":
-        edges, edge_owner, circles, circle_owner = [], [], [], []
+        segs, seg_owner, circles, circle_owner = [], [], [], []
         for i, ob in enumerate(scene.obstacles):
             if isinstance(ob, Circle):
                 circles.append((*ob.center, ob.radius))
@@ -160,16 +157,20 @@ class StaticGeometry:
             else:
                 pts = ob.vertices() if isinstance(ob, Box) else np.asarray(ob.vertices)
                 for a, b in zip(pts, np.roll(pts, -1, axis=0)):
-                    edges.append((a, b))
-                    edge_owner.append(i)
-        n = len(scene.obstacles)
-        caps = [(seg.a, seg.b) for seg in scene.boundaries]
+                    segs.append((a, b))
+                    seg_owner.append(i)
+        for k, seg in enumerate(scene.boundaries):
+            owner = len(scene.obstacles) + k
+            a, b = np.asarray(seg.a), np.asarray(seg.b)
+            e = b - a
+            nrm = np.array([-e[1], e[0]]) / np.linalg.norm(e) * seg.radius
+            segs += [(a + nrm, b + nrm), (a - nrm, b - nrm)]
+            seg_owner += [owner, owner]
+            circles += [(*seg.a, seg.radius), (*seg.b, seg.radius)]
+            circle_owner += [owner, owner]
         return cls(
-            edges=np.asarray(edges, dtype=float).reshape(-1, 2, 2),
-            edge_owner=np.asarray(edge_owner, dtype=int),
-            capsules=np.asarray(caps, dtype=float).reshape(-1, 2, 2),
-            capsule_radius=np.asarray([seg.radius for seg in scene.boundaries], dtype=float),
-            capsule_owner=np.arange(n, n + len(scene.boundaries), dtype=int),
+            segments=np.asarray(segs, dtype=float).reshape(-1, 2, 2),
+            segment_owner=np.asarray(seg_owner, dtype=int),
             circles=np.asarray(circles, dtype=float).reshape(-1, 3),
             circle_owner=np.asarray(circle_owner, dtype=int),
         )
@@ -304,33 +305,32 @@ class World:
         if self.space is None:
             raise RuntimeError("World.step() called before World.reset()")
         n = self.n_vehicles
-        v_cmd = np.broadcast_to(np.asarray(v_cmd, dtype=float), (n,))
-        gamma_cmd = np.broadcast_to(np.asarray(gamma_cmd, dtype=float), (n,))
-        if not (np.all(np.isfinite(v_cmd)) and np.all(np.isfinite(gamma_cmd))):
+        v_cmd = np.asarray(v_cmd, dtype=float)
+        gamma_cmd = np.asarray(gamma_cmd, dtype=float)
+        if v_cmd.shape != (n,) or gamma_cmd.shape != (n,):
+            v_cmd, gamma_cmd = np.broadcast_to(v_cmd, (n,)), np.broadcast_to(gamma_cmd, (n,))
+        if not np.isfinite(v_cmd + gamma_cmd).all():
             bad = np.flatnonzero(~(np.isfinite(v_cmd) & np.isfinite(gamma_cmd)))
             raise ValueError(f"non-finite command for vehicle(s) {bad.tolist()}")
         new_pose, v, gamma = vm.step(self.pose, self.v, self.gamma, v_cmd, gamma_cmd, self.params, self.dt)
         old_pose = self.pose
-        dt = self.dt
-        for body, (x, y, th) in zip(self._bodies, new_pose):
+        inv_dt = 1.0 / self.dt
+        for body, (x, y, th) in zip(self._bodies, new_pose.tolist()):
             # Velocities that carry the body from where it is to the exact arc end pose in one step.
             px, py = body.position
-            body.velocity = ((x - px) / dt, (y - py) / dt)
-            body.angular_velocity = float(vm.wrap_angle(th - body.angle)) / dt
+            body.velocity = ((x - px) * inv_dt, (y - py) * inv_dt)
+            body.angular_velocity = ((th - body.angle + math.pi) % (2.0 * math.pi) - math.pi) * inv_dt
         self._contacts = []
-        self.space.step(dt)
+        self.space.step(self.dt)
         contacts = self._contacts
         held = np.zeros(n, dtype=bool)
-        for c in contacts:
-            held[c.vehicle] = True
-        if held.any():
+        if contacts:
+            for c in contacts:
+                held[c.vehicle] = True
             self._hold(held, old_pose, contacts)
-        for body in self._bodies:
-            body.velocity = (0.0, 0.0)
-            body.angular_velocity = 0.0
-        self.pose = np.where(held[:, None], old_pose, new_pose)
-        self.v = np.where(held, 0.0, v)
-        self.gamma = np.where(held, 0.0, gamma)
+            new_pose = np.where(held[:, None], old_pose, new_pose)
+            v, gamma = np.where(held, 0.0, v), np.where(held, 0.0, gamma)
+        self.pose, self.v, self.gamma = new_pose, v, gamma
         return StepResult(contacts=contacts, held=held)
 
     def _hold(self, held: np.ndarray, old_pose: np.ndarray, contacts: list[Contact]) -> None:
@@ -358,6 +358,9 @@ class World:
                         contacts.append(Contact("vehicle", int(j), int(i), point))
                         contacts.append(Contact("vehicle", int(i), int(j), point))
             pending = np.asarray(newly, dtype=int)
+        for i in np.flatnonzero(held):
+            self._bodies[i].velocity = (0.0, 0.0)
+            self._bodies[i].angular_velocity = 0.0
 
     # ------------------------------------------------------------------ queries
     def body_pose(self, i: int) -> tuple[float, float, float]:

@@ -90,13 +90,20 @@ def inflate(ellipses, margin: float) -> np.ndarray:
 
 def to_frame(ellipses, pose) -> np.ndarray:
     """Ellipses (M, 5) expressed in the frame of ``pose`` = (x, y, theta)."""
-    e = np.array(ellipses, dtype=float).reshape(-1, 5)
-    x, y, th = pose
-    c, s = math.cos(th), math.sin(th)
-    dx, dy = e[:, 0] - x, e[:, 1] - y
-    e[:, 0], e[:, 1] = c * dx + s * dy, -s * dx + c * dy
-    e[:, 4] = (e[:, 4] - th + math.pi / 2) % math.pi - math.pi / 2
-    return e
+    return to_frames(ellipses, np.asarray(pose, dtype=float).reshape(1, 3))[0]
+
+
+def to_frames(ellipses, poses) -> np.ndarray:
+    """Ellipses (M, 5) in the frames of each of the (N, 3) ``poses``: (N, M, 5)."""
+    e = np.asarray(ellipses, dtype=float).reshape(-1, 5)
+    poses = np.asarray(poses, dtype=float)
+    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+    dx, dy = e[:, 0] - poses[:, 0:1], e[:, 1] - poses[:, 1:2]  # (N, M)
+    out = np.empty((len(poses), len(e), 5))
+    out[..., 0], out[..., 1] = c * dx + s * dy, -s * dx + c * dy
+    out[..., 2], out[..., 3] = e[:, 2], e[:, 3]
+    out[..., 4] = (e[:, 4] - poses[:, 2:3] + math.pi / 2) % math.pi - math.pi / 2
+    return out
 
 
 def scan_points(ranges, bearings, max_range: float) -> tuple[np.ndarray, np.ndarray]:

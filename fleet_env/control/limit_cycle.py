@@ -36,7 +36,7 @@ class LimitCycleConfig:
         mu: convergence rate onto the cycle (SPEC 6 field).
         K_p: orientation gain [1/s].
         margin: safety margin added to the vehicle's enclosing radius R_v when inflating ellipses [m].
-        sensing_range: obstacles whose inflated ellipse is farther than this are ignored [m].
+        sensing_range: obstacles whose inflated ellipse's bounding circle is farther than this are ignored [m].
         v_min: least speed while avoiding [m/s] (the heading control needs motion).
     """
 
@@ -145,11 +145,22 @@ def segment_hits(ellipses, p0, p1) -> np.ndarray:
 def ellipse_distance(ellipses, p) -> np.ndarray:
     """Approximate distance [m] from point ``p`` to each ellipse's boundary (0 inside), (M,)."""
     e = np.asarray(ellipses, dtype=float).reshape(-1, 5)
-    c, s = np.cos(e[:, 4]), np.sin(e[:, 4])
-    dx, dy = p[0] - e[:, 0], p[1] - e[:, 1]
+    return _radial_gap(e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4], p[0], p[1])
+
+
+def ellipse_distance_points(ellipse, points) -> np.ndarray:
+    """Approximate distance [m] from each of ``points`` (K, 2) to one ellipse's boundary (0 inside), (K,)."""
+    cx, cy, A, B, om = ellipse
+    return _radial_gap(cx, cy, A, B, om, points[:, 0], points[:, 1])
+
+
+def _radial_gap(cx, cy, A, B, om, px, py):
+    """Distance to the boundary along the ray from the centre (an upper bound on the true distance)."""
+    c, s = np.cos(om), np.sin(om)
+    dx, dy = px - cx, py - cy
     xs, ys = c * dx + s * dy, -s * dx + c * dy
     r = np.hypot(xs, ys)
-    rho = np.sqrt(xs**2 / e[:, 2] ** 2 + ys**2 / e[:, 3] ** 2)
+    rho = np.sqrt(xs**2 / A**2 + ys**2 / B**2)
     with np.errstate(divide="ignore", invalid="ignore"):
         boundary = np.where(rho > 0, r / rho, 0.0)  # radius of the ellipse along the ray to p
     return np.maximum(r - boundary, 0.0)
@@ -173,11 +184,14 @@ class AvoidanceSelector:
 
     def select(self, ellipses: np.ndarray, ids, pose, target_xy):
         xy = (float(pose[0]), float(pose[1]))
-        ids = list(ids)
         if len(ellipses) == 0:
             self.reset()
             return None
-        near = ellipse_distance(ellipses, xy) <= self.cfg.sensing_range
+        # within sensing range: the ellipse's bounding circle (radius A) is
+        near = np.hypot(ellipses[:, 0] - xy[0], ellipses[:, 1] - xy[1]) - ellipses[:, 2] <= self.cfg.sensing_range
+        if self.active is None and not near.any():
+            return None
+        ids = list(ids)
         blocking = segment_hits(ellipses, xy, target_xy) & near
         if self.active is not None and self.active in ids:
             k = ids.index(self.active)

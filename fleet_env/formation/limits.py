@@ -62,7 +62,11 @@ def leader_limits(F, v_max: float, r_c_min: float) -> LeaderLimits:
     """Eq. (29) (corrected) and eq. (30) for formation ``F`` (N, 2), or a list of formations (current and
     requested, during a reconfiguration): l_m is taken over all of them."""
     _check(v_max, r_c_min)
-    l_m = float(np.max(np.abs(_formations(F)[:, 1])))
+    return limits_for_offset(float(np.max(np.abs(_formations(F)[:, 1]))), v_max, r_c_min)
+
+
+def limits_for_offset(l_m: float, v_max: float, r_c_min: float) -> LeaderLimits:
+    """:func:`leader_limits` from the largest lateral offset l_m [m] (no argument checks: the hot path)."""
     paper = v_max / (1.0 - l_m / r_c_min) if l_m < r_c_min else math.inf
     return LeaderLimits(
         v_max=v_max / (1.0 + l_m / r_c_min),
@@ -88,11 +92,16 @@ def leader_speed_bound(F, kappa: float, v_max: float, formation_rate=None) -> fl
         raise ValueError(f"formation_rate must be a finite array of shape {F.shape}")
     if not math.isfinite(kappa):
         raise ValueError(f"kappa must be finite, got {kappa!r}")
-    lateral = np.clip(v_max**2 - rate[:, 1] ** 2, 0.0, None)
-    scale = np.abs(1.0 - F[:, 1] * kappa)
-    with np.errstate(divide="ignore"):
-        bound = np.where(scale > 0, np.sqrt(lateral) / scale, math.inf) - rate[:, 0]
-    return float(max(0.0, bound.min()))
+    return float(speed_bound(F[:, 1], rate, kappa, v_max))
+
+
+def speed_bound(l, rate, kappa, v_max: float):
+    """:func:`leader_speed_bound` for lateral offsets ``l`` (N,), rates (N, 2) and one curvature or an
+    array of them (K, 1) -> (K,); no argument checks (the hot path). A target on the turn's centre
+    (1 - l kappa = 0) sets no speed bound."""
+    lateral = np.sqrt(np.maximum(v_max * v_max - rate[:, 1] ** 2, 0.0))
+    scale = np.maximum(np.abs(1.0 - l * kappa), 1e-12)
+    return np.maximum((lateral / scale - rate[:, 0]).min(axis=-1), 0.0)
 
 
 def leader_curvature_bound(F, r_c_min: float) -> tuple[float, float]:

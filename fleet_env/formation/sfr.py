@@ -138,7 +138,7 @@ class Reconfiguration:
 
     @property
     def error_norm(self) -> float:
-        return float(np.linalg.norm(self.E))
+        return math.sqrt(float(np.sum(self.E * self.E)))
 
     @property
     def done(self) -> bool:

@@ -38,7 +38,9 @@ def target_poses(leader_pose, formation) -> np.ndarray:
     leader_pose = np.asarray(leader_pose, dtype=float)
     l = np.asarray(formation, dtype=float)[:, 1]
     th = leader_pose[:, 2]
-    return np.stack([leader_pose[:, 0] - l * np.sin(th), leader_pose[:, 1] + l * np.cos(th), th], axis=1)
+    pose = np.empty_like(leader_pose)
+    pose[:, 0], pose[:, 1], pose[:, 2] = leader_pose[:, 0] - l * np.sin(th), leader_pose[:, 1] + l * np.cos(th), th
+    return pose
 
 
 def target_velocities(v_leader: float, kappa, formation, formation_rate=None):
@@ -50,19 +52,20 @@ def target_velocities(v_leader: float, kappa, formation, formation_rate=None):
     """
     F = np.asarray(formation, dtype=float)
     kappa = np.asarray(kappa, dtype=float)
-    h_dot = np.zeros(len(F)) if formation_rate is None else np.asarray(formation_rate, dtype=float)[:, 0]
-    along = v_leader + h_dot
-    return along * (1.0 - F[:, 1] * kappa), along * kappa
+    along = v_leader if formation_rate is None else v_leader + np.asarray(formation_rate, dtype=float)[:, 0]
+    v = along * (1.0 - F[:, 1] * kappa)
+    return v, np.broadcast_to(along * kappa, v.shape).copy()
 
 
 def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, formation_rate=None) -> Targets:
     """All targets for the leader's recorded trajectory, its speed ``v_leader`` [m/s], the formation
     (N, 2) and its rate f' (N, 2) (``None`` = constant formation): eq. (2)-(4)."""
     F = np.asarray(formation, dtype=float)
-    rate = np.zeros_like(F) if formation_rate is None else np.asarray(formation_rate, dtype=float)
     leader, kappa = buffer.pose_at(F[:, 0])
     pose = target_poses(leader, F)
-    v, omega = target_velocities(v_leader, kappa, F, rate)
-    th = pose[:, 2]
-    velocity = v[:, None] * np.stack([np.cos(th), np.sin(th)], 1) + rate[:, 1:2] * np.stack([-np.sin(th), np.cos(th)], 1)
+    v, omega = target_velocities(v_leader, kappa, F, formation_rate)
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    l_dot = 0.0 if formation_rate is None else np.asarray(formation_rate, dtype=float)[:, 1]
+    velocity = np.empty((len(F), 2))
+    velocity[:, 0], velocity[:, 1] = v * c - l_dot * s, v * s + l_dot * c
     return Targets(pose=pose, v=v, omega=omega, kappa=kappa, velocity=velocity)

@@ -66,24 +66,24 @@ class TrajectoryBuffer:
             raise ValueError(f"extend needs finite kappa and ds >= 0, got kappa={kappa!r}, ds={ds!r}")
         if ds == 0.0:
             return self.head
-        if self._data[self._n - 1, 4] != kappa:
+        if self._data[self._n - 1, 4] != kappa:  # a new arc starts at the head
             if self._n == len(self._data):
                 self._prune(force=True)
             self._data[self._n] = (self.s_head, *self.head, kappa)
             self._n += 1
         # else: same curvature, the last segment simply grows (its end is the head)
-        segment = self._data[self._n - 1]
-        x, y, th = arc_pose(segment[1], segment[2], segment[3], kappa, self.s_head + ds - segment[0])
-        self.head = np.array([float(x), float(y), float(th)])
+        s0, x0, y0, th0, _ = self._data[self._n - 1].tolist()
+        self.head = np.array(arc_pose(x0, y0, th0, float(kappa), self.s_head + ds - s0))
         self.s_head += ds
-        self._prune()
+        if self._n > len(self._data) // 2:
+            self._prune()
         return self.head
 
     def _prune(self, force: bool = False) -> None:
         limit = self.s_head - self.keep
         # segment k lies wholly behind `limit` when its successor starts before it
         drop = int(np.searchsorted(self._data[1 : self._n, 0], limit, side="right"))
-        if drop and (force or self._n > len(self._data) // 2):
+        if drop:
             self._data[: self._n - drop] = self._data[drop : self._n]
             self._n -= drop
         if force and self._n == len(self._data):
@@ -93,14 +93,16 @@ class TrajectoryBuffer:
     def query(self, s) -> tuple[np.ndarray, np.ndarray]:
         """Poses (..., 3) and curvatures (...) at arc lengths ``s`` (array-like, each <= s_head)."""
         s = np.asarray(s, dtype=float)
-        if np.any(s > self.s_head + 1e-9):
+        if s.size and s.max() > self.s_head + 1e-9:
             raise ValueError(f"arc length {float(np.max(s))} lies ahead of the leader (s_head = {self.s_head})")
         seg = self._data[: self._n]
-        k = np.clip(np.searchsorted(seg[:, 0], s, side="right") - 1, 0, self._n - 1)
-        row = seg[k]
-        kappa = np.where(s < seg[0, 0], 0.0, row[..., 4])  # before the tail: straight extrapolation
-        x, y, th = arc_pose(row[..., 1], row[..., 2], row[..., 3], kappa, s - row[..., 0])
-        return np.stack([x, y, th], axis=-1), kappa
+        k = np.searchsorted(seg[:, 0], s, side="right") - 1
+        before = k < 0  # behind the oldest point: straight extrapolation along its heading
+        row = seg[np.maximum(k, 0)]
+        kappa = np.where(before, 0.0, row[..., 4]) if before.any() else row[..., 4]
+        out = np.empty(s.shape + (3,))
+        out[..., 0], out[..., 1], out[..., 2] = arc_pose(row[..., 1], row[..., 2], row[..., 3], kappa, s - row[..., 0])
+        return out, kappa
 
     def pose_at(self, h) -> tuple[np.ndarray, np.ndarray]:
         """Poses and curvatures at ``s_head + h`` for curvilinear offsets ``h`` <= 0 (eq. (2))."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -121,7 +122,7 @@ class Scenario:
                 A, cert = fm.design(forms[a], forms[b], self.d_min, self.max_rate)
             else:
                 A = fm.validate_matrix(given, f"matrices[({a!r}, {b!r})]")
-                cert = fm.certify(A, forms[a], forms[b], self.d_min)
+                cert = _certified(A.tobytes(), A.shape[0], forms[a].tobytes(), forms[b].tobytes(), self.d_min)
                 if not cert.safe:
                     raise fm.InfeasibleReconfiguration(
                         f"matrices[({a!r}, {b!r})] brings targets {cert.pair} to {cert.min_distance:.2f} m < "
@@ -141,6 +142,13 @@ class Scenario:
     def start_poses(self) -> np.ndarray:
         """(N + 1, 3) start poses, leader first."""
         return np.asarray((self.leader_start,) + self.follower_starts, dtype=float)
+
+
+@functools.lru_cache(maxsize=1024)
+def _certified(A: bytes, n: int, F_from: bytes, F_to: bytes, d_min: float) -> fm.Certificate:
+    """:func:`fleet_env.formation.certify`, cached: scenarios rebuilt at every reset reuse their matrices."""
+    shape = lambda b: np.frombuffer(b, dtype=float).reshape(n, -1)  # noqa: E731
+    return fm.certify(shape(A), shape(F_from), shape(F_to), d_min)
 
 
 def check_formation(F, name: str, vehicle: VehicleParams, d_min: float, min_leader_speed: float) -> None:

@@ -11,14 +11,16 @@ Everything random is drawn from the generator passed to :meth:`RandomSpec.build`
 from __future__ import annotations
 
 import functools
+import json
 import math
+from pathlib import Path
 from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
 
 from fleet_env import formation as fm
-from fleet_env.scenarios.base import NarrowZone, Scenario, Waypoint, check_formation, formation_rows
+from fleet_env.scenarios.base import NarrowZone, Scenario, Waypoint, check_formation
 from fleet_env.vehicle import VehicleParams
 from fleet_env.world import Box, Circle, Polygon, Scene, Segment
 
@@ -26,10 +28,51 @@ _SHAPES = ("triangle", "line", "echelon", "diamond")
 _ZONE_GAP = 60.0  # [m] between narrow stretches, beyond the formation's depth (the leader stays narrow if closer)
 
 
-@functools.lru_cache(maxsize=256)
-def _designed(F_from: tuple, F_to: tuple, d_min: float, max_rate: float) -> tuple:
-    A, _ = fm.design(np.asarray(F_from), np.asarray(F_to), d_min, max_rate)
-    return tuple(map(tuple, A))
+_SPACINGS = (5.0, 6.0)  # [m] along the path
+_LATERALS = (2.5, 3.0)  # [m] sideways (capped so that l_m <= 6 m)
+_D_MIN = 3.5  # [m] d_T_min between rear axles: two footprints (R_v = 1.18 m) plus room for tracking errors
+_MAX_RATE = 0.6  # [m/s] bound on |h_i'|, |l_i'| for the designed matrices
+_TABLE = Path(__file__).with_name("random_matrices.json")
+
+
+def formation_key(shape: str, n: int, spacing: float, lateral: float, side: str) -> str:
+    return f"{shape}|{n}|{spacing:g}|{lateral:g}|{side}"
+
+
+def formation_params(shape: str, n: int, spacing: float, lateral: float, side: str):
+    """The nominal formation of a draw and its narrow (line) counterpart."""
+    arms = {"triangle": (n + 1) // 2, "echelon": n, "diamond": 1, "line": 1}[shape]
+    lateral = min(lateral, 6.0 / arms)
+    kwargs = {"spacing": spacing} if shape == "line" else {"spacing": spacing, "lateral": lateral}
+    if shape == "echelon":
+        kwargs["side"] = side
+    return fm.make(shape, n, **kwargs), fm.line(n, spacing)
+
+
+def design_pair(F, narrow):
+    """Designed matrices nominal -> narrow and back (``design`` is deterministic); None if infeasible."""
+    try:
+        return (fm.design(F, narrow, _D_MIN, _MAX_RATE)[0], fm.design(narrow, F, _D_MIN, _MAX_RATE)[0])
+    except fm.InfeasibleReconfiguration:
+        return None
+
+
+@functools.lru_cache(maxsize=1)
+def _table() -> dict:
+    """Matrices designed ahead of time for every discrete draw (see ``python -m fleet_env.scenarios.precompute``)."""
+    if not _TABLE.exists():
+        return {}
+    return json.loads(_TABLE.read_text())
+
+
+@functools.lru_cache(maxsize=512)
+def _matrices(key: str):
+    shape, n, spacing, lateral, side = key.split("|")
+    F, narrow = formation_params(shape, int(n), float(spacing), float(lateral), side)
+    if key in _table():
+        entry = _table()[key]
+        return None if entry is None else (np.asarray(entry[0]), np.asarray(entry[1]))
+    return design_pair(F, narrow)  # not in the table: design now (slow for large N)
 
 
 @dataclass(frozen=True)
@@ -75,26 +118,20 @@ class RandomSpec:
         n = self.n_followers
         for _ in range(50):
             shape = self.shapes[int(rng.integers(len(self.shapes)))]
-            spacing = 0.5 * int(rng.integers(9, 13))  # 4.5 .. 6 m
-            arms = {"triangle": (n + 1) // 2, "echelon": n, "diamond": 1, "line": 1}[shape]
-            lateral = min(0.5 * int(rng.integers(5, 8)), 6.0 / arms)  # 2.5 .. 3.5 m, l_m <= 6 m
-            kwargs = {"spacing": spacing} if shape == "line" else {"spacing": spacing, "lateral": lateral}
-            if shape == "echelon":
-                kwargs["side"] = "left" if rng.random() < 0.5 else "right"
-            F = fm.make(shape, n, **kwargs)
-            narrow = fm.line(n, spacing)
+            spacing = _SPACINGS[int(rng.integers(len(_SPACINGS)))]
+            lateral = _LATERALS[int(rng.integers(len(_LATERALS)))]
+            side = ("left", "right")[int(rng.integers(2))] if shape == "echelon" else "-"
+            F, narrow = formation_params(shape, n, spacing, lateral, side)
             try:
                 check_formation(F, shape, vehicle, d_min, 0.3)
-                if shape != "line":
-                    mats = {
-                        ("nominal", "narrow"): _designed(formation_rows(F), formation_rows(narrow), d_min, 0.6),
-                        ("narrow", "nominal"): _designed(formation_rows(narrow), formation_rows(F), d_min, 0.6),
-                    }
-                else:
-                    mats = {}
-            except ValueError:  # infeasible draw (InfeasibleReconfiguration included): draw again
+            except ValueError:
                 continue
-            return shape, F, narrow, mats
+            if shape == "line":
+                return shape, F, narrow, {}
+            pair = _matrices(formation_key(shape, n, spacing, lateral, side))
+            if pair is None:  # no safe reconfiguration for this draw: draw again
+                continue
+            return shape, F, narrow, {("nominal", "narrow"): pair[0], ("narrow", "nominal"): pair[1]}
         raise RuntimeError("could not draw a feasible formation")  # pragma: no cover
 
     @staticmethod
@@ -117,8 +154,7 @@ class RandomSpec:
         if rng is None:
             raise ValueError("the random scenario needs a numpy Generator (reset(seed=...))")
         vehicle = VehicleParams()
-        # d_T_min between rear axles: two footprints (R_v = 1.18 m) plus room for tracking errors
-        d_min = 3.5
+        d_min = _D_MIN
         shape, F, narrow, mats = self._formation(rng, vehicle, d_min)
         n_legs = int(rng.integers(self.n_waypoints[0], self.n_waypoints[1] + 1))
         route, legs = self._route(rng, n_legs)
@@ -209,7 +245,7 @@ class RandomSpec:
             horizon=horizon,
             d_min=d_min,
             leader_speed=self.leader_speed,
-            max_rate=0.6,
+            max_rate=_MAX_RATE,
             extra={"shape": shape},
         )
 
