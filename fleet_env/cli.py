@@ -68,14 +68,16 @@ class _Progress:
     def update(self, n: int = 1) -> None:
         self.n += n
         pct = int(100 * self.n / self.total)
-        if pct != self._last:
+        tty = sys.stderr.isatty()
+        if pct != self._last and (tty or pct % 10 == 0):  # a log gets one line per 10 %
             self._last = pct
             bar = "#" * (pct // 4) + "." * (25 - pct // 4)
-            sys.stderr.write(f"\r{self.label} [{bar}] {pct:3d}% ({self.n}/{self.total})")
+            sys.stderr.write(f"{chr(13) if tty else ''}{self.label} [{bar}] {pct:3d}% ({self.n}/{self.total}){'' if tty else chr(10)}")
             sys.stderr.flush()
 
     def close(self) -> None:
-        sys.stderr.write("\n")
+        if sys.stderr.isatty():
+            sys.stderr.write("\n")
 
 
 def _demo(args) -> int:

@@ -241,3 +241,29 @@ def test_random_matrix_table_is_certified_and_reproducible():
     for key in ("triangle|2|5|2.5|-", "diamond|3|6|3|-", "echelon|4|5|3|left"):
         _, regenerated = precompute._one(key)
         np.testing.assert_array_equal(np.asarray(regenerated[0]), np.asarray(table[key][0]))
+
+
+def test_scenario_validation_names_the_problem():
+    from fleet_env import formation as fm
+    from fleet_env.scenarios import Scenario, Waypoint
+    from fleet_env.vehicle import VehicleParams
+    from fleet_env.world import Scene
+
+    base = dict(
+        name="t", vehicle=VehicleParams(), scene=Scene(), leader_start=(0, 0, 0),
+        follower_starts=((-6, -3, 0), (-6, 3, 0)), formations={"tri": fm.PAPER_TRIANGLE, "line": fm.PAPER_LINE},
+        nominal="tri", narrow="line", matrices={}, route=(Waypoint(50, 0, 0, 0.0),),
+    )
+    assert Scenario(**base).matrices[("tri", "line")].shape == (2, 2)  # designed when not given
+    with pytest.raises(ValueError, match="scenario.lookahead"):
+        Scenario(**{**base, "lookahead": -1.0})
+    with pytest.raises(ValueError, match="narrow formation 'column'"):
+        Scenario(**{**base, "narrow": "column"})
+    with pytest.raises(ValueError, match="formation 'wide' is infeasible for the vehicle limits"):
+        Scenario(**{**base, "formations": {**base["formations"], "wide": [[-5.0, -40.0], [-5.0, 40.0]]}})
+    with pytest.raises(ValueError, match="formation 'close' is infeasible: targets"):
+        Scenario(**{**base, "formations": {**base["formations"], "close": [[-5.0, -0.5], [-5.0, 0.5]]}})
+    with pytest.raises(fm.InfeasibleReconfiguration, match=r"\(0, 1\)"):
+        Scenario(**{**base, "formations": {"tri": fm.PAPER_TRIANGLE, "line": fm.PAPER_TRIANGLE[::-1]}})
+    with pytest.raises(ValueError, match="brings targets"):
+        Scenario(**{**base, "matrices": {("tri", "line"): [[-1.73, -2.754], [2.754, -0.398]]}})  # closest 1.05 m

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fleet_env import formation as fm
+from fleet_env._validate import positive
 from fleet_env.vehicle import T_S, VehicleParams
 from fleet_env.world import Scene
 
@@ -95,6 +96,8 @@ class Scenario:
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        for name in ("d_min", "dt", "leader_speed", "waypoint_threshold", "lookahead", "min_leader_speed", "max_rate", "sfr_tolerance"):
+            positive(f"scenario.{name}", getattr(self, name))
         n = len(self.follower_starts)
         if n < 1:
             raise ValueError("a scenario needs at least one follower (follower_starts is empty)")
