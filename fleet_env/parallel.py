@@ -97,6 +97,8 @@ class FleetParallelEnv(ParallelEnv):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.config = cfgmod.merge(cfgmod.EnvConfig(scenario=scenario), overrides)
         self.spec_ = make_spec(self.config.scenario, self.config.scenario_options)
+        if not self.spec_.seeded:  # a fixed layout: build (and validate) it now, once
+            self.scenario = self.spec_.build(None)
         self.render_mode = render_mode
         self.n_followers = self.spec_.n_followers
         self.possible_agents = [f"follower_{i}" for i in range(self.n_followers)]
@@ -106,7 +108,8 @@ class FleetParallelEnv(ParallelEnv):
         self._build_spaces()
         self._np_random = None
         self._renderer = None
-        self.scenario = None
+        if self.spec_.seeded:
+            self.scenario = None
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / vm.T_S)))
 
     # ------------------------------------------------------------------ spaces

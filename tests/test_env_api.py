@@ -267,3 +267,14 @@ def test_scenario_validation_names_the_problem():
         Scenario(**{**base, "formations": {"tri": fm.PAPER_TRIANGLE, "line": fm.PAPER_TRIANGLE[::-1]}})
     with pytest.raises(ValueError, match="brings targets"):
         Scenario(**{**base, "matrices": {("tri", "line"): [[-1.73, -2.754], [2.754, -0.398]]}})  # closest 1.05 m
+
+
+def test_formation_infeasible_for_the_vehicle_limits_is_a_clear_error():
+    with pytest.raises(ValueError, match="formation 'triangle' is infeasible for the vehicle limits"):
+        fleet_env.parallel_env("paper", scenario_options={"triangle": [[-5.0, -40.0], [-5.0, 40.0]]})
+    with pytest.raises(ValueError, match="formation 'line' is infeasible: targets"):
+        fleet_env.parallel_env("paper", scenario_options={"line": [[-5.0, 0.0], [-6.0, 0.0]]})
+    with pytest.raises(ValueError, match="scenario_options.triangle has a non-finite"):
+        fleet_env.parallel_env("paper", scenario_options={"triangle": [[-5.0, float("nan")], [-5.0, 3.0]]})
+    env = fleet_env.parallel_env("paper", scenario_options={"triangle": [[-6.0, -2.5], [-6.0, 2.5]]})
+    assert env.scenario.matrices[("triangle", "line")] is not None  # designed for the new pair

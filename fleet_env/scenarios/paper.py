@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+import numpy as np
+
 from fleet_env import formation as fm
 from fleet_env.scenarios.base import Scenario, Waypoint
 from fleet_env.vehicle import VehicleParams
@@ -26,6 +28,8 @@ class PaperSpec:
         leader_speed: the leader's cruise cap [m/s].
         obstacle_x: x of the box on the route [m].
         obstacle_size: (w, h) of the box [m].
+        triangle, line: the two formations (h, l) rows; with other values than the paper's, the
+            reconfiguration matrices are designed for them (eq. (31) is certified for the paper's only).
     """
 
     seeded: ClassVar[bool] = False  # does build() draw from the generator?
@@ -35,12 +39,18 @@ class PaperSpec:
     obstacle_x: float = 45.0
     obstacle_size: tuple[float, float] = (2.0, 2.0)
     n_followers: int = 2
+    triangle: tuple = tuple(map(tuple, fm.PAPER_TRIANGLE.tolist()))
+    line: tuple = tuple(map(tuple, fm.PAPER_LINE.tolist()))
 
     def __post_init__(self) -> None:
         if self.n_followers != 2:
             raise ValueError("scenario 'paper' has exactly 2 followers; use scenario='random' to vary N")
 
     def build(self, rng=None) -> Scenario:
+        tri = fm.as_formation(self.triangle, "scenario_options.triangle", n=2)
+        line = fm.as_formation(self.line, "scenario_options.line", n=2)
+        paper = np.array_equal(tri, fm.PAPER_TRIANGLE) and np.array_equal(line, fm.PAPER_LINE)
+        matrices = {("triangle", "line"): fm.PAPER_A, ("line", "triangle"): fm.PAPER_A} if paper else {}
         route = (
             Waypoint(30.0, 0.0, 0.0, 1.0),
             Waypoint(60.0, 0.0, 0.0, 1.0),
@@ -54,10 +64,10 @@ class PaperSpec:
             scene=Scene(obstacles=(Box((self.obstacle_x, 0.0), self.obstacle_size),)),
             leader_start=(0.0, 0.0, 0.0),
             follower_starts=((-6.0, -3.0, 0.0), (-6.0, 3.0, 0.0)),
-            formations={"triangle": fm.PAPER_TRIANGLE, "line": fm.PAPER_LINE},
+            formations={"triangle": tri, "line": line},
             nominal="triangle",
             narrow="line",
-            matrices={("triangle", "line"): fm.PAPER_A, ("line", "triangle"): fm.PAPER_A},
+            matrices=matrices,
             route=route,
             horizon=self.horizon,
             d_min=2.0,
