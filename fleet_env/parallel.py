@@ -73,7 +73,6 @@ the valid ones.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from gymnasium import spaces

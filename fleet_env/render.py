@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from fleet_env import vehicle as vm
-from fleet_env.world import Box, Circle, Polygon
+from fleet_env.world import Box, Circle
 
 BACKGROUND = (245, 245, 240)
 OBSTACLE = (90, 90, 90)

@@ -3,7 +3,6 @@
 import math
 
 import numpy as np
-import pymunk
 import pytest
 
 from fleet_env import vehicle as vm

@@ -88,11 +88,6 @@ def inflate(ellipses, margin: float) -> np.ndarray:
     return e
 
 
-def to_frame(ellipses, pose) -> np.ndarray:
-    """Ellipses (M, 5) expressed in the frame of ``pose`` = (x, y, theta)."""
-    return to_frames(ellipses, np.asarray(pose, dtype=float).reshape(1, 3))[0]
-
-
 def to_frames(ellipses, poses) -> np.ndarray:
     """Ellipses (M, 5) in the frames of each of the (N, 3) ``poses``: (N, M, 5)."""
     e = np.asarray(ellipses, dtype=float).reshape(-1, 5)

@@ -42,10 +42,6 @@ class NarrowZone:
     reason: str = ""
 
 
-def _as_rows(F) -> tuple[tuple[float, float], ...]:
-    return tuple((float(h), float(l)) for h, l in np.asarray(F, dtype=float))
-
-
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A fully specified episode layout.
@@ -171,8 +167,3 @@ def check_formation(F, name: str, vehicle: VehicleParams, d_min: float, min_lead
             f"formation {name!r} is infeasible for the vehicle limits: l_m = {lim.l_m:.2f} m gives a leader bound "
             f"v_L_max = {lim.v_max:.2f} m/s (eq. (29)) < min_leader_speed = {min_leader_speed} m/s"
         )
-
-
-def formation_rows(F) -> tuple[tuple[float, float], ...]:
-    """A formation as nested tuples (for frozen spec dataclasses)."""
-    return _as_rows(F)
