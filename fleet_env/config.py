@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from fleet_env.conditions import ConditionsConfig
 from fleet_env.control.limit_cycle import LimitCycleConfig
 from fleet_env.control.lyapunov import LyapunovGains
 from fleet_env.sensors import LidarConfig
@@ -134,6 +135,7 @@ class EnvConfig:
     observation: ObservationConfig = field(default_factory=ObservationConfig)
     termination: TerminationConfig = field(default_factory=TerminationConfig)
     control: ExpertConfig = field(default_factory=ExpertConfig)
+    conditions: ConditionsConfig = field(default_factory=ConditionsConfig)
     render: RenderConfig = field(default_factory=RenderConfig)
 
     def __post_init__(self) -> None:

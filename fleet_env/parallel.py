@@ -50,11 +50,19 @@ Per follower, each term in ``infos[agent]["reward_terms"]`` (weights in ``Reward
   (``termination.end_on_collision``, default True; otherwise the colliders are held and the episode goes on);
 * truncated (all agents): after ``max_steps`` steps (default: the scenario's horizon).
 
+## Conditions
+
+``conditions`` (:class:`fleet_env.conditions.ConditionsConfig`, all off by default): the target entries of
+the observation (indices 0-5) come from the last broadcast the follower received (``latency_steps`` old, lost
+with probability ``packet_loss``, optionally noisy) and are expressed from its own, optionally noisy, pose.
+Rewards, infos and metrics always use the true targets and poses.
+
 ## Infos
 
 ``infos[agent]``: ``target_pose`` (3,), ``target_velocity`` (v_T, omega_T), ``tracking_error`` [m],
 ``nearest_vehicle_distance`` [m, centre to centre], ``collision`` (bool, this step, any contact of this
-follower), ``command`` (v, gamma) applied, ``reward_terms``, ``fleet`` (shared: step, formation (N, 2),
+follower), ``command`` (v, gamma) applied, ``reward_terms``, ``broadcast_age`` (steps since the target broadcast this
+follower holds was sent; 0 on the ideal link), ``fleet`` (shared: step, formation (N, 2),
 reconfiguring, route_progress [0, 1], leader_done) and ``privileged`` = {``obstacle_ellipses``: (M, 5)
 enclosing ellipses (cx, cy, A, B, Omega) in the follower's frame} (true shapes; a policy that uses them is
 not sensor-only).
@@ -63,7 +71,7 @@ not sensor-only).
 
 ``fleet_env.parallel_env(scenario="paper", render_mode=None, **overrides)``: ``overrides`` are
 :class:`fleet_env.config.EnvConfig` fields (``scenario_options``, ``max_steps``, ``reward``,
-``observation``, ``termination``, ``control``, ``render``) merged recursively; unknown keys raise ValueError listing
+``observation``, ``termination``, ``control``, ``conditions``, ``render``) merged recursively; unknown keys raise ValueError listing
 the valid ones.
 
 ## Version history
@@ -81,6 +89,7 @@ from pettingzoo import ParallelEnv
 
 from fleet_env import config as cfgmod
 from fleet_env import vehicle as vm
+from fleet_env.conditions import Channel
 from fleet_env.control.ellipses import scene_ellipses, to_frames
 from fleet_env.leader import Leader
 from fleet_env.scenarios import make_spec
@@ -176,6 +185,9 @@ class FleetParallelEnv(ParallelEnv):
         self._sensors = np.arange(1, self.n_followers + 1)
         self._rows = np.arange(self.n_followers)
         self.targets = self.leader.targets(0.0)
+        tg = self.targets
+        self.channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
+        self.channel.reset(tg.pose, tg.v, tg.omega)
         self._last_contacts = []
         obs, infos, _ = self._observe(np.zeros(self.n_followers, dtype=bool), first=True)
         return obs, infos
@@ -211,7 +223,9 @@ class FleetParallelEnv(ParallelEnv):
         v_l, g_l = leader.command(world.pose[0])
         result = world.step(np.concatenate([[v_l], v_f]), np.concatenate([[g_l], g_f]))
         leader.after_step(world.pose[0], world.v[0], world.gamma[0], self.dt)
-        self.targets = leader.targets(float(world.v[0]))
+        self.targets = tg = leader.targets(float(world.v[0]))
+        if not self.config.conditions.ideal_link:
+            self.channel.transmit(tg.pose, tg.v, tg.omega, self.np_random)
         self.step_count += 1
         self._last_contacts = result.contacts
         hit = np.zeros(self.n_followers + 1, dtype=bool)
@@ -239,14 +253,25 @@ class FleetParallelEnv(ParallelEnv):
         c, s = c_all[1:], s_all[1:]
         fp = pose[1:]
         obs = np.empty((n, self._obs_low.size))
-        # target errors in each follower's frame
+        # the true target errors (reward, infos) ...
         dx, dy = tg.pose[:, 0] - fp[:, 0], tg.pose[:, 1] - fp[:, 1]
-        e_x = obs[:, 0] = c * dx + s * dy
-        e_y = obs[:, 1] = c * dy - s * dx
+        e_x, e_y = c * dx + s * dy, c * dy - s * dx
         e_th = tg.pose[:, 2] - fp[:, 2]
-        cos_e = obs[:, 3] = np.cos(e_th)
-        obs[:, 2] = np.sin(e_th)
-        obs[:, 4], obs[:, 5], obs[:, 6], obs[:, 7] = tg.v, tg.omega, v_all[1:], g_all[1:]
+        cos_e = np.cos(e_th)
+        cond = self.config.conditions
+        if cond.ideal_link and cond.ideal_localisation:
+            obs[:, 0], obs[:, 1], obs[:, 2], obs[:, 3] = e_x, e_y, np.sin(e_th), cos_e
+            obs[:, 4], obs[:, 5] = tg.v, tg.omega
+        else:  # ... and what the follower sees: the last broadcast it received, from where it thinks it is
+            ch = self.channel
+            seen = tg if cond.ideal_link else ch
+            me = ch.localise(fp, self.np_random)
+            cm, sm = np.cos(me[:, 2]), np.sin(me[:, 2])
+            dxm, dym = seen.pose[:, 0] - me[:, 0], seen.pose[:, 1] - me[:, 1]
+            obs[:, 0], obs[:, 1] = cm * dxm + sm * dym, cm * dym - sm * dxm
+            obs[:, 2], obs[:, 3] = np.sin(seen.pose[:, 2] - me[:, 2]), np.cos(seen.pose[:, 2] - me[:, 2])
+            obs[:, 4], obs[:, 5] = seen.v, seen.omega
+        obs[:, 6], obs[:, 7] = v_all[1:], g_all[1:]
         obs[:, 8 : 8 + B] = self.lidar.scan(pose, p, world.geometry, self.np_random if oc.lidar.noise_std > 0 else None, sensors=self._sensors)
         # neighbours: footprint centres and their velocities
         off = p.center_offset
@@ -300,7 +325,7 @@ class FleetParallelEnv(ParallelEnv):
         tv[:, 0], tv[:, 1] = tg.v, tg.omega
         columns = zip(
             tg.pose.copy(), tv, d.tolist(), nearest.tolist(), collided.tolist(), cmd,
-            r_track.tolist(), r_head.tolist(), r_smooth.tolist(), r_coll.tolist(), ell,
+            r_track.tolist(), r_head.tolist(), r_smooth.tolist(), r_coll.tolist(), ell, self.channel.age.tolist(),
         )
         obs_out, infos = {}, {}
         for i, (agent, col) in enumerate(zip(self.agents, columns)):
@@ -313,6 +338,7 @@ class FleetParallelEnv(ParallelEnv):
                 "collision": col[4],
                 "command": col[5],
                 "reward_terms": {"tracking": col[6], "heading": col[7], "smoothness": col[8], "collision": col[9]},
+                "broadcast_age": col[11],
                 "fleet": fleet,
                 "privileged": {"obstacle_ellipses": col[10]},
             }

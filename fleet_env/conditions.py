@@ -1,0 +1,104 @@
+"""Conditions beyond the paper's ideal link and localisation (SPEC 8, the paper's future work).
+
+The leader broadcasts its followers' targets every step (Sec. IV-B: the targets are computed by the leader
+and sent over Wi-Fi). :class:`Channel` models that link: each follower's observation uses the last
+broadcast it received, ``latency_steps`` old, a broadcast is lost with probability ``packet_loss`` per
+follower (the follower keeps the previous one), and Gaussian noise can corrupt what arrives. Localisation
+noise corrupts each follower's own pose in its observation (target error and neighbours; the lidar is
+relative and unaffected). All defaults are off: the ideal link of the paper. Every draw comes from the
+env's generator, and none is made for a condition that is off.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ConditionsConfig:
+    """Link and localisation conditions (all off by default).
+
+    Attributes:
+        latency_steps: age of the broadcast a follower sees [steps of T_s] (3 = 0.3 s).
+        packet_loss: probability that a follower misses a broadcast, in [0, 1].
+        broadcast_position_std: noise on the received target position [m].
+        broadcast_heading_std: noise on the received target heading [rad].
+        broadcast_speed_std: noise on the received target speed [m/s] (and yaw rate, scaled by 1/r_c_min).
+        localisation_position_std: noise on the follower's own position in its observation [m].
+        localisation_heading_std: noise on the follower's own heading in its observation [rad].
+    """
+
+    latency_steps: int = 0
+    packet_loss: float = 0.0
+    broadcast_position_std: float = 0.0
+    broadcast_heading_std: float = 0.0
+    broadcast_speed_std: float = 0.0
+    localisation_position_std: float = 0.0
+    localisation_heading_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.latency_steps, int) or self.latency_steps < 0:
+            raise ValueError(f"conditions.latency_steps must be an integer >= 0, got {self.latency_steps!r}")
+        if not (0.0 <= self.packet_loss <= 1.0):
+            raise ValueError(f"conditions.packet_loss must lie in [0, 1], got {self.packet_loss!r}")
+        for name in ("broadcast_position_std", "broadcast_heading_std", "broadcast_speed_std",
+                     "localisation_position_std", "localisation_heading_std"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"conditions.{name} must be a finite number >= 0, got {v!r}")
+
+    @property
+    def ideal_link(self) -> bool:
+        return (self.latency_steps == 0 and self.packet_loss == 0.0 and self.broadcast_position_std == 0.0
+                and self.broadcast_heading_std == 0.0 and self.broadcast_speed_std == 0.0)
+
+    @property
+    def ideal_localisation(self) -> bool:
+        return self.localisation_position_std == 0.0 and self.localisation_heading_std == 0.0
+
+
+class Channel:
+    """The leader -> followers link for N followers: what each follower has received."""
+
+    def __init__(self, cfg: ConditionsConfig, n: int, r_c_min: float):
+        self.cfg, self.n, self.r_c_min = cfg, n, r_c_min
+
+    def reset(self, pose: np.ndarray, v: np.ndarray, omega: np.ndarray) -> None:
+        """At reset every follower holds the first broadcast, exact (the link starts synchronised)."""
+        packet = (pose.copy(), v.copy(), omega.copy())
+        self._history = deque([packet] * (self.cfg.latency_steps + 1), maxlen=self.cfg.latency_steps + 1)
+        self.pose, self.v, self.omega = (a.copy() for a in packet)
+        self.age = np.zeros(self.n, dtype=int)  # steps since each follower's broadcast was sent
+
+    def transmit(self, pose: np.ndarray, v: np.ndarray, omega: np.ndarray, rng: np.random.Generator) -> None:
+        """The leader sends this step's targets; each follower receives the one ``latency_steps`` old."""
+        c = self.cfg
+        self._history.append((pose.copy(), v.copy(), omega.copy()))
+        sent_pose, sent_v, sent_omega = self._history[0]
+        got = np.ones(self.n, dtype=bool) if c.packet_loss == 0.0 else rng.random(self.n) >= c.packet_loss
+        new_pose, new_v, new_omega = sent_pose.copy(), sent_v.copy(), sent_omega.copy()
+        if c.broadcast_position_std > 0:
+            new_pose[:, :2] += rng.normal(0.0, c.broadcast_position_std, (self.n, 2))
+        if c.broadcast_heading_std > 0:
+            new_pose[:, 2] += rng.normal(0.0, c.broadcast_heading_std, self.n)
+        if c.broadcast_speed_std > 0:
+            new_v += rng.normal(0.0, c.broadcast_speed_std, self.n)
+            new_omega += rng.normal(0.0, c.broadcast_speed_std / self.r_c_min, self.n)
+        self.pose[got], self.v[got], self.omega[got] = new_pose[got], new_v[got], new_omega[got]
+        self.age = np.where(got, c.latency_steps, self.age + 1)
+
+    def localise(self, pose: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """The followers' own poses (N, 3) as they believe them to be."""
+        c = self.cfg
+        if c.ideal_localisation:
+            return pose
+        out = pose.copy()
+        if c.localisation_position_std > 0:
+            out[:, :2] += rng.normal(0.0, c.localisation_position_std, (self.n, 2))
+        if c.localisation_heading_std > 0:
+            out[:, 2] += rng.normal(0.0, c.localisation_heading_std, self.n)
+        return out
