@@ -1,0 +1,88 @@
+"""Simple follower policies with the ExpertPolicy interface (``reset(seed=None)``, ``act(obs, infos=None)``).
+
+All read only the observation (``env.observation_layout``) and answer in the normalised action space.
+
+* :class:`PurePursuit`: steers on the arc through the virtual target (curvature 2 e_y / d^2), speed
+  v_T + k_v e_x.
+* :class:`Proportional`: heading toward the target proportional to the bearing, speed proportional to the
+  distance ahead.
+* :class:`ZeroAction`: the normalised action (0, 0): half speed, straight.
+* :class:`RandomAction`: uniform in [-1, 1]^2 from its own generator, seeded by ``reset(seed)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from baselines.expert import _unwrapped
+
+
+class _ObsPolicy:
+    def __init__(self, env):
+        self.env = _unwrapped(env)
+        self.layout = self.env.observation_layout
+        self.params = self.env.params
+
+    def reset(self, seed: int | None = None) -> None:
+        pass
+
+    def _fields(self, observations):
+        agents = list(observations)
+        obs = np.stack([np.asarray(observations[a], dtype=float) for a in agents]) if agents else np.zeros((0, 1))
+        col = lambda name: obs[:, self.layout[name]][:, 0]  # noqa: E731
+        return agents, col
+
+    def _actions(self, agents, v, gamma) -> dict:
+        p = self.params
+        a0 = np.clip(2.0 * np.asarray(v) / p.v_max - 1.0, -1.0, 1.0)
+        a1 = np.clip(np.asarray(gamma) / p.gamma_max, -1.0, 1.0)
+        return {a: np.array([a0[i], a1[i]], dtype=np.float32) for i, a in enumerate(agents)}
+
+
+class PurePursuit(_ObsPolicy):
+    """Pure pursuit of the virtual target; ``k_v`` [1/s] closes the distance ahead."""
+
+    def __init__(self, env, k_v: float = 0.5):
+        super().__init__(env)
+        self.k_v = k_v
+
+    def act(self, observations, infos=None) -> dict:
+        agents, col = self._fields(observations)
+        e_x, e_y, v_T = col("e_x"), col("e_y"), col("target_speed")
+        d2 = np.maximum(e_x**2 + e_y**2, 1e-6)
+        gamma = np.arctan(self.params.wheelbase * 2.0 * e_y / d2)
+        return self._actions(agents, v_T + self.k_v * e_x, gamma)
+
+
+class Proportional(_ObsPolicy):
+    """Go to the target: gamma = k_h * bearing, v = k_d * e_x (forward only)."""
+
+    def __init__(self, env, k_h: float = 1.0, k_d: float = 0.8):
+        super().__init__(env)
+        self.k_h, self.k_d = k_h, k_d
+
+    def act(self, observations, infos=None) -> dict:
+        agents, col = self._fields(observations)
+        e_x, e_y = col("e_x"), col("e_y")
+        return self._actions(agents, self.k_d * e_x, self.k_h * np.arctan2(e_y, np.abs(e_x) + 1e-9))
+
+
+class ZeroAction(_ObsPolicy):
+    """The normalised zero action for every agent (half speed, straight ahead)."""
+
+    def act(self, observations, infos=None) -> dict:
+        return {a: np.zeros(2, dtype=np.float32) for a in observations}
+
+
+class RandomAction(_ObsPolicy):
+    """Uniform random actions from a generator seeded by :meth:`reset`."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.rng = np.random.default_rng()
+
+    def reset(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, observations, infos=None) -> dict:
+        return {a: self.rng.uniform(-1.0, 1.0, 2).astype(np.float32) for a in observations}
