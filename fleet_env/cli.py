@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -150,6 +151,25 @@ def _demo(args) -> int:
     return 0
 
 
+def _reproduce(args) -> int:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        print("reproduce needs matplotlib: pip install 'fleet-env[plot]'", file=sys.stderr)
+        return 2
+    from fleet_env.reproduce import reproduce
+
+    result, paths = reproduce(args.out, args.max_steps)
+    width = max(len(c["claim"]) for c in result)
+    for c in result:
+        measured = f"{c['measured']:.4g}" if isinstance(c["measured"], float) else str(c["measured"])
+        print(f"{'PASS' if c['pass'] else 'FAIL'}  {c['claim']:<{width}}  {measured} {c['unit']}")
+    for path in paths:
+        print(f"wrote {path}")
+    print(f"wrote {Path(args.out) / 'claims.json'}")
+    return 0 if all(c["pass"] for c in result) else 1
+
+
 def _show(frame, window, fps):
     import pygame
 
@@ -179,11 +199,16 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--gif-every", type=int, default=5, help="keep every k-th frame in the GIF (default 5)")
     demo.add_argument("--gif-speed", type=float, default=2.0, help="GIF playback speed-up (default 2)")
     demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    rep = sub.add_parser("reproduce", help="the paper's Sec. VI experiment: figures and checked claims")
+    rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
+    rep.add_argument("--max-steps", type=int, default=None, help="cut the episode (default: the full scenario)")
     nums = sub.add_parser("paper-numbers", help="print the paper's numbers computed by the formation layer")
     nums.add_argument("--seconds", type=float, default=30.0, help="simulated time [s] (default 30)")
     args = parser.parse_args(argv)
     if args.command == "demo":
         return _demo(args)
+    if args.command == "reproduce":
+        return _reproduce(args)
     if args.command == "paper-numbers":
         if not (math.isfinite(args.seconds) and args.seconds > 0):
             parser.error("--seconds must be positive")

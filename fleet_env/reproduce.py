@@ -1,0 +1,226 @@
+"""Reproduce the paper's Section VI experiment: figures in the paper's layout and its claims checked.
+
+``fleet-env reproduce [--out DIR] [--max-steps N]`` runs the ``paper`` scenario with the expert (oracle)
+and writes, under DIR:
+
+* ``fig12_trajectories.png``: the three vehicles' paths, the obstacle, formation snapshots;
+* ``fig13a_distances.png``: inter-vehicle distances with the d_T_min line;
+* ``fig13b_formation.png``: h_i(t) and l_i(t);
+* ``fig13c_commands.png``: v and gamma of every vehicle with their limits;
+* ``fig9_sfr.png``: the two-target SFR of Fig. 9 (gains a_1 = -0.5, a_2 = -1, a_12 = -0.5, d_T_min = 0.5 m)
+  on the pair F^i = {(-2, -1), (-2, 1)} -> F^n = {(-1.5, 0), (-2.5, 0)}: the vertices swap sides while their
+  distance shrinks from 2 m to 1 m, target 2 falling back, as in the paper's description;
+* ``claims.json``: each claim of the paper with its statement, the measured figure and pass/fail.
+
+The command exits with status 1 when a claim fails. Needs matplotlib (the ``plot`` extra).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from fleet_env import formation as fm
+
+FIG9_FROM = np.array([[-2.0, -1.0], [-2.0, 1.0]])
+FIG9_TO = np.array([[-1.5, 0.0], [-2.5, 0.0]])
+FIG9_A = fm.reconfiguration_matrix([-0.5, -1.0], {(0, 1): -0.5})
+FIG9_D_MIN = 0.5
+
+
+def run_paper(max_steps: int | None = None, seed: int = 0) -> dict:
+    """One expert episode on ``paper``; returns its time series."""
+    import fleet_env
+    from baselines.expert import ExpertPolicy
+
+    env = fleet_env.parallel_env("paper", **({"max_steps": max_steps} if max_steps else {}))
+    policy = ExpertPolicy(env, "oracle")
+    obs, infos = env.reset(seed=seed)
+    policy.reset(seed=seed)
+    rows = {"pose": [env.world.pose.copy()], "v": [env.world.v.copy()], "gamma": [env.world.gamma.copy()],
+            "formation": [env.leader.formation.copy()], "error": [[infos[a]["tracking_error"] for a in env.agents]],
+            "collision": [False]}
+    while env.agents:
+        obs, _, terms, _, infos = env.step(policy.act(obs, infos))
+        rows["pose"].append(env.world.pose.copy())
+        rows["v"].append(env.world.v.copy())
+        rows["gamma"].append(env.world.gamma.copy())
+        rows["formation"].append(env.leader.formation.copy())
+        rows["error"].append([infos[a]["tracking_error"] for a in infos])
+        rows["collision"].append(any(i["collision"] for i in infos.values()))
+    series = {k: np.asarray(v) for k, v in rows.items()}
+    series["t"] = np.arange(len(series["pose"])) * env.dt
+    series["events"] = [dict(e) for e in env.leader.events]
+    series["env"] = env
+    return series
+
+
+def _distances(pose: np.ndarray, params) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    from fleet_env.vehicle import footprint_centres
+
+    n = pose.shape[1]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    c = np.stack([footprint_centres(p, params) for p in pose])  # (T, n, 2)
+    return np.stack([np.linalg.norm(c[:, i] - c[:, j], axis=1) for i, j in pairs], axis=1), pairs
+
+
+def claims(series: dict) -> list[dict]:
+    """The paper's claims (Sec. VI-B), measured on the run."""
+    env = series["env"]
+    p, sc = env.params, env.scenario
+    dist, _ = _distances(series["pose"], p)
+    steps = np.linalg.norm(np.diff(series["formation"], axis=0), axis=2) if len(series["formation"]) > 1 else np.zeros((1, 1))
+    step_bound = max(0.715 * math.sqrt(2) * env.dt, sc.sfr_tolerance)  # |f'| <= sqrt(2) * 0.715, or the snap
+    v_max, g_max = float(series["v"].max()), float(np.abs(series["gamma"]).max())
+    radius = p.wheelbase / math.tan(g_max) if g_max > 0 else math.inf
+    done = [e for e in series["events"] if e["end_step"] is not None]
+    kinds = {(e["from"], e["to"]) for e in done}
+    held = _held_error(series)
+    out = [
+        ("no_collision", "no collision among the vehicles or with the obstacle", int(np.sum(series["collision"])), "contacts", lambda m: m == 0),
+        ("distance_above_minimum", f"inter-vehicle distance always above the authorised minimum d_T_min = {sc.d_min} m",
+         float(dist.min()), "m (closest footprint centres)", lambda m: m >= sc.d_min),
+        ("speed_within_v_max", f"commands within v_max = {p.v_max} m/s", v_max, "m/s (largest v)", lambda m: m <= p.v_max + 1e-9),
+        ("radius_within_r_c_min", f"commands within r_c_min = {p.r_c_min} m", radius, "m (tightest turning radius)", lambda m: m >= p.r_c_min - 1e-9),
+        ("smooth_formation", "smooth f_i(t): no step moves a target by more than the SFR's rate allows "
+         f"(|h_i'|, |l_i'| <= 0.715 m/s) or the {sc.sfr_tolerance} m completion snap",
+         float(steps.max()), f"m (largest per-step change of f_i; bound {step_bound:.4f} m)", lambda m: m <= step_bound + 1e-9),
+        ("both_shapes_reached_and_kept", "formation reached and kept in both shapes (triangle -> line -> triangle)",
+         held, "m (mean tracking error while a shape is held, after settling)",
+         lambda m: {("triangle", "line"), ("line", "triangle")} <= kinds and m < 0.25),
+    ]
+    return [{"claim": name, "paper": text, "measured": measured, "unit": unit, "pass": bool(ok(measured))}
+            for name, text, measured, unit, ok in out]
+
+
+def _held_error(series: dict) -> float:
+    """Mean tracking error over the steps where no reconfiguration runs, from 10 s on."""
+    env = series["env"]
+    running = np.zeros(len(series["t"]), dtype=bool)
+    for e in series["events"]:
+        end = e["end_step"] if e["end_step"] is not None else len(running)
+        running[e["start_step"] : end + 1] = True
+    keep = (~running) & (series["t"] >= 10.0)
+    return float(series["error"][keep].mean()) if keep.any() else math.nan
+
+
+def figures(series: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon as MplPolygon
+
+    from fleet_env.vehicle import footprints
+    from fleet_env.world import Box, Circle
+
+    env = series["env"]
+    p, sc = env.params, env.scenario
+    t, pose = series["t"], series["pose"]
+    names = ["leader"] + [f"follower {i + 1}" for i in range(pose.shape[1] - 1)]
+    colors = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink"]
+    paths = []
+
+    fig, ax = plt.subplots(figsize=(7, 6))
+    for ob in sc.scene.obstacles:
+        if isinstance(ob, Circle):
+            ax.add_patch(plt.Circle(ob.center, ob.radius, color="0.4"))
+        else:
+            ax.add_patch(MplPolygon(ob.vertices() if isinstance(ob, Box) else np.asarray(ob.vertices), color="0.4"))
+    for i in range(pose.shape[1]):
+        ax.plot(pose[:, i, 0], pose[:, i, 1], color=colors[i % len(colors)], label=names[i], lw=1.5)
+    for k in np.linspace(0, len(t) - 1, 8).astype(int):
+        for i, corners in enumerate(footprints(pose[k], p)):
+            ax.add_patch(MplPolygon(corners, fill=False, ec=colors[i % len(colors)], lw=0.8))
+        ax.plot(pose[k, :, 0], pose[k, :, 1], "k:", lw=0.6)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Fig. 12: trajectories with the SFR (snapshots of the formation)")
+    ax.legend(loc="upper left")
+    paths.append(_save(fig, out / "fig12_trajectories.png"))
+
+    dist, pairs = _distances(pose, p)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for k, (i, j) in enumerate(pairs):
+        ax.plot(t, dist[:, k], label=f"{names[i]} - {names[j]}")
+    ax.axhline(sc.d_min, color="k", ls="--", label=f"d_T_min = {sc.d_min} m")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance [m]")
+    ax.set_title("Fig. 13(a): inter-vehicle distances")
+    ax.legend(fontsize=8)
+    paths.append(_save(fig, out / "fig13a_distances.png"))
+
+    F = series["formation"]
+    fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    for i in range(F.shape[1]):
+        axes[0].plot(t, F[:, i, 0], label=f"h_{i + 1}")
+        axes[1].plot(t, F[:, i, 1], label=f"l_{i + 1}")
+    axes[0].set_ylabel("h_i [m]")
+    axes[1].set_ylabel("l_i [m]")
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title("Fig. 13(b): formation coordinates f_i = (h_i, l_i)")
+    for a in axes:
+        a.legend(fontsize=8)
+    paths.append(_save(fig, out / "fig13b_formation.png"))
+
+    fig, axes = plt.subplots(2, 1, figsize=(7, 4.5), sharex=True)
+    for i in range(pose.shape[1]):
+        axes[0].plot(t, series["v"][:, i], color=colors[i % len(colors)], label=names[i])
+        axes[1].plot(t, np.degrees(series["gamma"][:, i]), color=colors[i % len(colors)], label=names[i])
+    axes[0].axhline(p.v_max, color="k", ls="--", label="v_max")
+    for sgn in (1, -1):
+        axes[1].axhline(sgn * math.degrees(p.gamma_max), color="k", ls="--")
+    axes[0].set_ylabel("v [m/s]")
+    axes[1].set_ylabel("gamma [deg]")
+    axes[1].set_xlabel("t [s]")
+    axes[0].set_title(f"Fig. 13(c): commands (limits: v_max = {p.v_max} m/s, r_c_min = {p.r_c_min} m)")
+    axes[0].legend(fontsize=8)
+    paths.append(_save(fig, out / "fig13c_commands.png"))
+
+    ts = np.linspace(0.0, 10.0, 401)
+    E0 = FIG9_TO - FIG9_FROM
+    Fs = np.stack([FIG9_TO - fm.propagate(FIG9_A, E0, tt) for tt in ts])
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    for i in range(2):
+        axes[0].plot(ts, Fs[:, i, 0], label=f"h_{i + 1}")
+        axes[0].plot(ts, Fs[:, i, 1], "--", label=f"l_{i + 1}")
+    axes[0].set_xlabel("t [s]")
+    axes[0].set_ylabel("[m]")
+    axes[0].set_title("Fig. 9(b): f_i(t), m_12 = %.0f" % fm.pair_coefficient(FIG9_A))
+    axes[0].legend(fontsize=8)
+    axes[1].plot(ts, np.linalg.norm(Fs[:, 0] - Fs[:, 1], axis=1), label="|f_1 - f_2|")
+    axes[1].axhline(FIG9_D_MIN, color="k", ls="--", label=f"d_T_min = {FIG9_D_MIN} m")
+    axes[1].set_xlabel("t [s]")
+    axes[1].set_ylabel("[m]")
+    axes[1].set_title("Fig. 9(c): inter-target distance")
+    axes[1].legend(fontsize=8)
+    paths.append(_save(fig, out / "fig9_sfr.png"))
+    return paths
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    return path
+
+
+def reproduce(out: str | Path, max_steps: int | None = None) -> tuple[list[dict], list[Path]]:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    series = run_paper(max_steps)
+    result = claims(series)
+    cert = fm.certify(FIG9_A, FIG9_FROM, FIG9_TO, FIG9_D_MIN, leader=False)
+    result.append({"claim": "fig9_pair_safe", "paper": "the Fig. 9 gains keep the two targets >= d_T_min = 0.5 m apart",
+                   "measured": cert.min_distance, "unit": "m (closest approach)", "pass": bool(cert.safe)})
+    result.append({"claim": "fig9_m12", "paper": "m_12 = 1 for a_1 = -0.5, a_2 = -1, a_12 = -0.5",
+                   "measured": fm.pair_coefficient(FIG9_A), "unit": "", "pass": abs(fm.pair_coefficient(FIG9_A) - 1.0) < 1e-12})
+    paths = figures(series, out)
+    (out / "claims.json").write_text(json.dumps({"steps": int(len(series["t"]) - 1), "claims": result}, indent=2))
+    return result, paths
