@@ -199,6 +199,12 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--gif-every", type=int, default=5, help="keep every k-th frame in the GIF (default 5)")
     demo.add_argument("--gif-speed", type=float, default=2.0, help="GIF playback speed-up (default 2)")
     demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    bench = sub.add_parser("benchmark", help="benchmark policies on a held-out suite (markdown, CSV, JSON)")
+    bench.add_argument("--policy", action="append", required=True, help="policy name (repeatable): expert, expert-lidar, pure-pursuit, proportional, zero, random")
+    bench.add_argument("--suite", default="standard", help="suite: standard or tiny (default standard)")
+    bench.add_argument("--episodes", type=int, default=3, help="episodes per policy x scenario x condition (default 3)")
+    bench.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    bench.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
     rep = sub.add_parser("reproduce", help="the paper's Sec. VI experiment: figures and checked claims")
     rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     rep.add_argument("--max-steps", type=int, default=None, help="cut the episode (default: the full scenario)")
@@ -207,6 +213,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "demo":
         return _demo(args)
+    if args.command == "benchmark":
+        from fleet_env.benchmark import main as bench_main
+
+        return bench_main(args)
     if args.command == "reproduce":
         return _reproduce(args)
     if args.command == "paper-numbers":

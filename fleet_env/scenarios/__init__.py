@@ -1,4 +1,5 @@
-"""Scenarios by name: ``paper`` (the article's experiment) and ``random`` (seeded procedural layouts).
+"""Scenarios by name: ``paper`` (the article's experiment), ``random`` (seeded procedural layouts) and the
+fixed courses ``corridor``, ``slalom``, ``curves`` of the benchmark suite.
 
 A scenario spec is a frozen dataclass of options; ``make_spec(name, options)`` merges ``options`` into it
 (unknown keys are rejected with the valid ones listed) and ``spec.build(rng)`` lays out one episode.
@@ -8,10 +9,11 @@ from __future__ import annotations
 
 from fleet_env.config import merge
 from fleet_env.scenarios.base import NarrowZone, Scenario, Waypoint, check_formation
+from fleet_env.scenarios.courses import CorridorSpec, CurvesSpec, SlalomSpec
 from fleet_env.scenarios.paper import PaperSpec
 from fleet_env.scenarios.random import RandomSpec
 
-SCENARIOS = {"paper": PaperSpec, "random": RandomSpec}
+SCENARIOS = {"paper": PaperSpec, "random": RandomSpec, "corridor": CorridorSpec, "slalom": SlalomSpec, "curves": CurvesSpec}
 
 
 def make_spec(name: str, options: dict | None = None):

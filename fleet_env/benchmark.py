@@ -1,0 +1,198 @@
+"""Benchmark follower policies over a fixed, held-out suite of scenarios and conditions.
+
+``fleet-env benchmark --policy NAME [--policy NAME ...] [--suite standard] [--episodes N] [--workers K] [--out DIR]``
+
+Suites (:data:`SUITES`): ``standard`` = {paper, random with 2 / 4 / 6 followers, corridor, slalom, curves}
+x {ideal, latency 0.3 s, 20 % packet loss, localisation noise 0.1 m}; ``tiny`` (for tests) = paper and
+random N = 2, ideal, 60 steps.
+
+Seeds: episode ``k`` of every cell is reset with ``BENCHMARK_SEED_BASE + k``. Training must draw its seeds
+below ``BENCHMARK_SEED_BASE`` (see :data:`TRAIN_SEEDS`), so benchmark layouts are never trained on.
+
+Each episode is one task, run in its own process (``--workers``); tasks are independent and seeded, so
+the results do not depend on the number of workers. Outputs in ``DIR``: ``results.json`` (every episode and
+the aggregates), ``results.csv`` and ``results.md`` (per policy x scenario x condition: mean and 95 %
+interval of the metrics of :mod:`fleet_env.metrics`, Student t over episodes).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+BENCHMARK_SEED_BASE = 1_000_000
+TRAIN_SEEDS = range(0, BENCHMARK_SEED_BASE)  # the seeds training may use
+
+CONDITIONS = {
+    "ideal": {},
+    "latency 0.3 s": {"latency_steps": 3},
+    "packet loss 20 %": {"packet_loss": 0.2},
+    "localisation 0.1 m": {"localisation_position_std": 0.1},
+}
+
+METRICS = ("mean_tracking_error", "max_tracking_error", "min_vehicle_distance", "collision_free", "smoothness", "saturation", "route_completion")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One scenario of a suite: a scenario name, its options and a label."""
+
+    label: str
+    scenario: str
+    options: dict = field(default_factory=dict)
+    max_steps: int | None = None
+
+
+SUITES = {
+    "standard": (
+        [
+            Cell("paper", "paper"),
+            Cell("random N=2", "random", {"n_followers": 2}),
+            Cell("random N=4", "random", {"n_followers": 4}),
+            Cell("random N=6", "random", {"n_followers": 6}),
+            Cell("corridor", "corridor"),
+            Cell("slalom", "slalom"),
+            Cell("curves", "curves"),
+        ],
+        list(CONDITIONS),
+    ),
+    "tiny": ([Cell("paper", "paper", max_steps=60), Cell("random N=2", "random", {"n_followers": 2}, max_steps=60)], ["ideal"]),
+}
+
+
+def run_episode(policy: str, cell: Cell, condition: str, episode: int) -> dict:
+    """One seeded episode; returns the fleet metrics."""
+    import fleet_env
+    from baselines import make_policy
+    from fleet_env.metrics import EpisodeRecorder
+
+    kwargs = {"scenario_options": dict(cell.options), "conditions": dict(CONDITIONS[condition])}
+    if cell.max_steps:
+        kwargs["max_steps"] = cell.max_steps
+    env = fleet_env.parallel_env(cell.scenario, **kwargs)
+    pol = make_policy(policy, env)
+    seed = BENCHMARK_SEED_BASE + episode
+    obs, infos = env.reset(seed=seed)
+    pol.reset(seed=seed)
+    rec = EpisodeRecorder(env)
+    rec.reset(infos)
+    while env.agents:
+        obs, rewards, _, _, infos = env.step(pol.act(obs, infos))
+        rec.record(infos, rewards)
+    fleet = rec.summary()["fleet"]
+    out = {k: float(fleet[k]) for k in METRICS}
+    out.update(policy=policy, scenario=cell.label, condition=condition, episode=episode, seed=seed, steps=fleet["steps"])
+    return out
+
+
+def _task(args):
+    return run_episode(*args)
+
+
+def _interval(values) -> tuple[float, float]:
+    from scipy.stats import t
+
+    x = np.asarray(values, dtype=float)
+    if len(x) < 2:
+        return float(x.mean()), math.nan
+    return float(x.mean()), float(t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
+
+
+def aggregate(episodes: list[dict]) -> list[dict]:
+    rows = {}
+    for e in episodes:
+        rows.setdefault((e["policy"], e["scenario"], e["condition"]), []).append(e)
+    out = []
+    for (policy, scenario, condition), eps in rows.items():
+        row = {"policy": policy, "scenario": scenario, "condition": condition, "episodes": len(eps)}
+        for m in METRICS:
+            row[m], row[m + "_ci95"] = _interval([e[m] for e in eps])
+        out.append(row)
+    return out
+
+
+def benchmark(policies, suite: str = "standard", episodes: int = 3, workers: int = 1, progress=True) -> dict:
+    if suite not in SUITES:
+        raise ValueError(f"unknown suite {suite!r}; valid suites: {sorted(SUITES)}")
+    from baselines import POLICIES
+
+    bad = [p for p in policies if p not in POLICIES]
+    if bad:
+        raise ValueError(f"unknown policy {bad[0]!r}; valid policies: {list(POLICIES)}")
+    if episodes < 1 or workers < 1:
+        raise ValueError("episodes and workers must be >= 1")
+    cells, conditions = SUITES[suite]
+    tasks = [(p, cell, cond, k) for p in policies for cell in cells for cond in conditions for k in range(episodes)]
+    results = []
+    bar = _Bar(len(tasks)) if progress else None
+    if workers == 1:
+        for t in tasks:
+            results.append(_task(t))
+            bar and bar.update()
+    else:
+        with ProcessPoolExecutor(workers) as pool:
+            for r in pool.map(_task, tasks, chunksize=1):
+                results.append(r)
+                bar and bar.update()
+    bar and bar.close()
+    return {"suite": suite, "episodes_per_cell": episodes, "seed_base": BENCHMARK_SEED_BASE, "episodes": results,
+            "table": aggregate(results)}
+
+
+class _Bar:
+    def __init__(self, total):
+        from fleet_env.cli import _Progress
+
+        self.p = _Progress(total, "benchmark")
+
+    def update(self):
+        self.p.update()
+
+    def close(self):
+        self.p.close()
+
+
+SHOWN = ("mean_tracking_error", "max_tracking_error", "min_vehicle_distance", "collision_free", "route_completion")
+
+
+def markdown(result: dict) -> str:
+    head = ["policy", "scenario", "condition", "n"] + list(SHOWN)
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in result["table"]:
+        cells = [r["policy"], r["scenario"], r["condition"], str(r["episodes"])]
+        for m in SHOWN:
+            ci = r[m + "_ci95"]
+            cells.append(f"{r[m]:.3f}" + ("" if math.isnan(ci) else f" ± {ci:.3f}"))
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write(result: dict, out: str | Path) -> list[Path]:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(result, indent=1))
+    with open(out / "results.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(result["table"][0]))
+        writer.writeheader()
+        writer.writerows(result["table"])
+    (out / "results.md").write_text(markdown(result))
+    return [out / "results.json", out / "results.csv", out / "results.md"]
+
+
+def main(args) -> int:
+    try:
+        result = benchmark(args.policy, args.suite, args.episodes, args.workers)
+    except ValueError as exc:
+        print(f"fleet-env benchmark: {exc}", file=sys.stderr)
+        return 2
+    for path in write(result, args.out):
+        print(f"wrote {path}")
+    print(markdown(result))
+    return 0
