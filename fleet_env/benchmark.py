@@ -174,6 +174,32 @@ def markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def summary_markdown(result: dict) -> str:
+    """Two compact tables: mean tracking error [m] (collision-free share) per policy x scenario under the
+    ideal condition, and per policy x condition averaged over the scenarios."""
+    table = result["table"]
+    policies = list(dict.fromkeys(r["policy"] for r in table))
+    scenarios = list(dict.fromkeys(r["scenario"] for r in table))
+    conditions = list(dict.fromkeys(r["condition"] for r in table))
+    get = {(r["policy"], r["scenario"], r["condition"]): r for r in table}
+
+    def cell(rows):
+        err = np.mean([r["mean_tracking_error"] for r in rows])
+        ok = np.mean([r["collision_free"] for r in rows])
+        return f"{err:.2f} ({ok:.0%})"
+
+    lines = [f"Mean tracking error [m] (collision-free episodes), condition {conditions[0]}:", "",
+             "| policy | " + " | ".join(scenarios) + " |", "|---|" + "---|" * len(scenarios)]
+    for p in policies:
+        lines.append(f"| {p} | " + " | ".join(cell([get[(p, sc, conditions[0])]]) for sc in scenarios) + " |")
+    if len(conditions) > 1:
+        lines += ["", "Averaged over the scenarios, per condition:", "",
+                  "| policy | " + " | ".join(conditions) + " |", "|---|" + "---|" * len(conditions)]
+        for p in policies:
+            lines.append(f"| {p} | " + " | ".join(cell([get[(p, sc, c)] for sc in scenarios]) for c in conditions) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def write(result: dict, out: str | Path) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -182,7 +208,7 @@ def write(result: dict, out: str | Path) -> list[Path]:
         writer = csv.DictWriter(fh, fieldnames=list(result["table"][0]))
         writer.writeheader()
         writer.writerows(result["table"])
-    (out / "results.md").write_text(markdown(result))
+    (out / "results.md").write_text(summary_markdown(result) + "\nEvery cell (mean ± 95 % interval over episodes):\n\n" + markdown(result))
     return [out / "results.json", out / "results.csv", out / "results.md"]
 
 
@@ -194,5 +220,5 @@ def main(args) -> int:
         return 2
     for path in write(result, args.out):
         print(f"wrote {path}")
-    print(markdown(result))
+    print(summary_markdown(result))
     return 0
