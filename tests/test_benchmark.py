@@ -24,8 +24,9 @@ def test_tiny_suite_tables_are_well_formed(tmp_path, capsys):
     rows = list(csv.DictReader(open(tmp_path / "results.csv")))
     assert len(rows) == 4 and set(rows[0]) == set(table[0])
     md = (tmp_path / "results.md").read_text().splitlines()
-    assert md[0].startswith("| policy | scenario | condition | n |") and len(md) == 2 + 4
-    assert "±" in md[2]
+    assert md[0].startswith("Mean tracking error") and md[2].startswith("| policy | paper | random N=2 |")
+    full = md.index(next(line for line in md if line.startswith("| policy | scenario | condition | n |")))
+    assert len(md) == full + 2 + 4 and "±" in md[full + 2]
 
 
 def test_results_do_not_depend_on_the_number_of_workers():
