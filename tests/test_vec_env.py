@@ -1,0 +1,93 @@
+"""The SB3 VecEnv adapter: seeding, copies, auto-reset, truncation flags, wrappers, worker processes."""
+
+import numpy as np
+import pytest
+
+sb3 = pytest.importorskip("stable_baselines3")
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize  # noqa: E402
+
+from training.vec_env import FleetVecEnv  # noqa: E402
+
+
+def _params(model):
+    return np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
+
+
+def test_ppo_with_the_same_seed_gives_identical_parameters():
+    runs = []
+    for _ in range(2):
+        env = VecNormalize(VecMonitor(FleetVecEnv(2, "paper", max_steps=100)))
+        model = PPO("MlpPolicy", env, seed=0, n_steps=64, batch_size=64, n_epochs=2, device="cpu")
+        model.learn(256)
+        runs.append(_params(model))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_rows_copies_and_seeds():
+    env = FleetVecEnv(3, "random", scenario_options={"n_followers": 2}, max_steps=50)
+    assert env.num_envs == 6
+    env.seed(7)
+    obs = env.reset()
+    assert obs.shape == (6,) + env.observation_space.shape
+    assert not np.array_equal(obs[0], obs[2]) and not np.array_equal(obs[2], obs[4])  # copies differ
+    env.seed(7)
+    np.testing.assert_array_equal(env.reset(), obs)  # and repeat
+
+
+def test_auto_reset_terminal_observation_and_truncation():
+    env = FleetVecEnv(2, "paper", max_steps=5)
+    env.seed(0)
+    env.reset()
+    zero = np.zeros((env.num_envs, 2), dtype=np.float32)
+    for k in range(5):
+        obs, rewards, dones, infos = env.step(zero)
+    assert dones.all()
+    for row, info in enumerate(infos):
+        assert info["TimeLimit.truncated"] is True
+        assert info["terminal_observation"].shape == env.observation_space.shape
+        assert not np.array_equal(info["terminal_observation"], obs[row])  # obs is the new episode's
+    first = env.reset()
+    np.testing.assert_allclose(obs[:, :2], first[:, :2], atol=1e-6)
+
+
+def test_collision_is_not_a_truncation():
+    env = FleetVecEnv(1, "paper", max_steps=300)
+    env.seed(0)
+    env.reset()
+    # follower_1 (left) steers hard right into follower_0: a collision ends the episode
+    for _ in range(200):
+        obs, rewards, dones, infos = env.step(np.array([[-1.0, 0.0], [1.0, -1.0]], dtype=np.float32))
+        if dones.any():
+            break
+    assert dones.all() and not any(i["TimeLimit.truncated"] for i in infos)
+    assert any(i["collision"] for i in infos)
+
+
+def test_worker_processes_give_the_same_rollout():
+    local = FleetVecEnv(2, "random", scenario_options={"n_followers": 2}, max_steps=30)
+    remote = FleetVecEnv(2, "random", workers=2, scenario_options={"n_followers": 2}, max_steps=30)
+    try:
+        for env in (local, remote):
+            env.seed(3)
+        a, b = local.reset(), remote.reset()
+        np.testing.assert_array_equal(a, b)
+        rng = np.random.default_rng(0)
+        for _ in range(40):
+            act = rng.uniform(-1, 1, (4, 2)).astype(np.float32)
+            ra, rb = local.step(act), remote.step(act)
+            for x, y in zip(ra[:3], rb[:3]):
+                np.testing.assert_array_equal(x, y)
+    finally:
+        remote.close()
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="n_copies"):
+        FleetVecEnv(0)
+    with pytest.raises(ValueError, match="workers"):
+        FleetVecEnv(2, workers=1)
+    env = FleetVecEnv(1)
+    env.reset()
+    with pytest.raises(ValueError, match="actions must have shape"):
+        env.step(np.zeros((3, 2)))
