@@ -123,7 +123,7 @@ def benchmark(policies, suite: str = "standard", episodes: int = 3, workers: int
         raise ValueError(f"unknown suite {suite!r}; valid suites: {sorted(SUITES)}")
     from baselines import POLICIES
 
-    bad = [p for p in policies if p not in POLICIES]
+    bad = [p for p in policies if p not in POLICIES and not (p.partition(":")[0] in ("ppo", "bc") and p.partition(":")[2])]
     if bad:
         raise ValueError(f"unknown policy {bad[0]!r}; valid policies: {list(POLICIES)}")
     if episodes < 1 or workers < 1:

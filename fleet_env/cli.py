@@ -151,6 +151,28 @@ def _demo(args) -> int:
     return 0
 
 
+def _train(args) -> int:
+    import json
+
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        print("training needs the train extra: pip install torch==2.13.0 'fleet-env[train]'", file=sys.stderr)
+        return 2
+    if args.algo == "ppo":
+        from training.ppo import train_ppo
+
+        config = train_ppo(args.scenario, args.timesteps, args.out, args.copies, args.workers, args.seed, args.init_from, args.eval_every)
+    else:
+        from training.bc import train_bc
+
+        config = train_bc(args.scenario, args.episodes, args.out, args.epochs, args.dagger, seed=args.seed)
+        config.pop("losses", None)
+    print(json.dumps(config, indent=2, default=str))
+    print(f"saved {args.out}")
+    return 0
+
+
 def _reproduce(args) -> int:
     try:
         import matplotlib  # noqa: F401
@@ -205,6 +227,24 @@ def main(argv: list[str] | None = None) -> int:
     bench.add_argument("--episodes", type=int, default=3, help="episodes per policy x scenario x condition (default 3)")
     bench.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     bench.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
+    train = sub.add_parser("train", help="train learned followers (needs the train extra)")
+    algos = train.add_subparsers(dest="algo", required=True)
+    ppo = algos.add_parser("ppo", help="PPO with parameter sharing")
+    ppo.add_argument("--scenario", default="paper")
+    ppo.add_argument("--timesteps", type=int, default=200_000, help="transitions (rows x steps), default 200000")
+    ppo.add_argument("--copies", type=int, default=4, help="env copies (default 4)")
+    ppo.add_argument("--workers", type=int, default=0, help="worker processes for the copies (0 = in process)")
+    ppo.add_argument("--seed", type=int, default=0)
+    ppo.add_argument("--init-from", default=None, help="a BC (or PPO) run folder to start from")
+    ppo.add_argument("--eval-every", type=int, default=50_000, help="transitions between evaluations")
+    ppo.add_argument("--out", default="models/ppo")
+    bc = algos.add_parser("bc", help="behaviour cloning from the expert (optional DAgger)")
+    bc.add_argument("--scenario", default="paper")
+    bc.add_argument("--episodes", type=int, default=10, help="expert episodes recorded (default 10)")
+    bc.add_argument("--epochs", type=int, default=30)
+    bc.add_argument("--dagger", type=int, default=0, help="DAgger rounds (default 0)")
+    bc.add_argument("--seed", type=int, default=0)
+    bc.add_argument("--out", default="models/bc")
     rep = sub.add_parser("reproduce", help="the paper's Sec. VI experiment: figures and checked claims")
     rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     rep.add_argument("--max-steps", type=int, default=None, help="cut the episode (default: the full scenario)")
@@ -213,6 +253,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.command == "demo":
         return _demo(args)
+    if args.command == "train":
+        return _train(args)
     if args.command == "benchmark":
         from fleet_env.benchmark import main as bench_main
 

@@ -1,0 +1,64 @@
+"""Learning curves of the committed runs: ``python -m training.plot [--models models] [--out docs/learning_curves.png]``.
+
+PPO runs: mean episode return per follower (from ``monitor.csv``, smoothed over 20 episodes) and the held-out
+evaluation return (``eval/evaluations.npz``) against transitions; BC: regression loss per epoch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--models", default="models")
+    ap.add_argument("--out", default="docs/learning_curves.png")
+    args = ap.parse_args()
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for run in sorted(Path(args.models).iterdir()):
+        mon = run / "monitor.csv"
+        if mon.exists():
+            rows = list(csv.DictReader(line for line in open(mon) if not line.startswith("#")))
+            r = np.array([float(x["r"]) for x in rows])
+            steps = np.cumsum([float(x["l"]) for x in rows])
+            k = 20
+            if len(r) >= k:
+                smooth = np.convolve(r, np.ones(k) / k, mode="valid")
+                # monitor rows are per follower row; transitions are summed over the rows that ended
+                axes[0].plot(steps[k - 1 :], smooth, label=f"{run.name} (training)")
+            ev = run / "eval" / "evaluations.npz"
+            if ev.exists():
+                d = np.load(ev)
+                axes[0].plot(d["timesteps"], d["results"].mean(axis=1), "o--", label=f"{run.name} (held-out eval)")
+        cfg = run / "config.json"
+        if cfg.exists():
+            c = json.loads(cfg.read_text())
+            if c.get("algo") == "bc":
+                for i, losses in enumerate(c["losses"]):
+                    axes[1].semilogy(np.arange(1, len(losses) + 1) + i * len(losses), losses, label=f"{run.name} round {i}")
+    axes[0].set_xlabel("transitions")
+    axes[0].set_ylabel("episode return (per follower)")
+    axes[0].set_title("PPO")
+    axes[0].legend(fontsize=7)
+    axes[1].set_xlabel("epoch")
+    axes[1].set_ylabel("MSE to the expert's action")
+    axes[1].set_title("Behaviour cloning (DAgger rounds follow)")
+    axes[1].legend(fontsize=7)
+    fig.tight_layout()
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=110)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
