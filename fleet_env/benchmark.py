@@ -93,6 +93,10 @@ def run_episode(policy: str, cell: Cell, condition: str, episode: int) -> dict:
 
 
 def _task(args):
+    if ":" in args[0]:  # a trained network: one torch thread per worker process (they run side by side)
+        import torch
+
+        torch.set_num_threads(1)
     return run_episode(*args)
 
 
