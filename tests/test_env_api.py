@@ -210,7 +210,7 @@ def test_bad_config_is_a_clear_error(kwargs, match):
 
 
 def test_unknown_scenario_and_render_mode():
-    with pytest.raises(ValueError, match=r"unknown scenario 'papr'; valid scenarios: \['paper', 'random'\]"):
+    with pytest.raises(ValueError, match=r"unknown scenario 'papr'; valid scenarios: \[.*'paper', 'random'.*\]"):
         fleet_env.parallel_env("papr")
     with pytest.raises(ValueError, match="render_mode"):
         fleet_env.parallel_env("paper", render_mode="ascii")
