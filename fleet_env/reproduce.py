@@ -98,7 +98,6 @@ def claims(series: dict) -> list[dict]:
 
 def _held_error(series: dict) -> float:
     """Mean tracking error over the steps where no reconfiguration runs, from 10 s on."""
-    env = series["env"]
     running = np.zeros(len(series["t"]), dtype=bool)
     for e in series["events"]:
         end = e["end_step"] if e["end_step"] is not None else len(running)

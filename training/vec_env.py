@@ -9,7 +9,7 @@ episode together (the ParallelEnv ends it for all agents), so the copy is reset 
 * Auto-reset: on the last step of an episode the returned observation is the new episode's first one, and
   ``infos[row]["terminal_observation"]`` holds the last one; ``infos[row]["TimeLimit.truncated"]`` is True
   when the episode was cut by the horizon rather than ended by a collision.
-* ``workers=W`` (W >= 2) runs the copies in W worker processes (round robin), to use both cores.
+* ``workers=W`` (W >= 2) runs the copies in W worker processes (contiguous blocks), to use both cores.
 
 Works under ``VecNormalize`` and ``VecMonitor``. Infos are the ParallelEnv's per-agent infos, without the
 shared ``fleet`` and ``privileged`` entries.
@@ -102,7 +102,8 @@ class FleetVecEnv(VecEnv):
         self.workers = workers
         if workers:
             ctx = mp.get_context("spawn")
-            self._split = [list(range(w, n_copies, workers)) for w in range(workers)]
+            # contiguous blocks of copies per worker: their rows concatenate back in order
+            self._split = [b.tolist() for b in np.array_split(np.arange(n_copies), workers)]
             self._pipes, self._procs = [], []
             for ids in self._split:
                 parent, child = ctx.Pipe()
@@ -121,21 +122,17 @@ class FleetVecEnv(VecEnv):
         n = self.n_followers
         return [self._seeds[k * n] for k in range(self.n_copies)]
 
-    def _gather(self, parts: list, order: list[list[int]]):
-        """Reassemble per-worker results (rows of their copies) into copy order."""
-        n = self.n_followers
-        rows: list = [None] * self.n_copies
-        for (obs, *rest), ids in zip(parts, order):
-            for j, k in enumerate(ids):
-                rows[k] = (obs[j * n : (j + 1) * n],) + tuple(r[j * n : (j + 1) * n] for r in rest)
-        return [np.concatenate([r[c] for r in rows]) if isinstance(rows[0][c], np.ndarray) else sum((list(r[c]) for r in rows), []) for c in range(len(rows[0]))]
+    @staticmethod
+    def _gather(parts: list):
+        """Concatenate the workers' results (arrays and info lists), in worker order = row order."""
+        return [np.concatenate(col) if isinstance(col[0], np.ndarray) else sum(col, []) for col in zip(*parts)]
 
     def reset(self):
         seeds = self._copy_seeds()
         if self.workers:
             for pipe, ids in zip(self._pipes, self._split):
                 pipe.send(("reset", [seeds[k] for k in ids]))
-            obs, infos = self._gather([p.recv() for p in self._pipes], self._split)
+            obs, infos = self._gather([p.recv() for p in self._pipes])
         else:
             obs, infos = self._local.reset(seeds)
         self.reset_infos = infos
@@ -154,7 +151,7 @@ class FleetVecEnv(VecEnv):
             n = self.n_followers
             for pipe, ids in zip(self._pipes, self._split):
                 pipe.send(("step", np.concatenate([self._actions[k * n : (k + 1) * n] for k in ids])))
-            obs, rewards, dones, infos = self._gather([p.recv() for p in self._pipes], self._split)
+            obs, rewards, dones, infos = self._gather([p.recv() for p in self._pipes])
         else:
             obs, rewards, dones, infos = self._local.step(self._actions)
         return obs, rewards, dones, infos
