@@ -18,6 +18,16 @@ def positive(name: str, value) -> float:
     return value
 
 
+def non_negative(name: str, value) -> float:
+    """``value`` as a float, or ValueError naming ``name`` unless it is finite and >= 0."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value < 0.0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return value
+
+
 def point(name: str, value) -> tuple[float, float]:
     """``value`` as a finite (x, y) pair, or ValueError naming ``name``."""
     try:

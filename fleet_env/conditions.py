@@ -11,11 +11,12 @@ env's generator, and none is made for a condition that is off.
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+
+from fleet_env._validate import non_negative
 
 
 @dataclass(frozen=True)
@@ -47,9 +48,7 @@ class ConditionsConfig:
             raise ValueError(f"conditions.packet_loss must lie in [0, 1], got {self.packet_loss!r}")
         for name in ("broadcast_position_std", "broadcast_heading_std", "broadcast_speed_std",
                      "localisation_position_std", "localisation_heading_std"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"conditions.{name} must be a finite number >= 0, got {v!r}")
+            non_negative(f"conditions.{name}", getattr(self, name))
 
     @property
     def ideal_link(self) -> bool:

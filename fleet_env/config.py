@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from fleet_env._validate import non_negative
 from fleet_env.conditions import ConditionsConfig
 from fleet_env.control.limit_cycle import LimitCycleConfig
 from fleet_env.control.lyapunov import LyapunovGains
@@ -57,9 +58,7 @@ class RewardConfig:
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ValueError(f"reward.{f.name} must be a finite number >= 0, got {v!r}")
+            non_negative(f"reward.{f.name}", getattr(self, f.name))
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fleet_env import vehicle as vm
+from fleet_env._validate import non_negative
 from fleet_env.world import StaticGeometry
 
 _EPS = 1e-12
@@ -47,8 +48,7 @@ class LidarConfig:
             raise ValueError(f"lidar.fov must lie in (0, 2 pi], got {self.fov!r}")
         if not (math.isfinite(self.max_range) and self.max_range > 0.0):
             raise ValueError(f"lidar.max_range must be positive, got {self.max_range!r}")
-        if not (math.isfinite(self.noise_std) and self.noise_std >= 0.0):
-            raise ValueError(f"lidar.noise_std must be >= 0, got {self.noise_std!r}")
+        non_negative("lidar.noise_std", self.noise_std)
 
     def bearings(self) -> np.ndarray:
         """Beam directions (n_beams,) relative to the heading [rad]."""

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env._validate import positive
+from fleet_env._validate import non_negative, positive
 from fleet_env.vehicle import VehicleParams, wrap_angle
 
 
@@ -50,8 +50,7 @@ class LimitCycleConfig:
     def __post_init__(self) -> None:
         for name in ("mu", "K_p", "sensing_range", "v_min"):
             positive(f"limit_cycle.{name}", getattr(self, name))
-        if not (math.isfinite(self.margin) and self.margin >= 0):
-            raise ValueError(f"limit_cycle.margin must be >= 0, got {self.margin!r}")
+        non_negative("limit_cycle.margin", self.margin)
 
 
 def _local(ellipse, x, y):

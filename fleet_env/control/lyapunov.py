@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fleet_env import _xp
-from fleet_env._validate import positive
+from fleet_env._validate import non_negative, positive
 from fleet_env._xp import namespace
 from fleet_env.vehicle import VehicleParams, clip_commands, wrap_angle
 
@@ -55,8 +55,7 @@ class LyapunovGains:
     def __post_init__(self) -> None:
         for name in ("K_d", "K_l", "K_o", "K_x", "K_theta", "eps"):
             positive(f"gains.{name}", getattr(self, name))
-        if not (math.isfinite(self.K_RT) and self.K_RT >= 0):
-            raise ValueError(f"gains.K_RT must be >= 0, got {self.K_RT!r}")
+        non_negative("gains.K_RT", self.K_RT)
         if not (0 < self.e_theta_max < math.pi / 2):
             raise ValueError(f"gains.e_theta_max must lie in (0, pi/2), got {self.e_theta_max!r}")
 
