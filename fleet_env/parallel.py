@@ -184,6 +184,7 @@ class FleetParallelEnv(ParallelEnv):
         self._prev_cmd = np.zeros((self.n_followers, 2))
         self._sensors = np.arange(1, self.n_followers + 1)
         self._rows = np.arange(self.n_followers)
+        self._cmd_scale = np.array([1.0 / sc.vehicle.v_max, 1.0 / sc.vehicle.gamma_max])
         self.targets = self.leader.targets(0.0)
         tg = self.targets
         self.channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
@@ -243,62 +244,61 @@ class FleetParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------ observation
     def _observe(self, collided: np.ndarray, first: bool):
-        """Observations, infos and rewards (N,) of the current state (``first``: just reset)."""
+        """Observations, infos and rewards (N,) of the current state (``first``: just reset).
+
+        Planar geometry runs on complex numbers: a point is x + iy, a heading is exp(i theta), and a vector
+        in a follower's frame is the world vector times conj(exp(i theta)) (one multiply for both axes).
+        """
         p, oc, rc = self.params, self.config.observation, self.config.reward
         world, tg = self.world, self.targets
         pose, v_all, g_all = world.pose, world.v, world.gamma
         n, B, k = self.n_followers, oc.lidar.n_beams, oc.k_nearest
-        th = pose[:, 2]
-        c_all, s_all = np.cos(th), np.sin(th)
-        c, s = c_all[1:], s_all[1:]
-        fp = pose[1:]
+        z = pose[:, 0] + 1j * pose[:, 1]  # rear axles
+        u = np.exp(1j * pose[:, 2])
+        to_own = u[1:].conjugate()  # world -> each follower's frame
         obs = np.empty((n, self._obs_low.size))
         # the true target errors (reward, infos) ...
-        dx, dy = tg.pose[:, 0] - fp[:, 0], tg.pose[:, 1] - fp[:, 1]
-        e_x, e_y = c * dx + s * dy, c * dy - s * dx
-        e_th = tg.pose[:, 2] - fp[:, 2]
+        err = (tg.pose[:, 0] + 1j * tg.pose[:, 1] - z[1:]) * to_own  # e_x + i e_y
+        e_th = tg.pose[:, 2] - pose[1:, 2]
         cos_e = np.cos(e_th)
         cond = self.config.conditions
         if cond.ideal_link and cond.ideal_localisation:
-            obs[:, 0], obs[:, 1], obs[:, 2], obs[:, 3] = e_x, e_y, np.sin(e_th), cos_e
+            obs[:, 0], obs[:, 1], obs[:, 2], obs[:, 3] = err.real, err.imag, np.sin(e_th), cos_e
             obs[:, 4], obs[:, 5] = tg.v, tg.omega
         else:  # ... and what the follower sees: the last broadcast it received, from where it thinks it is
             ch = self.channel
             seen = tg if cond.ideal_link else ch
-            me = ch.localise(fp, self.np_random)
-            cm, sm = np.cos(me[:, 2]), np.sin(me[:, 2])
-            dxm, dym = seen.pose[:, 0] - me[:, 0], seen.pose[:, 1] - me[:, 1]
-            obs[:, 0], obs[:, 1] = cm * dxm + sm * dym, cm * dym - sm * dxm
+            me = ch.localise(pose[1:], self.np_random)
+            seen_err = (seen.pose[:, 0] + 1j * seen.pose[:, 1] - (me[:, 0] + 1j * me[:, 1])) * np.exp(-1j * me[:, 2])
+            obs[:, 0], obs[:, 1] = seen_err.real, seen_err.imag
             obs[:, 2], obs[:, 3] = np.sin(seen.pose[:, 2] - me[:, 2]), np.cos(seen.pose[:, 2] - me[:, 2])
             obs[:, 4], obs[:, 5] = seen.v, seen.omega
         obs[:, 6], obs[:, 7] = v_all[1:], g_all[1:]
-        obs[:, 8 : 8 + B] = self.lidar.scan(pose, p, world.geometry, self.np_random if oc.lidar.noise_std > 0 else None, sensors=self._sensors)
-        # neighbours: footprint centres and their velocities
+        rng = self.np_random if oc.lidar.noise_std > 0 else None
+        obs[:, 8 : 8 + B] = self.lidar.scan_at(z, u, p, world.geometry, rng, sensors=self._sensors)
+        # neighbours: footprint centres and their velocities (v along the heading plus omega x offset)
         off = p.center_offset
-        cx, cy = pose[:, 0] + off * c_all, pose[:, 1] + off * s_all
-        w_off = v_all * np.tan(g_all) * (off / p.wheelbase)  # omega * offset
-        vx, vy = v_all * c_all - w_off * s_all, v_all * s_all + w_off * c_all
-        rx, ry = cx - cx[1:, None], cy - cy[1:, None]  # (n, N + 1): other minus self
-        dist = np.hypot(rx, ry)
+        centre = z + off * u
+        velocity = u * (v_all + 1j * (v_all * np.tan(g_all) * (off / p.wheelbase)))
+        rel = centre[None, :] - centre[1:, None]  # (n, N + 1): other minus self
+        dist = np.abs(rel)
         dist[self._rows, self._rows + 1] = np.inf
         nearest = dist.min(axis=1)
         if k:
             kk = min(k, n)  # other vehicles: the leader and n - 1 followers
             j = np.argsort(dist, axis=1, kind="stable")[:, :kk]
-            nb = obs[:, 8 + B : 8 + B + 4 * k].reshape(n, k, 4)
+            pair = np.empty((n, kk, 2), dtype=complex)  # (relative position, relative velocity), own frame
+            pair[..., 0] = rel[self._rows[:, None], j] * to_own[:, None]
+            pair[..., 1] = (velocity[j] - velocity[1:, None]) * to_own[:, None]
+            nb = obs[:, 8 + B : 8 + B + 4 * k]
+            nb[:, : 4 * kk] = pair.view(float).reshape(n, 4 * kk)  # (dx, dy, dvx, dvy) per neighbour
             if kk < k:
-                nb[:, kk:] = (oc.max_vehicle_distance, 0.0, 0.0, 0.0)
-            rows = self._rows[:, None]
-            rxj, ryj = rx[rows, j], ry[rows, j]
-            dvx, dvy = vx[j] - vx[1:, None], vy[j] - vy[1:, None]
-            cc, ss = c[:, None], s[:, None]
-            nb[:, :kk, 0], nb[:, :kk, 1] = cc * rxj + ss * ryj, cc * ryj - ss * rxj
-            nb[:, :kk, 2], nb[:, :kk, 3] = cc * dvx + ss * dvy, cc * dvy - ss * dvx
-            obs[:, 8 + B : 8 + B + 4 * k] = nb.reshape(n, 4 * k)
+                nb[:, 4 * kk :] = np.tile((oc.max_vehicle_distance, 0.0, 0.0, 0.0), k - kk)
         obs[:, -1] = 1.0 if self.leader.reconfiguring else 0.0
-        obs_f = np.minimum(np.maximum(obs.astype(np.float32), self._obs_low), self._obs_high)
+        obs_f = obs.astype(np.float32)
+        np.minimum(np.maximum(obs_f, self._obs_low, out=obs_f), self._obs_high, out=obs_f)
         # rewards
-        d = np.hypot(e_x, e_y)
+        d = np.abs(err)
         cmd = np.empty((n, 2))
         cmd[:, 0], cmd[:, 1] = v_all[1:], g_all[1:]
         r_track = -rc.w_tracking * np.minimum(d, rc.tracking_clip)
@@ -306,8 +306,8 @@ class FleetParallelEnv(ParallelEnv):
         if first:
             r_smooth = np.zeros(n)
         else:
-            dcmd = cmd - self._prev_cmd
-            r_smooth = -rc.w_smoothness * ((dcmd[:, 0] / p.v_max) ** 2 + (dcmd[:, 1] / p.gamma_max) ** 2)
+            dcmd = (cmd - self._prev_cmd) * self._cmd_scale
+            r_smooth = -rc.w_smoothness * (dcmd * dcmd).sum(axis=1)
         self._prev_cmd = cmd
         r_coll = -rc.collision_penalty * collided
         reward = r_track + r_head + r_smooth + r_coll
@@ -320,7 +320,7 @@ class FleetParallelEnv(ParallelEnv):
             "leader_done": leader.done,
             "leader_pose": pose[0].copy(),
         }
-        ell = to_frames(self._ellipses, fp) if len(self._ellipses) else np.zeros((n, 0, 5))
+        ell = to_frames(self._ellipses, pose[1:])
         tv = np.empty((n, 2))
         tv[:, 0], tv[:, 1] = tg.v, tg.omega
         columns = zip(

@@ -22,8 +22,6 @@ from fleet_env import vehicle as vm
 from fleet_env._validate import non_negative
 from fleet_env.world import StaticGeometry
 
-_EPS = 1e-12
-
 
 @dataclass(frozen=True)
 class LidarConfig:
@@ -59,58 +57,39 @@ class LidarConfig:
         return np.linspace(-self.fov / 2.0, self.fov / 2.0, self.n_beams)
 
 
-def _ray_segments(ox, oy, dx, dy, a, e, max_range):
-    """Distance along each ray (origins ox, oy; unit directions dx, dy; each (R, 1)) to each segment
-    a -> a + e ((S, 2) each): (R, S), inf where missed. Needs ``np.errstate`` for parallel pairs."""
-    wx, wy = a[:, 0] - ox, a[:, 1] - oy  # (R, S)
-    ex, ey = e[:, 0], e[:, 1]
-    denom = dx * ey - dy * ex  # cross(d, e)
-    t = (wx * ey - wy * ex) / denom  # cross(w, e) / cross(d, e)
-    u = (wx * dy - wy * dx) / denom  # cross(w, d) / cross(d, e)
-    return np.where((t >= 0.0) & (t <= max_range) & (u >= 0.0) & (u <= 1.0), t, np.inf)
+def _cross(p, q):
+    """2-D cross product p x q of vectors stored as complex numbers: Im(conj(p) q)."""
+    return (p.conjugate() * q).imag
 
 
-def _ray_circles(ox, oy, dx, dy, circles, max_range):
-    """Distance along each ray to the first entry into each circle ((C, 3) rows x, y, r): (R, C)."""
-    mx, my = ox - circles[:, 0], oy - circles[:, 1]
-    b = mx * dx + my * dy
-    c = mx * mx + my * my - circles[:, 2] ** 2
-    disc = b * b - c
-    t = -b - np.sqrt(np.maximum(disc, 0.0))
-    return np.where((disc >= 0.0) & (c >= 0.0) & (t >= 0.0) & (t <= max_range), t, np.inf)
+def _first_hits(origins, dirs, a, e, keep, circles, max_range):
+    """Nearest hit (S, K) for S sensors at complex ``origins`` (S,) casting K beams along unit complex
+    ``dirs`` (S, K), over the segments a -> a + e ((M,) complex each; pairs where ``keep`` (S, M) is False
+    are ignored) and the circles (C, 3) rows x, y, r. ``max_range`` where nothing is hit.
 
-
-def cast_rays(origins, directions, geometry: StaticGeometry, max_range: float, boxes=None, box_owner=None):
-    """First-hit distance (R,) for rays ``origins`` (R, 2) along unit ``directions`` (R, 2).
-
-    ``boxes`` (M, 4, 2) are extra convex quadrilaterals (the vehicles' footprints) and ``box_owner``
-    (R,) gives, for each ray, the index of the box it must ignore (its own body), or -1.
-    Rays that hit nothing return ``max_range``.
+    Ray o + t d meets segment a + u e where t = cross(w, e) / cross(d, e), u = cross(w, d) / cross(d, e),
+    w = a - o; a hit needs 0 <= t <= max_range and 0 <= u <= 1.
     """
-    segs = geometry.segments
-    a, e = segs[:, 0], segs[:, 1] - segs[:, 0]
-    mask = None
-    if boxes is not None and len(boxes):
-        ba = boxes.reshape(-1, 2)
-        be = np.roll(boxes, -1, axis=1).reshape(-1, 2) - ba
-        a, e = np.concatenate([a, ba]), np.concatenate([e, be])
-        if box_owner is not None:
-            owner = np.concatenate([np.full(len(segs), -1), np.repeat(np.arange(len(boxes)), 4)])
-            mask = np.asarray(box_owner)[:, None] == owner[None, :]
-    return _first_hits(origins[:, 0:1], origins[:, 1:2], directions[:, 0:1], directions[:, 1:2], a, e, mask, geometry.circles, max_range)
-
-
-def _first_hits(ox, oy, dx, dy, a, e, mask, circles, max_range):
-    """Nearest hit over segments (a, e), minus the (R, S) ``mask``ed pairs, and circles: (R,)."""
-    best = np.full(len(ox), float(max_range))
+    best = np.full(dirs.shape, float(max_range))
+    o, d = origins[:, None, None], dirs[:, :, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         if len(a):
-            d = _ray_segments(ox, oy, dx, dy, a, e, max_range)
-            if mask is not None:
-                d[mask] = np.inf
-            best = np.minimum(best, d.min(axis=1))
+            w = a - o  # (S, 1, M): the same for every beam of a sensor
+            den = _cross(d, e)
+            t = _cross(w, e) / den
+            u = _cross(w, d) / den
+            hit = (t >= 0.0) & (t <= max_range) & (u >= 0.0) & (u <= 1.0)
+            if keep is not None:
+                hit &= keep[:, None, :]
+            best = np.minimum(best, np.where(hit, t, np.inf).min(axis=2))
         if len(circles):
-            best = np.minimum(best, _ray_circles(ox, oy, dx, dy, circles, max_range).min(axis=1))
+            m = o - (circles[:, 0] + 1j * circles[:, 1])  # (S, 1, C)
+            b = (m.conjugate() * d).real  # m . d
+            c = (m * m.conjugate()).real - circles[:, 2] ** 2
+            disc = b * b - c
+            t = -b - np.sqrt(np.maximum(disc, 0.0))
+            hit = (disc >= 0.0) & (c >= 0.0) & (t >= 0.0) & (t <= max_range)
+            best = np.minimum(best, np.where(hit, t, np.inf).min(axis=2))
     return best
 
 
@@ -120,6 +99,7 @@ class Lidar:
     def __init__(self, config: LidarConfig | None = None):
         self.config = config if config is not None else LidarConfig()
         self._bearings = self.config.bearings()
+        self._unit = np.exp(1j * self._bearings)  # beam directions in the sensor frame, as complex numbers
         self._cache: dict = {}
 
     @property
@@ -141,26 +121,22 @@ class Lidar:
         Every vehicle's footprint is an obstacle to the others' beams. Noise needs ``rng`` when enabled.
         """
         pose = np.asarray(pose, dtype=float)
-        n = len(pose)
+        return self.scan_at(pose[:, 0] + 1j * pose[:, 1], np.exp(1j * pose[:, 2]), params, geometry, rng, sensors)
+
+    def scan_at(self, z, u, params: vm.VehicleParams, geometry: StaticGeometry, rng: np.random.Generator | None = None, sensors=None):
+        """:meth:`scan` for vehicles given as complex numbers: rear-axle positions ``z`` = x + iy (N,) and
+        headings ``u`` = exp(i theta) (N,) (the env computes them once per step for all its geometry)."""
+        n = len(z)
         idx = np.arange(n) if sensors is None else np.asarray(sensors, dtype=int)
-        k = len(self._bearings)
-        # footprint edges of every vehicle (start corners and edge vectors, rotated once), written after
-        # the scene's segments in preallocated buffers
-        c, s = np.cos(pose[:, 2:3]), np.sin(pose[:, 2:3])
-        (lx, ly, lex, ley), a, e, mask = self._buffers(params, geometry, n, idx)
-        S = len(geometry.segments)
-        corners, edges = a[S:].reshape(n, 4, 2), e[S:].reshape(n, 4, 2)  # views of the buffers
-        corners[..., 0] = pose[:, 0:1] + (c * lx - s * ly)
-        corners[..., 1] = pose[:, 1:2] + (s * lx + c * ly)
-        edges[..., 0] = c * lex - s * ley
-        edges[..., 1] = s * lex + c * ley
-        # rays from the footprint centres of the sensing vehicles
-        off = params.center_offset
-        ox = np.repeat(pose[idx, 0] + off * c[idx, 0], k)[:, None]
-        oy = np.repeat(pose[idx, 1] + off * s[idx, 0], k)[:, None]
-        ang = (pose[idx, 2:3] + self._bearings).reshape(-1, 1)
-        ranges = _first_hits(ox, oy, np.cos(ang), np.sin(ang), a, e, mask, geometry.circles, self.config.max_range)
-        ranges = ranges.reshape(len(idx), k)
+        local, edge, a, e, keep = self._buffers(params, geometry, n, idx)
+        # footprint edges of every vehicle after the scene's segments, in the preallocated buffers
+        M = len(geometry.segments)
+        uc = u[:, None]
+        a[M:] = (z[:, None] + uc * local).ravel()
+        e[M:] = (uc * edge).ravel()
+        us = u[idx]
+        origins = z[idx] + params.center_offset * us  # footprint centres of the sensing vehicles
+        ranges = _first_hits(origins, us[:, None] * self._unit, a, e, keep, geometry.circles, self.config.max_range)
         if self.config.noise_std > 0.0:
             if rng is None:
                 raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")
@@ -168,23 +144,20 @@ class Lidar:
         return ranges
 
     def _buffers(self, params: vm.VehicleParams, geometry: StaticGeometry, n: int, idx: np.ndarray):
-        """Cached per (params, scene, N, sensors): the footprint in the vehicle frame, the segment
-        buffers (static part filled) and the own-body mask."""
+        """Cached per (params, scene, N, sensors): the footprint corners and edges in the vehicle frame, the
+        segment buffers (static part filled) and which (sensor, segment) pairs count (not its own body)."""
         key = (id(params), id(geometry), n, idx.tobytes())
         if self._cache.get("key") != key:
             local = params.footprint_local()
             edge = np.roll(local, -1, axis=0) - local
-            S = len(geometry.segments)
-            a, e = np.empty((S + 4 * n, 2)), np.empty((S + 4 * n, 2))
-            a[:S], e[:S] = geometry.segments[:, 0], geometry.segments[:, 1] - geometry.segments[:, 0]
+            M = len(geometry.segments)
+            segs = geometry.segments[:, :, 0] + 1j * geometry.segments[:, :, 1]  # (M, 2) complex
+            a, e = np.empty(M + 4 * n, dtype=complex), np.empty(M + 4 * n, dtype=complex)
+            a[:M], e[:M] = segs[:, 0], segs[:, 1] - segs[:, 0]
+            owner = np.concatenate([np.full(M, -1), np.repeat(np.arange(n), 4)])
             self._cache = {
                 "key": key,
                 "refs": (params, geometry),  # keep the ids above valid
-                "value": ((local[:, 0], local[:, 1], edge[:, 0], edge[:, 1]), a, e, self._own_mask(S, n, idx)),
+                "value": (local[:, 0] + 1j * local[:, 1], edge[:, 0] + 1j * edge[:, 1], a, e, idx[:, None] != owner[None, :]),
             }
         return self._cache["value"]
-
-    def _own_mask(self, n_static: int, n: int, idx: np.ndarray) -> np.ndarray:
-        """(R, S) True where a ray meets an edge of its own vehicle's footprint."""
-        owner = np.concatenate([np.full(n_static, -1), np.repeat(np.arange(n), 4)])
-        return np.repeat(idx, len(self._bearings))[:, None] == owner[None, :]

@@ -92,12 +92,13 @@ def to_frames(ellipses, poses) -> np.ndarray:
     """Ellipses (M, 5) in the frames of each of the (N, 3) ``poses``: (N, M, 5)."""
     e = np.asarray(ellipses, dtype=float).reshape(-1, 5)
     poses = np.asarray(poses, dtype=float)
-    c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
-    dx, dy = e[:, 0] - poses[:, 0:1], e[:, 1] - poses[:, 1:2]  # (N, M)
     out = np.empty((len(poses), len(e), 5))
-    out[..., 0], out[..., 1] = c * dx + s * dy, -s * dx + c * dy
-    out[..., 2], out[..., 3] = e[:, 2], e[:, 3]
-    out[..., 4] = (e[:, 4] - poses[:, 2:3] + math.pi / 2) % math.pi - math.pi / 2
+    if len(e):
+        # centre offsets rotated into each frame: (c - p) * exp(-i theta), both axes in one complex multiply
+        rel = ((e[:, 0] + 1j * e[:, 1]) - (poses[:, 0:1] + 1j * poses[:, 1:2])) * np.exp(-1j * poses[:, 2:3])
+        out[..., 0], out[..., 1] = rel.real, rel.imag
+        out[..., 2:4] = e[:, 2:4]
+        out[..., 4] = (e[:, 4] - poses[:, 2:3] + math.pi / 2) % math.pi - math.pi / 2
     return out
 
 
