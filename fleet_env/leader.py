@@ -139,6 +139,8 @@ class Leader:
         self.step_count = 0
         self.done = False
         self._bound_key, self._bound = None, math.inf
+        self._limits_key, self._limits = None, None
+        self._want = self.wanted_formation()  # updated after every step while no SFR runs
 
     @property
     def reconfiguring(self) -> bool:
@@ -175,12 +177,16 @@ class Leader:
         return any(z.s_start - _WAIT_MARGIN <= self.progress <= z.s_end for z in self.zones)
 
     def limits(self) -> fm.LeaderLimits:
-        """Eq. (29)-(30) over the current and the requested formation."""
+        """Eq. (29)-(30) over the current and the requested formation (cached while neither changes)."""
+        want = self.sfr_target or self._want
+        key = (self.formation_name, want) if self.sfr is None else None
+        if key is not None and key == self._limits_key:
+            return self._limits
         l_m = float(np.abs(self.formation[:, 1]).max())
-        want = self.sfr_target or self.wanted_formation()
         if want != self.formation_name or self.sfr is not None:
             l_m = max(l_m, self._reach[want])
-        return limits_for_offset(l_m, self.params.v_max, self.params.r_c_min)
+        self._limits_key, self._limits = key, limits_for_offset(l_m, self.params.v_max, self.params.r_c_min)
+        return self._limits
 
     def _turn_speed_bound(self, lim: fm.LeaderLimits) -> float:
         """The instantaneous speed bound (eq. (21) with the SFR rates) at the sharpest allowed turn, either
@@ -229,7 +235,7 @@ class Leader:
                 self.events[-1]["end_step"] = self.step_count
                 self.sfr, self.sfr_target = None, None
         if self.sfr is None:
-            want = self.wanted_formation()
+            want = self._want = self.wanted_formation()
             if want != self.formation_name:
                 A = self.sc.matrices[(self.formation_name, want)]
                 self.sfr = fm.Reconfiguration(A, self.formation, self.sc.formations[want], tol=self.sc.sfr_tolerance)
@@ -239,4 +245,4 @@ class Leader:
 
     def targets(self, v_leader: float) -> fm.Targets:
         """The followers' virtual targets now (eq. (2)-(4))."""
-        return fm.virtual_targets(self.buffer, v_leader, self.formation, self.formation_rate)
+        return fm.virtual_targets(self.buffer, v_leader, self.formation, None if self.sfr is None else self.sfr.rate)

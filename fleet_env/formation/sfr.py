@@ -124,7 +124,7 @@ class Reconfiguration:
         if not (math.isfinite(tol) and tol > 0):
             raise ValueError(f"tol must be positive, got {tol!r}")
         self.tol = float(tol)
-        self.E = formation_error(self.F_to, F_from)
+        self._set_error(formation_error(self.F_to, F_from))
         self.time = 0.0
         self._phi: dict[float, np.ndarray] = {}
 
@@ -134,11 +134,20 @@ class Reconfiguration:
 
     @property
     def rate(self) -> np.ndarray:
-        return np.zeros_like(self.E) if self.done else formation_rate(self.A, self.E)
+        if self._rate is None:  # once per step (the leader's limits and the targets both read it)
+            self._rate = np.zeros_like(self.E) if self.done else formation_rate(self.A, self.E)
+        return self._rate
 
     @property
     def error_norm(self) -> float:
-        return math.sqrt(float(np.sum(self.E * self.E)))
+        """|E| [m] (Frobenius), kept up to date by :meth:`step`."""
+        return self._norm
+
+    def _set_error(self, E: np.ndarray) -> None:
+        self.E = E
+        flat = E.ravel()
+        self._norm = math.sqrt(float(flat @ flat))
+        self._rate = None
 
     @property
     def done(self) -> bool:
@@ -149,8 +158,8 @@ class Reconfiguration:
             phi = self._phi.get(dt)
             if phi is None:
                 phi = self._phi[dt] = expm(self.A * dt)
-            self.E = phi @ self.E
+            self._set_error(phi @ self.E)
             self.time += dt
             if self.done:
-                self.E = np.zeros_like(self.E)
+                self._set_error(np.zeros_like(self.E))
         return self.formation

@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from fleet_env.formation.trajectory import TrajectoryBuffer
 
 
-@dataclass(frozen=True)
-class Targets:
+class Targets(NamedTuple):
     """Set-points of the N followers' virtual targets (world frame).
 
     Attributes:
@@ -35,12 +34,16 @@ def target_poses(leader_pose, formation) -> np.ndarray:
     x_Ti = x_L(h_i) - l_i sin(theta_L(h_i)),  y_Ti = y_L(h_i) + l_i cos(theta_L(h_i)),
     theta_Ti = theta_L(h_i).
     """
-    leader_pose = np.asarray(leader_pose, dtype=float)
-    l = np.asarray(formation, dtype=float)[:, 1]
+    return _target_poses(np.asarray(leader_pose, dtype=float), np.asarray(formation, dtype=float)[:, 1])[0]
+
+
+def _target_poses(leader_pose: np.ndarray, l: np.ndarray):
+    """Eq. (2) and the unit heading (cos, sin) of every target."""
     th = leader_pose[:, 2]
+    c, s = np.cos(th), np.sin(th)
     pose = np.empty_like(leader_pose)
-    pose[:, 0], pose[:, 1], pose[:, 2] = leader_pose[:, 0] - l * np.sin(th), leader_pose[:, 1] + l * np.cos(th), th
-    return pose
+    pose[:, 0], pose[:, 1], pose[:, 2] = leader_pose[:, 0] - l * s, leader_pose[:, 1] + l * c, th
+    return pose, c, s
 
 
 def target_velocities(v_leader: float, kappa, formation, formation_rate=None):
@@ -53,8 +56,9 @@ def target_velocities(v_leader: float, kappa, formation, formation_rate=None):
     F = np.asarray(formation, dtype=float)
     kappa = np.asarray(kappa, dtype=float)
     along = v_leader if formation_rate is None else v_leader + np.asarray(formation_rate, dtype=float)[:, 0]
-    v = along * (1.0 - F[:, 1] * kappa)
-    return v, np.broadcast_to(along * kappa, v.shape).copy()
+    omega = along * kappa
+    v = along - F[:, 1] * omega  # = along (1 - l kappa)
+    return v, omega if omega.shape == v.shape else np.broadcast_to(omega, v.shape).copy()
 
 
 def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, formation_rate=None) -> Targets:
@@ -62,10 +66,12 @@ def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, format
     (N, 2) and its rate f' (N, 2) (``None`` = constant formation): eq. (2)-(4)."""
     F = np.asarray(formation, dtype=float)
     leader, kappa = buffer.pose_at(F[:, 0])
-    pose = target_poses(leader, F)
+    pose, c, s = _target_poses(leader, F[:, 1])
     v, omega = target_velocities(v_leader, kappa, F, formation_rate)
-    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
-    l_dot = 0.0 if formation_rate is None else np.asarray(formation_rate, dtype=float)[:, 1]
     velocity = np.empty((len(F), 2))
-    velocity[:, 0], velocity[:, 1] = v * c - l_dot * s, v * s + l_dot * c
+    if formation_rate is None:
+        velocity[:, 0], velocity[:, 1] = v * c, v * s
+    else:
+        l_dot = np.asarray(formation_rate, dtype=float)[:, 1]
+        velocity[:, 0], velocity[:, 1] = v * c - l_dot * s, v * s + l_dot * c
     return Targets(pose=pose, v=v, omega=omega, kappa=kappa, velocity=velocity)

@@ -93,13 +93,12 @@ class TrajectoryBuffer:
     def query(self, s) -> tuple[np.ndarray, np.ndarray]:
         """Poses (..., 3) and curvatures (...) at arc lengths ``s`` (array-like, each <= s_head)."""
         s = np.asarray(s, dtype=float)
-        if s.size and s.max() > self.s_head + 1e-9:
+        if s.size and max(s.ravel().tolist()) > self.s_head + 1e-9:
             raise ValueError(f"arc length {float(np.max(s))} lies ahead of the leader (s_head = {self.s_head})")
         seg = self._data[: self._n]
         k = np.searchsorted(seg[:, 0], s, side="right") - 1
-        before = k < 0  # behind the oldest point: straight extrapolation along its heading
         row = seg[np.maximum(k, 0)]
-        kappa = np.where(before, 0.0, row[..., 4]) if before.any() else row[..., 4]
+        kappa = np.where(k < 0, 0.0, row[..., 4])  # behind the oldest point: straight along its heading
         out = np.empty(s.shape + (3,))
         out[..., 0], out[..., 1], out[..., 2] = arc_pose(row[..., 1], row[..., 2], row[..., 3], kappa, s - row[..., 0])
         return out, kappa
