@@ -57,7 +57,9 @@ class _Numpy:
 
     @staticmethod
     def sinc_half(half):
-        return np.divide(np.sin(half), half, out=np.ones(np.shape(half)), where=half != 0.0)
+        # sin(h) / h with h = 1e-300 where h == 0: sin(1e-300) == 1e-300, so exactly 1 there (np.sinc's trick)
+        safe = np.where(half == 0.0, 1e-300, half)
+        return np.sin(safe) / safe
 
 
 scalar = _Scalar()

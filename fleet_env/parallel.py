@@ -81,6 +81,7 @@ the valid ones.
 
 from __future__ import annotations
 
+import math
 
 import numpy as np
 from gymnasium import spaces
@@ -90,7 +91,7 @@ from pettingzoo import ParallelEnv
 from fleet_env import config as cfgmod
 from fleet_env import vehicle as vm
 from fleet_env.conditions import Channel
-from fleet_env.control.ellipses import scene_ellipses, to_frames
+from fleet_env.control.ellipses import frames_from, scene_ellipses
 from fleet_env.leader import Leader
 from fleet_env.scenarios import make_spec
 from fleet_env.sensors import Lidar
@@ -181,10 +182,8 @@ class FleetParallelEnv(ParallelEnv):
         self._ellipses = scene_ellipses(sc.scene)
         self.step_count = 0
         self.agents = list(self.possible_agents)
-        self._prev_cmd = np.zeros((self.n_followers, 2))
+        self._prev_cmd = [(0.0, 0.0)] * self.n_followers
         self._sensors = np.arange(1, self.n_followers + 1)
-        self._rows = np.arange(self.n_followers)
-        self._cmd_scale = np.array([1.0 / sc.vehicle.v_max, 1.0 / sc.vehicle.gamma_max])
         self.targets = self.leader.targets(0.0)
         tg = self.targets
         self.channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
@@ -233,7 +232,7 @@ class FleetParallelEnv(ParallelEnv):
         for c in result.contacts:
             hit[c.vehicle] = True
         obs, infos, reward = self._observe(hit[1:], first=False)
-        rewards = {a: float(reward[i]) for i, a in enumerate(self.agents)}
+        rewards = dict(zip(self.agents, reward))
         end = bool(self.config.termination.end_on_collision and hit.any())
         trunc = self.step_count >= self.max_steps
         terminations = {a: end for a in self.agents}
@@ -248,69 +247,76 @@ class FleetParallelEnv(ParallelEnv):
 
         Planar geometry runs on complex numbers: a point is x + iy, a heading is exp(i theta), and a vector
         in a follower's frame is the world vector times conj(exp(i theta)) (one multiply for both axes).
+        The lidar and the obstacle frames are vectorised; the per-follower terms below are a few dozen
+        scalars each, for which Python floats cost a fraction of numpy calls on arrays of N.
         """
         p, oc, rc = self.params, self.config.observation, self.config.reward
         world, tg = self.world, self.targets
-        pose, v_all, g_all = world.pose, world.v, world.gamma
+        pose = world.pose
         n, B, k = self.n_followers, oc.lidar.n_beams, oc.k_nearest
         z = pose[:, 0] + 1j * pose[:, 1]  # rear axles
         u = np.exp(1j * pose[:, 2])
         to_own = u[1:].conjugate()  # world -> each follower's frame
-        obs = np.empty((n, self._obs_low.size))
-        # the true target errors (reward, infos) ...
-        err = (tg.pose[:, 0] + 1j * tg.pose[:, 1] - z[1:]) * to_own  # e_x + i e_y
-        e_th = tg.pose[:, 2] - pose[1:, 2]
-        cos_e = np.cos(e_th)
+        rng = self.np_random if oc.lidar.noise_std > 0 else None
+        lidar = self.lidar.scan_at(z, u, p, world.geometry, rng, sensors=self._sensors)
+        ell = frames_from(self._ellipses, z[1:], to_own, pose[1:, 2])
+        # plain Python numbers from here on
+        Z, U, TH = z.tolist(), u.tolist(), pose[:, 2].tolist()
+        V, G = world.v.tolist(), world.gamma.tolist()
+        T, VT, WT = tg.pose.tolist(), tg.v.tolist(), tg.omega.tolist()
+        off, yaw_per_speed = p.center_offset, 1.0 / p.wheelbase
+        centre = [zi + off * ui for zi, ui in zip(Z, U)]  # footprint centres
+        # footprint-centre velocities: v along the heading plus omega x offset (omega = v tan(gamma) / l_b)
+        vel = [ui * complex(vi, vi * math.tan(gi) * yaw_per_speed * off) for ui, vi, gi in zip(U, V, G)]
         cond = self.config.conditions
         if cond.ideal_link and cond.ideal_localisation:
-            obs[:, 0], obs[:, 1], obs[:, 2], obs[:, 3] = err.real, err.imag, np.sin(e_th), cos_e
-            obs[:, 4], obs[:, 5] = tg.v, tg.omega
-        else:  # ... and what the follower sees: the last broadcast it received, from where it thinks it is
-            ch = self.channel
-            seen = tg if cond.ideal_link else ch
-            me = ch.localise(pose[1:], self.np_random)
-            seen_err = (seen.pose[:, 0] + 1j * seen.pose[:, 1] - (me[:, 0] + 1j * me[:, 1])) * np.exp(-1j * me[:, 2])
-            obs[:, 0], obs[:, 1] = seen_err.real, seen_err.imag
-            obs[:, 2], obs[:, 3] = np.sin(seen.pose[:, 2] - me[:, 2]), np.cos(seen.pose[:, 2] - me[:, 2])
-            obs[:, 4], obs[:, 5] = seen.v, seen.omega
-        obs[:, 6], obs[:, 7] = v_all[1:], g_all[1:]
-        rng = self.np_random if oc.lidar.noise_std > 0 else None
-        obs[:, 8 : 8 + B] = self.lidar.scan_at(z, u, p, world.geometry, rng, sensors=self._sensors)
-        # neighbours: footprint centres and their velocities (v along the heading plus omega x offset)
-        off = p.center_offset
-        centre = z + off * u
-        velocity = u * (v_all + 1j * (v_all * np.tan(g_all) * (off / p.wheelbase)))
-        rel = centre[None, :] - centre[1:, None]  # (n, N + 1): other minus self
-        dist = np.abs(rel)
-        dist[self._rows, self._rows + 1] = np.inf
-        nearest = dist.min(axis=1)
-        if k:
-            kk = min(k, n)  # other vehicles: the leader and n - 1 followers
-            j = np.argsort(dist, axis=1, kind="stable")[:, :kk]
-            pair = np.empty((n, kk, 2), dtype=complex)  # (relative position, relative velocity), own frame
-            pair[..., 0] = rel[self._rows[:, None], j] * to_own[:, None]
-            pair[..., 1] = (velocity[j] - velocity[1:, None]) * to_own[:, None]
-            nb = obs[:, 8 + B : 8 + B + 4 * k]
-            nb[:, : 4 * kk] = pair.view(float).reshape(n, 4 * kk)  # (dx, dy, dvx, dvy) per neighbour
-            if kk < k:
-                nb[:, 4 * kk :] = np.tile((oc.max_vehicle_distance, 0.0, 0.0, 0.0), k - kk)
-        obs[:, -1] = 1.0 if self.leader.reconfiguring else 0.0
-        obs_f = obs.astype(np.float32)
-        np.minimum(np.maximum(obs_f, self._obs_low, out=obs_f), self._obs_high, out=obs_f)
-        # rewards
-        d = np.abs(err)
-        cmd = np.empty((n, 2))
-        cmd[:, 0], cmd[:, 1] = v_all[1:], g_all[1:]
-        r_track = -rc.w_tracking * np.minimum(d, rc.tracking_clip)
-        r_head = -rc.w_heading * (1.0 - cos_e)
-        if first:
-            r_smooth = np.zeros(n)
-        else:
-            dcmd = (cmd - self._prev_cmd) * self._cmd_scale
-            r_smooth = -rc.w_smoothness * (dcmd * dcmd).sum(axis=1)
-        self._prev_cmd = cmd
-        r_coll = -rc.collision_penalty * collided
-        reward = r_track + r_head + r_smooth + r_coll
+            seen = None
+        else:  # what the follower sees: the last broadcast it received, from where it thinks it is
+            src = tg if cond.ideal_link else self.channel
+            me = self.channel.localise(pose[1:], self.np_random)
+            seen = (src.pose.tolist(), src.v.tolist(), src.omega.tolist(), me.tolist())
+        reconf = 1.0 if self.leader.reconfiguring else 0.0
+        hit = collided.tolist()
+        missing = [oc.max_vehicle_distance, 0.0, 0.0, 0.0] * max(0, k - n)
+        rows, terms, reward, prev = [], [], [], self._prev_cmd
+        for i in range(n):
+            j = i + 1  # the follower's vehicle index (0 is the leader)
+            rot = U[j].conjugate()
+            xT, yT, thT = T[i]
+            err = (complex(xT, yT) - Z[j]) * rot  # e_x + i e_y
+            e_th = thT - TH[j]
+            cos_e = math.cos(e_th)
+            if seen is None:
+                row = [err.real, err.imag, math.sin(e_th), cos_e, VT[i], WT[i]]
+            else:
+                (xs, ys, ths), (xm, ym, thm) = seen[0][i], seen[3][i]
+                e_seen = complex(xs - xm, ys - ym) * complex(math.cos(thm), -math.sin(thm))
+                row = [e_seen.real, e_seen.imag, math.sin(ths - thm), math.cos(ths - thm), seen[1][i], seen[2][i]]
+            row += (V[j], G[j])
+            row += lidar[i].tolist()
+            # the k nearest other vehicles (leader included), nearest first; ties by index
+            dist = sorted((abs(centre[m] - centre[j]), m) for m in range(n + 1) if m != j)
+            for _, m in dist[:k]:
+                rel, dv = (centre[m] - centre[j]) * rot, (vel[m] - vel[j]) * rot
+                row += (rel.real, rel.imag, dv.real, dv.imag)
+            row += missing
+            row.append(reconf)
+            rows.append(row)
+            # reward terms
+            d = abs(err)
+            r_track = -rc.w_tracking * min(d, rc.tracking_clip)
+            r_head = -rc.w_heading * (1.0 - cos_e)
+            if first:
+                r_smooth = 0.0
+            else:
+                dv_n, dg_n = (V[j] - prev[i][0]) / p.v_max, (G[j] - prev[i][1]) / p.gamma_max
+                r_smooth = -rc.w_smoothness * (dv_n * dv_n + dg_n * dg_n)
+            r_coll = -rc.collision_penalty if hit[i] else 0.0
+            reward.append(r_track + r_head + r_smooth + r_coll)
+            terms.append((d, dist[0][0], {"tracking": r_track, "heading": r_head, "smoothness": r_smooth, "collision": r_coll}))
+        self._prev_cmd = [(V[j], G[j]) for j in range(1, n + 1)]
+        obs = np.array(rows, dtype=np.float32)
+        np.minimum(np.maximum(obs, self._obs_low, out=obs), self._obs_high, out=obs)
         leader = self.leader
         fleet = {
             "step": self.step_count,
@@ -320,27 +326,25 @@ class FleetParallelEnv(ParallelEnv):
             "leader_done": leader.done,
             "leader_pose": pose[0].copy(),
         }
-        ell = to_frames(self._ellipses, pose[1:])
-        tv = np.empty((n, 2))
-        tv[:, 0], tv[:, 1] = tg.v, tg.omega
-        columns = zip(
-            tg.pose.copy(), tv, d.tolist(), nearest.tolist(), collided.tolist(), cmd,
-            r_track.tolist(), r_head.tolist(), r_smooth.tolist(), r_coll.tolist(), ell, self.channel.age.tolist(),
-        )
+        target_pose = tg.pose.copy()
+        target_velocity = np.array([VT, WT]).T
+        command = np.array([V[1:], G[1:]]).T
+        age = self.channel.age.tolist()
         obs_out, infos = {}, {}
-        for i, (agent, col) in enumerate(zip(self.agents, columns)):
-            obs_out[agent] = obs_f[i]
+        for i, agent in enumerate(self.agents):
+            d, nearest, reward_terms = terms[i]
+            obs_out[agent] = obs[i]
             infos[agent] = {
-                "target_pose": col[0],
-                "target_velocity": col[1],
-                "tracking_error": col[2],
-                "nearest_vehicle_distance": col[3],
-                "collision": col[4],
-                "command": col[5],
-                "reward_terms": {"tracking": col[6], "heading": col[7], "smoothness": col[8], "collision": col[9]},
-                "broadcast_age": col[11],
+                "target_pose": target_pose[i],
+                "target_velocity": target_velocity[i],
+                "tracking_error": d,
+                "nearest_vehicle_distance": nearest,
+                "collision": hit[i],
+                "command": command[i],
+                "reward_terms": reward_terms,
+                "broadcast_age": age[i],
                 "fleet": fleet,
-                "privileged": {"obstacle_ellipses": col[10]},
+                "privileged": {"obstacle_ellipses": ell[i]},
             }
         return obs_out, infos, reward
 

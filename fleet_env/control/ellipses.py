@@ -92,13 +92,20 @@ def to_frames(ellipses, poses) -> np.ndarray:
     """Ellipses (M, 5) in the frames of each of the (N, 3) ``poses``: (N, M, 5)."""
     e = np.asarray(ellipses, dtype=float).reshape(-1, 5)
     poses = np.asarray(poses, dtype=float)
-    out = np.empty((len(poses), len(e), 5))
-    if len(e):
-        # centre offsets rotated into each frame: (c - p) * exp(-i theta), both axes in one complex multiply
-        rel = ((e[:, 0] + 1j * e[:, 1]) - (poses[:, 0:1] + 1j * poses[:, 1:2])) * np.exp(-1j * poses[:, 2:3])
+    th = poses[:, 2]
+    return frames_from(e, poses[:, 0] + 1j * poses[:, 1], np.exp(-1j * th), th)
+
+
+def frames_from(ellipses: np.ndarray, z, to_frame, theta) -> np.ndarray:
+    """:func:`to_frames` for frames given as complex origins ``z`` (N,), rotations ``to_frame`` =
+    exp(-i theta) (N,) and headings ``theta`` (N,): the centre offset (c - z) * exp(-i theta) gives both
+    coordinates in one complex multiply."""
+    out = np.empty((len(z), len(ellipses), 5))
+    if len(ellipses):
+        rel = (ellipses[:, 0] + 1j * ellipses[:, 1] - z[:, None]) * to_frame[:, None]
         out[..., 0], out[..., 1] = rel.real, rel.imag
-        out[..., 2:4] = e[:, 2:4]
-        out[..., 4] = (e[:, 4] - poses[:, 2:3] + math.pi / 2) % math.pi - math.pi / 2
+        out[..., 2:4] = ellipses[:, 2:4]
+        out[..., 4] = (ellipses[:, 4] - theta[:, None] + math.pi / 2) % math.pi - math.pi / 2
     return out
 
 

@@ -185,10 +185,12 @@ class AvoidanceSelector:
         if len(ellipses) == 0:
             self.reset()
             return None
-        # within sensing range: the ellipse's bounding circle (radius A) is
-        near = np.hypot(ellipses[:, 0] - xy[0], ellipses[:, 1] - xy[1]) - ellipses[:, 2] <= self.cfg.sensing_range
-        if self.active is None and not near.any():
+        # within sensing range: the ellipse's bounding circle (radius A) is (a few ellipses: plain floats)
+        reach = self.cfg.sensing_range
+        near = [math.hypot(cx - xy[0], cy - xy[1]) - A <= reach for cx, cy, A, _, _ in ellipses.tolist()]
+        if self.active is None and not any(near):
             return None
+        near = np.array(near)
         ids = list(ids)
         blocking = segment_hits(ellipses, xy, target_xy) & near
         if self.active is not None and self.active in ids:
