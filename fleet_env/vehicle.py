@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -46,7 +47,7 @@ class ActuatorLimits:
             if value is not None:
                 _positive(f"actuator.{name}", value)
 
-    @property
+    @cached_property  # frozen, so computed once (read every step)
     def active(self) -> bool:
         return self.max_accel is not None or self.max_steer_rate is not None
 
@@ -82,22 +83,22 @@ class VehicleParams:
         if not isinstance(self.actuator, ActuatorLimits):
             raise ValueError(f"actuator must be an ActuatorLimits, got {type(self.actuator).__name__}")
 
-    @property
+    @cached_property  # frozen, so computed once (read every step)
     def gamma_max(self) -> float:
         """Steering bound [rad]: atan(l_b / r_c_min) (~30 deg for VIPALAB)."""
         return math.atan(self.wheelbase / self.r_c_min)
 
-    @property
+    @cached_property  # frozen, so computed once (read every step)
     def kappa_max(self) -> float:
         """Largest path curvature [1/m] = tan(gamma_max) / l_b = 1 / r_c_min."""
         return 1.0 / self.r_c_min
 
-    @property
+    @cached_property  # frozen, so computed once (read every step)
     def center_offset(self) -> float:
         """Distance [m] from the rear axle forward to the footprint's centre."""
         return self.length / 2.0 - self.rear_overhang
 
-    @property
+    @cached_property  # frozen, so computed once (read every step)
     def enclosing_radius(self) -> float:
         """R_v [m]: half-diagonal of the footprint around its centre (Fig. 3)."""
         return 0.5 * math.hypot(self.length, self.width)

@@ -8,6 +8,7 @@ off-diagonal. Its symmetric part is diag(a_i), so A is negative definite and V =
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -66,6 +67,16 @@ def validate_matrix(A, name: str = "A") -> np.ndarray:
 def formation_error(F_to, F) -> np.ndarray:
     """Eq. (5): E = F^n - F(t), (N, 2)."""
     return np.asarray(F_to, dtype=float) - np.asarray(F, dtype=float)
+
+
+@functools.lru_cache(maxsize=512)
+def _transition(a_bytes: bytes, n: int, dt: float) -> np.ndarray:
+    """expm(A dt) for the matrix whose float64 bytes are ``a_bytes``, computed once per process: scipy's
+    expm solves with LAPACK, whose OpenBLAS worker threads then spin for ~0.1 s (measured here: the
+    process used two cores for the first ~300 steps of every reconfiguration until this cache)."""
+    phi = expm(np.frombuffer(a_bytes, dtype=float).reshape(n, n) * dt)
+    phi.setflags(write=False)
+    return phi
 
 
 def propagate(A, E, t: float) -> np.ndarray:
@@ -157,7 +168,7 @@ class Reconfiguration:
         if not self.done:
             phi = self._phi.get(dt)
             if phi is None:
-                phi = self._phi[dt] = expm(self.A * dt)
+                phi = self._phi[dt] = _transition(self.A.tobytes(), len(self.A), float(dt))
             self._set_error(phi @ self.E)
             self.time += dt
             if self.done:
