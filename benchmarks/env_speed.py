@@ -67,7 +67,7 @@ def breakdown(env) -> dict:
     lidar = _time(lambda: env.lidar.scan(w.pose, w.params, w.geometry, None, sensors=np.arange(1, n)))
     targets = _time(lambda: L.targets(1.0))
     leader = _time(lambda: L.command(w.pose[0]))
-    obs = _time(lambda: env._observe(np.zeros(n - 1, dtype=bool), False))
+    obs = _time(lambda: env._observe([False] * (n - 1), False))
     return {"kinematics": kin, "pymunk (world step - kinematics)": world - kin, "lidar": lidar, "targets": targets,
             "leader (command)": leader, "observation (incl. lidar)": obs}
 

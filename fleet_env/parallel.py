@@ -184,12 +184,15 @@ class FleetParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._prev_cmd = [(0.0, 0.0)] * self.n_followers
         self._sensors = np.arange(1, self.n_followers + 1)
+        self._act_scale = np.array([0.5 * sc.vehicle.v_max, sc.vehicle.gamma_max])
+        self._act_offset = np.array([0.5 * sc.vehicle.v_max, 0.0])
+        self._v_cmd, self._g_cmd = np.empty(self.n_followers + 1), np.empty(self.n_followers + 1)
         self.targets = self.leader.targets(0.0)
         tg = self.targets
         self.channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
         self.channel.reset(tg.pose, tg.v, tg.omega)
         self._last_contacts = []
-        obs, infos, _ = self._observe(np.zeros(self.n_followers, dtype=bool), first=True)
+        obs, infos, _ = self._observe([False] * self.n_followers, first=True)
         return obs, infos
 
     def _actions_to_commands(self, actions) -> tuple[np.ndarray, np.ndarray]:
@@ -204,36 +207,38 @@ class FleetParallelEnv(ParallelEnv):
             arr = np.array([actions[a] for a in self.agents], dtype=float)
         except (TypeError, ValueError):
             arr = None
-        if arr is None or arr.shape != (self.n_followers, 2) or not np.isfinite(arr).all():
+        if arr is None or arr.shape != (self.n_followers, 2) or not math.isfinite(arr.sum()):
             for agent in self.agents:  # find the culprit for the message
                 a = np.asarray(actions[agent], dtype=float)
                 if a.shape != (2,):
                     raise ValueError(f"action for {agent} must have shape (2,), got {a.shape}")
                 if not np.all(np.isfinite(a)):
                     raise ValueError(f"action for {agent} is not finite: {a.tolist()}")
-        arr = np.minimum(np.maximum(arr, -1.0), 1.0)
-        p = self.params
-        return (arr[:, 0] + 1.0) * (0.5 * p.v_max), arr[:, 1] * p.gamma_max
+        # clip to [-1, 1], then (a0, a1) -> (v, gamma) = ((a0 + 1) v_max / 2, a1 gamma_max)
+        cmd = np.minimum(np.maximum(arr, -1.0), 1.0) * self._act_scale + self._act_offset
+        return cmd[:, 0], cmd[:, 1]
 
     def step(self, actions):
         if not self.agents:
             raise RuntimeError("step() called on an ended episode (or before reset()); call reset() first")
         v_f, g_f = self._actions_to_commands(actions)
         world, leader = self.world, self.leader
-        v_l, g_l = leader.command(world.pose[0])
-        result = world.step(np.concatenate([[v_l], v_f]), np.concatenate([[g_l], g_f]))
+        v, g = self._v_cmd, self._g_cmd  # leader first, then the followers
+        v[0], g[0] = leader.command(world.pose[0])
+        v[1:], g[1:] = v_f, g_f
+        result = world.step(v, g)
         leader.after_step(world.pose[0], world.v[0], world.gamma[0], self.dt)
         self.targets = tg = leader.targets(float(world.v[0]))
         if not self.config.conditions.ideal_link:
             self.channel.transmit(tg.pose, tg.v, tg.omega, self.np_random)
         self.step_count += 1
         self._last_contacts = result.contacts
-        hit = np.zeros(self.n_followers + 1, dtype=bool)
+        hit = [False] * (self.n_followers + 1)
         for c in result.contacts:
             hit[c.vehicle] = True
         obs, infos, reward = self._observe(hit[1:], first=False)
         rewards = dict(zip(self.agents, reward))
-        end = bool(self.config.termination.end_on_collision and hit.any())
+        end = bool(self.config.termination.end_on_collision and any(hit))
         trunc = self.step_count >= self.max_steps
         terminations = {a: end for a in self.agents}
         truncations = {a: bool(trunc and not end) for a in self.agents}
@@ -242,8 +247,9 @@ class FleetParallelEnv(ParallelEnv):
         return obs, rewards, terminations, truncations, infos
 
     # ------------------------------------------------------------------ observation
-    def _observe(self, collided: np.ndarray, first: bool):
-        """Observations, infos and rewards (N,) of the current state (``first``: just reset).
+    def _observe(self, collided: list[bool], first: bool):
+        """Observations, infos and rewards (N,) of the current state (``collided``: per follower, this
+        step; ``first``: just reset).
 
         Planar geometry runs on complex numbers: a point is x + iy, a heading is exp(i theta), and a vector
         in a follower's frame is the world vector times conj(exp(i theta)) (one multiply for both axes).
@@ -276,7 +282,7 @@ class FleetParallelEnv(ParallelEnv):
             me = self.channel.localise(pose[1:], self.np_random)
             seen = (src.pose.tolist(), src.v.tolist(), src.omega.tolist(), me.tolist())
         reconf = 1.0 if self.leader.reconfiguring else 0.0
-        hit = collided.tolist()
+        hit = [bool(c) for c in collided]
         missing = [oc.max_vehicle_distance, 0.0, 0.0, 0.0] * max(0, k - n)
         rows, terms, reward, prev = [], [], [], self._prev_cmd
         for i in range(n):

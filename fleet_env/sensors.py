@@ -74,11 +74,12 @@ def _first_hits(origins, dirs, a, e, keep, circles, max_range):
     o, d = origins[:, None, None], dirs[:, :, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         if len(a):
-            w = a - o  # (S, 1, M): the same for every beam of a sensor
+            wc = (a - o).conjugate()  # (S, 1, M): w = a - o is the same for every beam of a sensor
             den = _cross(d, e)
-            t = _cross(w, e) / den
-            u = _cross(w, d) / den
-            hit = (t >= 0.0) & (t <= max_range) & (u >= 0.0) & (u <= 1.0)
+            t = (wc * e).imag / den  # cross(w, e) / cross(d, e)
+            u = (wc * d).imag / den  # cross(w, d) / cross(d, e)
+            # hits beyond max_range need no test: the minimum with max_range below drops them
+            hit = (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
             if keep is not None:
                 hit &= keep[:, None, :]
             best = np.minimum(best, np.where(hit, t, np.inf).min(axis=2))
