@@ -64,6 +64,40 @@ def test_buffer_memory_is_bounded_and_exact_within_keep():
     np.testing.assert_array_equal(bounded.pose_at(h)[1], full.pose_at(h)[1])
 
 
+def test_float_path_agrees_with_the_vectorised_query_after_pruning():
+    """pose_at_offset (one offset, floats; what the env's targets use) == pose_at (vectorised), including
+    offsets behind the oldest stored point, after the buffer has dropped old segments."""
+    buf = fm.TrajectoryBuffer((1.0, -2.0, 0.3), prefill=12.0, keep=12.0, capacity=8)
+    rng = np.random.default_rng(5)
+    for _ in range(400):
+        buf.extend(float(rng.choice([-0.3, 0.0, 0.2])), float(rng.uniform(0.0, 0.3)))
+    assert len(buf._starts) == len(buf.segments)
+    np.testing.assert_array_equal(buf._starts, buf.segments[:, 0])
+    h = np.concatenate([np.linspace(-30.0, 0.0, 61), [buf.s_tail - buf.s_head - 5.0]])
+    pose, kappa = buf.pose_at(h)
+    for hi, p, k in zip(h, pose, kappa):
+        x, y, th, kk = buf.pose_at_offset(float(hi))
+        np.testing.assert_allclose([x, y, th], p, atol=1e-12)
+        assert kk == k
+    with pytest.raises(ValueError, match="ahead of the leader"):
+        buf.pose_at_offset(0.5)
+
+
+def test_virtual_targets_agree_with_the_vectorised_equations():
+    buf = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=20.0)
+    _drive(buf, lambda t: 0.25 if t < 3.0 else -0.1, 2.0, 0.0, 6.0)
+    F = np.array([[-5.0, -3.0], [-5.0, 3.0], [-10.0, 0.0]])
+    rate = np.array([[0.1, -0.2], [0.0, 0.3], [-0.2, 0.0]])
+    for fr in (None, rate):
+        tg = fm.virtual_targets(buf, 1.7, F, fr)
+        leader, kappa = buf.pose_at(F[:, 0])
+        np.testing.assert_allclose(tg.pose, fm.target_poses(leader, F), atol=1e-12)
+        v, omega = fm.target_velocities(1.7, kappa, F, fr)
+        np.testing.assert_allclose(tg.v, v, atol=1e-12)
+        np.testing.assert_allclose(tg.omega, omega, atol=1e-12)
+        np.testing.assert_array_equal(tg.kappa, kappa)
+
+
 def test_straight_motion_merges_segments():
     buf = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=10.0)
     for _ in range(1000):

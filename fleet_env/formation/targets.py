@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
+from fleet_env._xp import namespace
 from fleet_env.formation.trajectory import TrajectoryBuffer
 
 
@@ -28,26 +30,32 @@ class Targets(NamedTuple):
     velocity: np.ndarray
 
 
+def target_pose(x_L, y_L, theta_L, l):
+    """Eq. (2) for one target (floats) or many (arrays): the leader's pose at s_L + h_i and the lateral
+    offset l_i give x_Ti = x_L - l_i sin(theta_L), y_Ti = y_L + l_i cos(theta_L), theta_Ti = theta_L."""
+    xp = namespace(theta_L, l)
+    return x_L - l * xp.sin(theta_L), y_L + l * xp.cos(theta_L), theta_L
+
+
+def target_speed(along, kappa, l):
+    """Eq. (3)-(4) for a target sliding along the leader's path at ``along`` = v_L + h_i' [m/s] where the
+    path has curvature ``kappa``: (v_Ti, omega_Ti) = (along (1 - l_i kappa), along kappa). Floats or arrays."""
+    omega = along * kappa
+    return along - l * omega, omega
+
+
 def target_poses(leader_pose, formation) -> np.ndarray:
-    """Eq. (2): target poses from the leader's poses at s_L + h_i, (N, 3), and the formation (N, 2).
-
-    x_Ti = x_L(h_i) - l_i sin(theta_L(h_i)),  y_Ti = y_L(h_i) + l_i cos(theta_L(h_i)),
-    theta_Ti = theta_L(h_i).
-    """
-    return _target_poses(np.asarray(leader_pose, dtype=float), np.asarray(formation, dtype=float)[:, 1])[0]
-
-
-def _target_poses(leader_pose: np.ndarray, l: np.ndarray):
-    """Eq. (2) and the unit heading (cos, sin) of every target."""
-    th = leader_pose[:, 2]
-    c, s = np.cos(th), np.sin(th)
+    """Eq. (2) vectorised: target poses (N, 3) from the leader's poses at s_L + h_i, (N, 3), and the
+    formation (N, 2)."""
+    leader_pose = np.asarray(leader_pose, dtype=float)
+    l = np.asarray(formation, dtype=float)[:, 1]
     pose = np.empty_like(leader_pose)
-    pose[:, 0], pose[:, 1], pose[:, 2] = leader_pose[:, 0] - l * s, leader_pose[:, 1] + l * c, th
-    return pose, c, s
+    pose[:, 0], pose[:, 1], pose[:, 2] = target_pose(leader_pose[:, 0], leader_pose[:, 1], leader_pose[:, 2], l)
+    return pose
 
 
 def target_velocities(v_leader: float, kappa, formation, formation_rate=None):
-    """Eq. (3)-(4) extended to a changing formation: returns ``(v_T, omega_T)``, each (N,).
+    """Eq. (3)-(4) extended to a changing formation, vectorised: returns ``(v_T, omega_T)``, each (N,).
 
     With constant f_i: v_Ti = v_L (1 - l_i kappa), omega_Ti = v_L kappa (eq. (3)-(4), kappa the curvature
     at s_L + h_i, so omega_L(h_i) = v_L kappa). While a reconfiguration changes f_i the target slides along
@@ -56,22 +64,25 @@ def target_velocities(v_leader: float, kappa, formation, formation_rate=None):
     F = np.asarray(formation, dtype=float)
     kappa = np.asarray(kappa, dtype=float)
     along = v_leader if formation_rate is None else v_leader + np.asarray(formation_rate, dtype=float)[:, 0]
-    omega = along * kappa
-    v = along - F[:, 1] * omega  # = along (1 - l kappa)
-    return v, omega if omega.shape == v.shape else np.broadcast_to(omega, v.shape).copy()
+    v, omega = target_speed(along, kappa, F[:, 1])
+    return v, np.broadcast_to(omega, v.shape).copy()
 
 
 def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, formation_rate=None) -> Targets:
     """All targets for the leader's recorded trajectory, its speed ``v_leader`` [m/s], the formation
-    (N, 2) and its rate f' (N, 2) (``None`` = constant formation): eq. (2)-(4)."""
-    F = np.asarray(formation, dtype=float)
-    leader, kappa = buffer.pose_at(F[:, 0])
-    pose, c, s = _target_poses(leader, F[:, 1])
-    v, omega = target_velocities(v_leader, kappa, F, formation_rate)
-    velocity = np.empty((len(F), 2))
-    if formation_rate is None:
-        velocity[:, 0], velocity[:, 1] = v * c, v * s
-    else:
-        l_dot = np.asarray(formation_rate, dtype=float)[:, 1]
-        velocity[:, 0], velocity[:, 1] = v * c - l_dot * s, v * s + l_dot * c
-    return Targets(pose=pose, v=v, omega=omega, kappa=kappa, velocity=velocity)
+    (N, 2) and its rate f' (N, 2) (``None`` = constant formation): eq. (2)-(4).
+
+    One target at a time on Python floats (N is a handful; the same eq. (2)-(4) functions as the
+    vectorised :func:`target_poses` / :func:`target_velocities`).
+    """
+    F = np.asarray(formation, dtype=float).tolist()
+    rates = [(0.0, 0.0)] * len(F) if formation_rate is None else np.asarray(formation_rate, dtype=float).tolist()
+    rows = []
+    for (h, l), (h_dot, l_dot) in zip(F, rates):
+        x_L, y_L, th_L, kappa = buffer.pose_at_offset(h)
+        x, y, th = target_pose(x_L, y_L, th_L, l)
+        v, omega = target_speed(v_leader + h_dot, kappa, l)
+        c, s = math.cos(th), math.sin(th)
+        rows.append((x, y, th, v, omega, kappa, v * c - l_dot * s, v * s + l_dot * c))
+    out = np.array(rows).reshape(len(F), 8)
+    return Targets(pose=out[:, 0:3], v=out[:, 3], omega=out[:, 4], kappa=out[:, 5], velocity=out[:, 6:8])

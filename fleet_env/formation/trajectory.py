@@ -16,6 +16,7 @@ it is :func:`fleet_env.vehicle.arc_pose` from the segment's start, the same func
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -47,6 +48,7 @@ class TrajectoryBuffer:
         x0, y0, th0 = pose
         self._data[0] = (-prefill, x0 - prefill * math.cos(th0), y0 - prefill * math.sin(th0), th0, 0.0)
         self._n = 1
+        self._starts = [-float(prefill)]  # column s of the stored segments, as a list (for bisect)
         self.s_head = 0.0
         self.head = pose.copy()
 
@@ -70,6 +72,7 @@ class TrajectoryBuffer:
             if self._n == len(self._data):
                 self._prune(force=True)
             self._data[self._n] = (self.s_head, *self.head, kappa)
+            self._starts.append(self.s_head)
             self._n += 1
         # else: same curvature, the last segment simply grows (its end is the head)
         s0, x0, y0, th0, _ = self._data[self._n - 1].tolist()
@@ -86,6 +89,7 @@ class TrajectoryBuffer:
         if drop:
             self._data[: self._n - drop] = self._data[drop : self._n]
             self._n -= drop
+            del self._starts[:drop]
         if force and self._n == len(self._data):
             self._data = np.concatenate([self._data, np.zeros_like(self._data)])
 
@@ -102,6 +106,17 @@ class TrajectoryBuffer:
         out = np.empty(s.shape + (3,))
         out[..., 0], out[..., 1], out[..., 2] = arc_pose(row[..., 1], row[..., 2], row[..., 3], kappa, s - row[..., 0])
         return out, kappa
+
+    def pose_at_offset(self, h: float) -> tuple[float, float, float, float]:
+        """:meth:`pose_at` for one offset ``h`` <= 0, on floats: ``(x, y, theta, kappa)``."""
+        s = self.s_head + h
+        if s > self.s_head + 1e-9:
+            raise ValueError(f"arc length {s} lies ahead of the leader (s_head = {self.s_head})")
+        k = bisect.bisect_right(self._starts, s) - 1
+        s0, x0, y0, th0, kappa = self._data[max(k, 0)].tolist()
+        if k < 0:
+            kappa = 0.0  # behind the oldest point: straight along its heading
+        return (*arc_pose(x0, y0, th0, kappa, s - s0), kappa)
 
     def pose_at(self, h) -> tuple[np.ndarray, np.ndarray]:
         """Poses and curvatures at ``s_head + h`` for curvilinear offsets ``h`` <= 0 (eq. (2))."""
