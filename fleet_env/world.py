@@ -314,12 +314,15 @@ class World:
             raise ValueError(f"non-finite command for vehicle(s) {bad.tolist()}")
         new_pose, v, gamma = vm.step(self.pose, self.v, self.gamma, v_cmd, gamma_cmd, self.params, self.dt)
         old_pose = self.pose
+        # Velocities that carry each body from its pose to the exact arc end pose in one step. The body sits
+        # at ``old_pose`` up to pymunk's rounding of p + v dt (~1e-16 m per step, not compounding: each step
+        # aims at the exact pose again), so the pose arrays stand in for reading every body back.
         inv_dt = 1.0 / self.dt
-        for body, (x, y, th) in zip(self._bodies, new_pose.tolist()):
-            # Velocities that carry the body from where it is to the exact arc end pose in one step.
-            px, py = body.position
-            body.velocity = ((x - px) * inv_dt, (y - py) * inv_dt)
-            body.angular_velocity = ((th - body.angle + math.pi) % (2.0 * math.pi) - math.pi) * inv_dt
+        lin = (new_pose[:, :2] - old_pose[:, :2]) * inv_dt
+        ang = vm.wrap_angle(new_pose[:, 2] - old_pose[:, 2]) * inv_dt
+        for body, vel, w in zip(self._bodies, lin.tolist(), ang.tolist()):
+            body.velocity = vel
+            body.angular_velocity = w
         self._contacts = []
         self.space.step(self.dt)
         contacts = self._contacts

@@ -148,3 +148,21 @@ def test_own_filter_excludes_own_body():
     hit_all = world.space.segment_query_first((0.8, 0.0), (20.0, 0.0), 0.0, pymunk.ShapeFilter())
     hit_filtered = world.space.segment_query_first((0.8, 0.0), (20.0, 0.0), 0.0, world.vehicle_filter(0))
     assert hit_all is not None and hit_filtered is None
+
+
+def test_bodies_stay_on_the_exact_poses_over_a_long_run_with_contacts():
+    """Bodies are driven by velocities computed from the pose arrays (never read back): over thousands of
+    steps, with contacts and holds, every body still sits on its exact pose to rounding."""
+    scene = Scene(obstacles=(Box((8.0, 0.0), (2.0, 6.0)), Circle((-6.0, 4.0), 1.5)))
+    world = World(scene, P)
+    world.reset([[0.0, 0.0, 0.0], [0.0, 4.0, 1.0], [-3.0, -4.0, -2.0]])
+    rng = np.random.default_rng(11)
+    held = 0
+    for _ in range(3000):
+        result = world.step(rng.uniform(0.0, P.v_max, 3), rng.uniform(-P.gamma_max, P.gamma_max, 3))
+        held += int(result.held.sum())
+        for i in range(3):
+            bx, by, ba = world.body_pose(i)
+            assert abs(bx - world.pose[i, 0]) < 1e-9 and abs(by - world.pose[i, 1]) < 1e-9
+            assert abs(float(vm.wrap_angle(ba - world.pose[i, 2]))) < 1e-9
+    assert held > 0  # the run did exercise the hold path
