@@ -37,3 +37,9 @@ def point(name: str, value) -> tuple[float, float]:
     if arr.shape != (2,) or not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be a finite (x, y) pair, got {value!r}")
     return float(arr[0]), float(arr[1])
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """True if every entry of ``a`` is finite. One reduction: the sum is finite unless an entry is NaN or
+    infinite, or finite entries overflow (then the element-wise test decides)."""
+    return math.isfinite(np.add.reduce(a, axis=None)) or bool(np.isfinite(a).all())

@@ -90,6 +90,7 @@ from pettingzoo import ParallelEnv
 
 from fleet_env import config as cfgmod
 from fleet_env import vehicle as vm
+from fleet_env._validate import all_finite
 from fleet_env.conditions import Channel
 from fleet_env.control.ellipses import frames_from, scene_ellipses
 from fleet_env.leader import Leader
@@ -207,7 +208,7 @@ class FleetParallelEnv(ParallelEnv):
             arr = np.array([actions[a] for a in self.agents], dtype=float)
         except (TypeError, ValueError):
             arr = None
-        if arr is None or arr.shape != (self.n_followers, 2) or not math.isfinite(arr.sum()):
+        if arr is None or arr.shape != (self.n_followers, 2) or not all_finite(arr):
             for agent in self.agents:  # find the culprit for the message
                 a = np.asarray(actions[agent], dtype=float)
                 if a.shape != (2,):

@@ -29,6 +29,7 @@ import numpy as np
 import pymunk
 
 from fleet_env import vehicle as vm
+from fleet_env._validate import all_finite
 from fleet_env._validate import point as _point
 from fleet_env._validate import positive as _positive
 
@@ -309,7 +310,7 @@ class World:
         gamma_cmd = np.asarray(gamma_cmd, dtype=float)
         if v_cmd.shape != (n,) or gamma_cmd.shape != (n,):
             v_cmd, gamma_cmd = np.broadcast_to(v_cmd, (n,)), np.broadcast_to(gamma_cmd, (n,))
-        if not np.isfinite(v_cmd + gamma_cmd).all():
+        if not (all_finite(v_cmd) and all_finite(gamma_cmd)):
             bad = np.flatnonzero(~(np.isfinite(v_cmd) & np.isfinite(gamma_cmd)))
             raise ValueError(f"non-finite command for vehicle(s) {bad.tolist()}")
         new_pose, v, gamma = vm.step(self.pose, self.v, self.gamma, v_cmd, gamma_cmd, self.params, self.dt)

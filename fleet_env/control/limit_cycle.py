@@ -121,23 +121,24 @@ def passed(ellipse, vehicle_xy, target_xy) -> bool:
 
 
 def segment_hits(ellipses, p0, p1) -> np.ndarray:
-    """Which ellipses (M, 5) the segment p0 -> p1 intersects (or lies inside), vectorised: (M,) bool."""
+    """Which ellipses (M, 5) the segment p0 -> p1 intersects (or lies inside): (M,) bool.
+
+    In each ellipse's frame scaled to the unit circle, the point of the segment closest to the centre is
+    inside it. A handful of ellipses per call: one at a time on floats.
+    """
     e = np.asarray(ellipses, dtype=float).reshape(-1, 5)
-    if len(e) == 0:
-        return np.zeros(0, dtype=bool)
-    c, s = np.cos(e[:, 4]), np.sin(e[:, 4])
-
-    def scaled(p):
-        dx, dy = p[0] - e[:, 0], p[1] - e[:, 1]
-        return (c * dx + s * dy) / e[:, 2], (-s * dx + c * dy) / e[:, 3]
-
-    ax, ay = scaled(p0)
-    bx, by = scaled(p1)
-    dx, dy = bx - ax, by - ay
-    L2 = dx * dx + dy * dy
-    t = np.clip(np.where(L2 > 0, -(ax * dx + ay * dy) / np.where(L2 > 0, L2, 1.0), 0.0), 0.0, 1.0)
-    qx, qy = ax + t * dx, ay + t * dy
-    return qx * qx + qy * qy <= 1.0
+    (x0, y0), (x1, y1) = (float(p0[0]), float(p0[1])), (float(p1[0]), float(p1[1]))
+    out = []
+    for cx, cy, A, B, om in e.tolist():
+        c, s = math.cos(om), math.sin(om)
+        ax, ay = (c * (x0 - cx) + s * (y0 - cy)) / A, (-s * (x0 - cx) + c * (y0 - cy)) / B
+        bx, by = (c * (x1 - cx) + s * (y1 - cy)) / A, (-s * (x1 - cx) + c * (y1 - cy)) / B
+        dx, dy = bx - ax, by - ay
+        L2 = dx * dx + dy * dy
+        t = min(max(-(ax * dx + ay * dy) / L2, 0.0), 1.0) if L2 > 0 else 0.0
+        qx, qy = ax + t * dx, ay + t * dy
+        out.append(qx * qx + qy * qy <= 1.0)
+    return np.array(out, dtype=bool)
 
 
 def ellipse_distance(ellipses, p) -> np.ndarray:
