@@ -108,7 +108,6 @@ class Leader:
                 zones += obstacle_zones(self.route, self.ellipses, reach)
         self.zones = sorted(zones, key=lambda z: z.s_start)
         self._reach = {name: float(np.abs(F[:, 1]).max()) for name, F in scenario.formations.items()}
-        self._turns = np.array([[1.0], [-1.0]])
         prefill = float(max(-np.min(F[:, 0]) for F in scenario.formations.values())) + 10.0
         self._prefill = prefill
         # route length the leader covers while the nominal formation is restored (so as not to start a
@@ -194,8 +193,8 @@ class Leader:
         key = (self.formation_name, lim.l_m) if self.sfr is None else None
         if key is not None and key == self._bound_key:
             return self._bound
-        bounds = speed_bound(self.formation[:, 1], self.formation_rate, self._turns * lim.kappa_max, self.params.v_max)
-        self._bound_key, self._bound = key, float(bounds.min())
+        bound = speed_bound(self.formation[:, 1], self.formation_rate, (lim.kappa_max, -lim.kappa_max), self.params.v_max)
+        self._bound_key, self._bound = key, bound
         return self._bound
 
     # ------------------------------------------------------------------ control

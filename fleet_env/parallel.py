@@ -181,6 +181,7 @@ class FleetParallelEnv(ParallelEnv):
         ctrl = self.config.control
         self.leader = Leader(sc, ctrl.gains, ctrl.limit_cycle)
         self._ellipses = scene_ellipses(sc.scene)
+        self._ellipse_centres = self._ellipses[:, 0] + 1j * self._ellipses[:, 1]
         self.step_count = 0
         self.agents = list(self.possible_agents)
         self._prev_cmd = [(0.0, 0.0)] * self.n_followers
@@ -266,7 +267,7 @@ class FleetParallelEnv(ParallelEnv):
         to_own = u[1:].conjugate()  # world -> each follower's frame
         rng = self.np_random if oc.lidar.noise_std > 0 else None
         lidar = self.lidar.scan_at(z, u, p, world.geometry, rng, sensors=self._sensors)
-        ell = frames_from(self._ellipses, z[1:], to_own, pose[1:, 2])
+        ell = frames_from(self._ellipses, z[1:], to_own, pose[1:, 2], self._ellipse_centres)
         # plain Python numbers from here on
         Z, U, TH = z.tolist(), u.tolist(), pose[:, 2].tolist()
         V, G = world.v.tolist(), world.gamma.tolist()

@@ -96,13 +96,14 @@ def to_frames(ellipses, poses) -> np.ndarray:
     return frames_from(e, poses[:, 0] + 1j * poses[:, 1], np.exp(-1j * th), th)
 
 
-def frames_from(ellipses: np.ndarray, z, to_frame, theta) -> np.ndarray:
+def frames_from(ellipses: np.ndarray, z, to_frame, theta, centres=None) -> np.ndarray:
     """:func:`to_frames` for frames given as complex origins ``z`` (N,), rotations ``to_frame`` =
     exp(-i theta) (N,) and headings ``theta`` (N,): the centre offset (c - z) * exp(-i theta) gives both
-    coordinates in one complex multiply."""
+    coordinates in one complex multiply. ``centres``: the ellipses' centres as complex numbers, if known."""
     out = np.empty((len(z), len(ellipses), 5))
     if len(ellipses):
-        rel = (ellipses[:, 0] + 1j * ellipses[:, 1] - z[:, None]) * to_frame[:, None]
+        c = ellipses[:, 0] + 1j * ellipses[:, 1] if centres is None else centres
+        rel = (c - z[:, None]) * to_frame[:, None]
         out[..., 0], out[..., 1] = rel.real, rel.imag
         out[..., 2:4] = ellipses[:, 2:4]
         out[..., 4] = (ellipses[:, 4] - theta[:, None] + math.pi / 2) % math.pi - math.pi / 2

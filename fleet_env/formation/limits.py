@@ -92,16 +92,19 @@ def leader_speed_bound(F, kappa: float, v_max: float, formation_rate=None) -> fl
         raise ValueError(f"formation_rate must be a finite array of shape {F.shape}")
     if not math.isfinite(kappa):
         raise ValueError(f"kappa must be finite, got {kappa!r}")
-    return float(speed_bound(F[:, 1], rate, kappa, v_max))
+    return speed_bound(F[:, 1], rate, kappa, v_max)
 
 
-def speed_bound(l, rate, kappa, v_max: float):
-    """:func:`leader_speed_bound` for lateral offsets ``l`` (N,), rates (N, 2) and one curvature or an
-    array of them (K, 1) -> (K,); no argument checks (the hot path). A target on the turn's centre
-    (1 - l kappa = 0) sets no speed bound."""
-    lateral = np.sqrt(np.maximum(v_max * v_max - rate[:, 1] ** 2, 0.0))
-    scale = np.maximum(np.abs(1.0 - l * kappa), 1e-12)
-    return np.maximum((lateral / scale - rate[:, 0]).min(axis=-1), 0.0)
+def speed_bound(l, rate, kappas, v_max: float) -> float:
+    """:func:`leader_speed_bound` for lateral offsets ``l`` (N,), rates (N, 2) and one curvature or several
+    (the bound holds for all of them: the minimum); no argument checks (the hot path, on floats: N targets
+    times a couple of curvatures). A target on the turn's centre (1 - l kappa = 0) sets no speed bound."""
+    rows = [(li, math.sqrt(max(v_max * v_max - l_dot * l_dot, 0.0)), h_dot) for li, (h_dot, l_dot) in zip(np.asarray(l, dtype=float).tolist(), np.asarray(rate, dtype=float).tolist())]
+    best = math.inf
+    for kappa in np.ravel(kappas).tolist():
+        for li, lateral, h_dot in rows:
+            best = min(best, lateral / max(abs(1.0 - li * kappa), 1e-12) - h_dot)
+    return max(best, 0.0)
 
 
 def leader_curvature_bound(F, r_c_min: float) -> tuple[float, float]:

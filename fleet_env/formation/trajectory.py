@@ -78,8 +78,8 @@ class TrajectoryBuffer:
         s0, x0, y0, th0, _ = self._data[self._n - 1].tolist()
         self.head = np.array(arc_pose(x0, y0, th0, float(kappa), self.s_head + ds - s0))
         self.s_head += ds
-        if self._n > len(self._data) // 2:
-            self._prune()
+        if self._n > len(self._data) // 2 and self._starts[1] <= self.s_head - self.keep:
+            self._prune()  # the oldest segment lies wholly behind the kept stretch
         return self.head
 
     def _prune(self, force: bool = False) -> None:
