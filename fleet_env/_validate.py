@@ -40,6 +40,6 @@ def point(name: str, value) -> tuple[float, float]:
 
 
 def all_finite(a: np.ndarray) -> bool:
-    """True if every entry of ``a`` is finite. One reduction: the sum is finite unless an entry is NaN or
-    infinite, or finite entries overflow (then the element-wise test decides)."""
-    return math.isfinite(np.add.reduce(a, axis=None)) or bool(np.isfinite(a).all())
+    """True if every entry of the (small) array ``a`` is finite. One sum: it is finite unless an entry is
+    NaN or infinite, or finite entries overflow (then the element-wise test decides)."""
+    return math.isfinite(sum(a.ravel().tolist())) or bool(np.isfinite(a).all())

@@ -321,9 +321,10 @@ class World:
         inv_dt = 1.0 / self.dt
         lin = (new_pose[:, :2] - old_pose[:, :2]) * inv_dt
         ang = vm.wrap_angle(new_pose[:, 2] - old_pose[:, 2]) * inv_dt
+        set_velocity, set_angular_velocity = _SET_VELOCITY, _SET_ANGULAR_VELOCITY
         for body, vel, w in zip(self._bodies, lin.tolist(), ang.tolist()):
-            body.velocity = vel
-            body.angular_velocity = w
+            set_velocity(body, vel)
+            set_angular_velocity(body, w)
         self._contacts = []
         self.space.step(self.dt)
         contacts = self._contacts
@@ -375,6 +376,12 @@ class World:
     def vehicle_filter(self, i: int) -> pymunk.ShapeFilter:
         """Shape filter that excludes vehicle ``i``'s own body (for ray casts from inside it)."""
         return pymunk.ShapeFilter(group=i + 1)
+
+
+# pymunk's own property setters, called directly: ``body.velocity = v`` first goes through pymunk's
+# Python-level __setattr__ mixin, which doubled the cost of the six assignments of a step
+_SET_VELOCITY = pymunk.Body.velocity.fset
+_SET_ANGULAR_VELOCITY = pymunk.Body.angular_velocity.fset
 
 
 def _arbiter_point(arbiter) -> tuple[float, float]:

@@ -166,3 +166,13 @@ def test_bodies_stay_on_the_exact_poses_over_a_long_run_with_contacts():
             assert abs(bx - world.pose[i, 0]) < 1e-9 and abs(by - world.pose[i, 1]) < 1e-9
             assert abs(float(vm.wrap_angle(ba - world.pose[i, 2]))) < 1e-9
     assert held > 0  # the run did exercise the hold path
+
+
+def test_all_finite_catches_nan_inf_and_survives_overflowing_sums():
+    from fleet_env._validate import all_finite
+
+    assert all_finite(np.array([1.0, -2.0, 0.0]))
+    assert all_finite(np.array([1e308, 1e308]))  # the sum overflows; every entry is still finite
+    assert not all_finite(np.array([1.0, np.nan]))
+    assert not all_finite(np.array([[np.inf, -np.inf]]))
+    assert not all_finite(np.array([1e308, np.inf]))
