@@ -74,10 +74,13 @@ def _first_hits(origins, dirs, a, e, keep, circles, max_range):
     o, d = origins[:, None, None], dirs[:, :, None]
     with np.errstate(divide="ignore", invalid="ignore"):
         if len(a):
-            wc = (a - o).conjugate()  # (S, 1, M): w = a - o is the same for every beam of a sensor
-            den = _cross(d, e)
-            t = (wc * e).imag / den  # cross(w, e) / cross(d, e)
-            u = (wc * d).imag / den  # cross(w, d) / cross(d, e)
+            w = a - o  # (S, 1, M): the same for every beam of a sensor
+            cwe = _cross(w, e)  # (S, 1, M)
+            # the (S, K, M) terms in real arithmetic (complex products there cost ~3x, measured)
+            dx, dy, ex, ey, wx, wy = d.real, d.imag, e.real, e.imag, w.real, w.imag
+            den = dx * ey - dy * ex  # cross(d, e)
+            t = cwe / den  # cross(w, e) / cross(d, e)
+            u = (wx * dy - wy * dx) / den  # cross(w, d) / cross(d, e)
             # hits beyond max_range need no test: the minimum with max_range below drops them
             hit = (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
             if keep is not None:
