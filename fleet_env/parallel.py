@@ -261,7 +261,7 @@ class FleetParallelEnv(ParallelEnv):
         p, oc, rc = self.params, self.config.observation, self.config.reward
         world, tg = self.world, self.targets
         pose = world.pose
-        n, B, k = self.n_followers, oc.lidar.n_beams, oc.k_nearest
+        n, k = self.n_followers, oc.k_nearest
         z = pose[:, 0] + 1j * pose[:, 1]  # rear axles
         u = np.exp(1j * pose[:, 2])
         to_own = u[1:].conjugate()  # world -> each follower's frame
