@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from fleet_env import vehicle as vm
 from fleet_env import formation as fm
 from fleet_env.formation.limits import limits_for_offset, speed_bound
 from fleet_env.control.ellipses import inflate, scene_ellipses
@@ -225,7 +226,7 @@ class Leader:
     def after_step(self, pose: np.ndarray, v: float, gamma: float, dt: float) -> None:
         """Record the step the leader actually made, advance the SFR, decide on reconfigurations."""
         self.step_count += 1
-        self.buffer.extend(math.tan(float(gamma)) / self.params.wheelbase, float(v) * dt)
+        self.buffer.extend(vm.curvature(float(gamma), self.params.wheelbase), float(v) * dt)
         self.progress, self._segment = self.route.project(pose[:2], self._segment)
         if self.sfr is not None:
             self.formation = self.sfr.step(dt)

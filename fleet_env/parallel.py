@@ -272,10 +272,10 @@ class FleetParallelEnv(ParallelEnv):
         Z, U, TH = z.tolist(), u.tolist(), pose[:, 2].tolist()
         V, G = world.v.tolist(), world.gamma.tolist()
         T, VT, WT = tg.pose.tolist(), tg.v.tolist(), tg.omega.tolist()
-        off, yaw_per_speed = p.center_offset, 1.0 / p.wheelbase
+        off, l_b = p.center_offset, p.wheelbase
         centre = [zi + off * ui for zi, ui in zip(Z, U)]  # footprint centres
-        # footprint-centre velocities: v along the heading plus omega x offset (omega = v tan(gamma) / l_b)
-        vel = [ui * complex(vi, vi * math.tan(gi) * yaw_per_speed * off) for ui, vi, gi in zip(U, V, G)]
+        # footprint-centre velocities: v along the heading plus omega x offset (omega = v kappa, eq. (1))
+        vel = [ui * complex(vi, vi * vm.curvature(gi, l_b) * off) for ui, vi, gi in zip(U, V, G)]
         cond = self.config.conditions
         if cond.ideal_link and cond.ideal_localisation:
             seen = None

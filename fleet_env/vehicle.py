@@ -135,8 +135,9 @@ def arc_pose(x, y, theta, kappa, ds):
 
 
 def curvature(gamma, wheelbase: float):
-    """Path curvature [1/m] of the reference point for steering angle gamma, eq. (1): tan(gamma) / l_b."""
-    return np.tan(gamma) / wheelbase
+    """Path curvature [1/m] of the reference point for steering angle gamma, eq. (1): tan(gamma) / l_b
+    (a float for a float, an array for an array)."""
+    return namespace(gamma).tan(gamma) / wheelbase
 
 
 def clip_commands(v, gamma, params: VehicleParams):
@@ -191,7 +192,7 @@ def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: 
     if np.shape(gamma) != (n,):
         gamma = np.broadcast_to(gamma, (n,)).astype(float)
     out = np.empty_like(pose)
-    out[:, 0], out[:, 1], out[:, 2] = arc_pose(pose[:, 0], pose[:, 1], pose[:, 2], np.tan(gamma) / params.wheelbase, v * dt)
+    out[:, 0], out[:, 1], out[:, 2] = arc_pose(pose[:, 0], pose[:, 1], pose[:, 2], curvature(gamma, params.wheelbase), v * dt)
     return out, v, gamma
 
 

@@ -99,7 +99,9 @@ def speed_bound(l, rate, kappas, v_max: float) -> float:
     """:func:`leader_speed_bound` for lateral offsets ``l`` (N,), rates (N, 2) and one curvature or several
     (the bound holds for all of them: the minimum); no argument checks (the hot path, on floats: N targets
     times a couple of curvatures). A target on the turn's centre (1 - l kappa = 0) sets no speed bound."""
-    rows = [(li, math.sqrt(max(v_max * v_max - l_dot * l_dot, 0.0)), h_dot) for li, (h_dot, l_dot) in zip(np.asarray(l, dtype=float).tolist(), np.asarray(rate, dtype=float).tolist())]
+    rows = []  # (l_i, sqrt(v_max^2 - l_i'^2), h_i') per target
+    for li, (h_dot, l_dot) in zip(np.asarray(l, dtype=float).tolist(), np.asarray(rate, dtype=float).tolist()):
+        rows.append((li, math.sqrt(max(v_max * v_max - l_dot * l_dot, 0.0)), h_dot))
     best = math.inf
     for kappa in np.ravel(kappas).tolist():
         for li, lateral, h_dot in rows:
