@@ -183,6 +183,8 @@ def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: 
     if not dt > 0.0:
         _positive("dt", dt)
     n = len(pose)
+    if n <= _FLOAT_PATH_MAX_N and not params.actuator.active:
+        return _step_floats(pose, v_cmd, gamma_cmd, params, dt)
     v, gamma = clip_commands(v_cmd, gamma_cmd, params)
     if params.actuator.active:
         v, gamma = apply_actuator_limits(v, gamma, v_prev, gamma_prev, params, dt)
@@ -194,6 +196,33 @@ def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: 
     out = np.empty_like(pose)
     out[:, 0], out[:, 1], out[:, 2] = arc_pose(pose[:, 0], pose[:, 1], pose[:, 2], curvature(gamma, params.wheelbase), v * dt)
     return out, v, gamma
+
+
+#: Up to this many vehicles :func:`step` runs the same functions on Python floats, one vehicle at a time:
+#: for a handful of vehicles that costs about half the numpy calls on length-N arrays (measured).
+_FLOAT_PATH_MAX_N = 4
+
+
+def _float_list(values, n: int) -> list[float]:
+    """``values`` broadcast to n Python floats."""
+    if isinstance(values, np.ndarray) and values.shape == (n,):
+        return values.astype(float, copy=False).tolist()
+    return np.broadcast_to(np.asarray(values, dtype=float), (n,)).tolist()
+
+
+def _step_floats(pose: np.ndarray, v_cmd, gamma_cmd, params: VehicleParams, dt: float):
+    """:func:`step` without actuator limits, vehicle by vehicle on floats (:func:`clip_commands`,
+    :func:`curvature` and :func:`arc_pose` take floats as well as arrays)."""
+    n = len(pose)
+    v_cmd, gamma_cmd = _float_list(v_cmd, n), _float_list(gamma_cmd, n)
+    out, vs, gs = [], [], []
+    l_b, ds_per_v = params.wheelbase, float(dt)
+    for (x, y, theta), vc, gc in zip(pose.tolist(), v_cmd, gamma_cmd):
+        v, gamma = clip_commands(vc, gc, params)
+        out.append(arc_pose(x, y, theta, curvature(gamma, l_b), v * ds_per_v))
+        vs.append(v)
+        gs.append(gamma)
+    return np.array(out, dtype=float).reshape(n, 3), np.array(vs, dtype=float), np.array(gs, dtype=float)
 
 
 def footprints(pose, params: VehicleParams) -> np.ndarray:

@@ -319,12 +319,10 @@ class World:
         # at ``old_pose`` up to pymunk's rounding of p + v dt (~1e-16 m per step, not compounding: each step
         # aims at the exact pose again), so the pose arrays stand in for reading every body back.
         inv_dt = 1.0 / self.dt
-        lin = (new_pose[:, :2] - old_pose[:, :2]) * inv_dt
-        ang = vm.wrap_angle(new_pose[:, 2] - old_pose[:, 2]) * inv_dt
-        set_velocity, set_angular_velocity = _SET_VELOCITY, _SET_ANGULAR_VELOCITY
-        for body, vel, w in zip(self._bodies, lin.tolist(), ang.tolist()):
-            set_velocity(body, vel)
-            set_angular_velocity(body, w)
+        set_velocity, set_angular_velocity, wrap = _SET_VELOCITY, _SET_ANGULAR_VELOCITY, vm.wrap_angle
+        for body, (x0, y0, th0), (x1, y1, th1) in zip(self._bodies, old_pose.tolist(), new_pose.tolist()):
+            set_velocity(body, ((x1 - x0) * inv_dt, (y1 - y0) * inv_dt))
+            set_angular_velocity(body, wrap(th1 - th0) * inv_dt)
         self._contacts = []
         self.space.step(self.dt)
         contacts = self._contacts
