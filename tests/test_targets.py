@@ -48,8 +48,8 @@ def test_buffer_is_exact_on_a_circle_and_matches_the_vehicle_model():
 
 
 def test_buffer_memory_is_bounded_and_exact_within_keep():
-    bounded = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=15.0, keep=20.0, capacity=16)
-    full = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=15.0, keep=1e9, capacity=16)
+    bounded = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=15.0, keep=20.0)
+    full = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=15.0, keep=1e9)
     rng = np.random.default_rng(0)
     for k in range(20_000):
         kappa = float(rng.uniform(-0.3, 0.3))
@@ -57,7 +57,6 @@ def test_buffer_memory_is_bounded_and_exact_within_keep():
         full.extend(kappa, 0.25)
     assert len(full.segments) == 20_001
     assert len(bounded.segments) <= 20.0 / 0.25 + 2  # what covers the last `keep` metres
-    assert len(bounded._data) <= 4 * (20.0 / 0.25 + 2)  # storage stays bounded too
     assert bounded.s_tail <= bounded.s_head - 20.0
     h = np.linspace(-20.0, 0.0, 101)
     np.testing.assert_array_equal(bounded.pose_at(h)[0], full.pose_at(h)[0])
@@ -67,7 +66,7 @@ def test_buffer_memory_is_bounded_and_exact_within_keep():
 def test_float_path_agrees_with_the_vectorised_query_after_pruning():
     """pose_at_offset (one offset, floats; what the env's targets use) == pose_at (vectorised), including
     offsets behind the oldest stored point, after the buffer has dropped old segments."""
-    buf = fm.TrajectoryBuffer((1.0, -2.0, 0.3), prefill=12.0, keep=12.0, capacity=8)
+    buf = fm.TrajectoryBuffer((1.0, -2.0, 0.3), prefill=12.0, keep=12.0)
     rng = np.random.default_rng(5)
     for _ in range(400):
         buf.extend(float(rng.choice([-0.3, 0.0, 0.2])), float(rng.uniform(0.0, 0.3)))

@@ -32,9 +32,12 @@ class TrajectoryBuffer:
         prefill: length [m] of the straight history laid behind the start.
         keep: how far [m] behind the head the record must stay exact (at least the rearmost target's |h|
             plus any reconfiguration); defaults to ``prefill``.
+
+    The segments are a list of ``(s, x, y, theta, kappa)`` tuples: the buffer grows by one arc per step and
+    is read a few times per step, which plain floats do cheaper than numpy rows.
     """
 
-    def __init__(self, pose, prefill: float = 30.0, keep: float | None = None, capacity: int = 256):
+    def __init__(self, pose, prefill: float = 30.0, keep: float | None = None):
         pose = np.asarray(pose, dtype=float)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ValueError(f"pose must be a finite (x, y, theta), got {pose!r}")
@@ -44,54 +47,47 @@ class TrajectoryBuffer:
         if not (math.isfinite(keep) and keep > 0):
             raise ValueError(f"keep must be positive, got {keep!r}")
         self.keep = float(keep)
-        self._data = np.zeros((max(int(capacity), 4), 5))  # columns: s, x, y, theta, kappa
-        x0, y0, th0 = pose
-        self._data[0] = (-prefill, x0 - prefill * math.cos(th0), y0 - prefill * math.sin(th0), th0, 0.0)
-        self._n = 1
-        self._starts = [-float(prefill)]  # column s of the stored segments, as a list (for bisect)
+        x0, y0, th0 = pose.tolist()
+        prefill = float(prefill)
+        self._rows = [(-prefill, x0 - prefill * math.cos(th0), y0 - prefill * math.sin(th0), th0, 0.0)]
+        self._starts = [-prefill]  # column s of the rows (for bisect)
         self.s_head = 0.0
-        self.head = pose.copy()
+        self._head = (x0, y0, th0)
 
     # --------------------------------------------------------------- recording
     @property
     def segments(self) -> np.ndarray:
-        """Stored segments (M, 5): columns s, x, y, theta, kappa (a view; do not modify)."""
-        return self._data[: self._n]
+        """Stored segments (M, 5): columns s, x, y, theta, kappa (a copy)."""
+        return np.array(self._rows, dtype=float).reshape(-1, 5)
+
+    @property
+    def head(self) -> np.ndarray:
+        """The leader's pose at the head, (x, y, theta)."""
+        return np.array(self._head)
 
     @property
     def s_tail(self) -> float:
-        return float(self._data[0, 0])
+        return self._starts[0]
 
     def extend(self, kappa: float, ds: float) -> np.ndarray:
         """Record the leader driving ``ds`` >= 0 metres at curvature ``kappa``; returns the new head pose."""
         if not (math.isfinite(kappa) and math.isfinite(ds)) or ds < 0:
             raise ValueError(f"extend needs finite kappa and ds >= 0, got kappa={kappa!r}, ds={ds!r}")
-        if ds == 0.0:
-            return self.head
-        if self._data[self._n - 1, 4] != kappa:  # a new arc starts at the head
-            if self._n == len(self._data):
-                self._prune(force=True)
-            self._data[self._n] = (self.s_head, *self.head, kappa)
-            self._starts.append(self.s_head)
-            self._n += 1
-        # else: same curvature, the last segment simply grows (its end is the head)
-        s0, x0, y0, th0, _ = self._data[self._n - 1].tolist()
-        self.head = np.array(arc_pose(x0, y0, th0, float(kappa), self.s_head + ds - s0))
-        self.s_head += ds
-        if self._n > len(self._data) // 2 and self._starts[1] <= self.s_head - self.keep:
-            self._prune()  # the oldest segment lies wholly behind the kept stretch
+        kappa, ds = float(kappa), float(ds)
+        if ds != 0.0:
+            rows, starts = self._rows, self._starts
+            if rows[-1][4] != kappa:  # a new arc starts at the head
+                rows.append((self.s_head, *self._head, kappa))
+                starts.append(self.s_head)
+            # else: same curvature, the last segment simply grows (its end is the head)
+            s0, x0, y0, th0, _ = rows[-1]
+            self.s_head += ds
+            self._head = arc_pose(x0, y0, th0, kappa, self.s_head - s0)
+            limit = self.s_head - self.keep
+            if len(starts) > 1 and starts[1] <= limit:  # segments wholly behind the kept stretch go
+                drop = bisect.bisect_right(starts, limit) - 1
+                del rows[:drop], starts[:drop]
         return self.head
-
-    def _prune(self, force: bool = False) -> None:
-        limit = self.s_head - self.keep
-        # segment k lies wholly behind `limit` when its successor starts before it
-        drop = int(np.searchsorted(self._data[1 : self._n, 0], limit, side="right"))
-        if drop:
-            self._data[: self._n - drop] = self._data[drop : self._n]
-            self._n -= drop
-            del self._starts[:drop]
-        if force and self._n == len(self._data):
-            self._data = np.concatenate([self._data, np.zeros_like(self._data)])
 
     # --------------------------------------------------------------- queries
     def query(self, s) -> tuple[np.ndarray, np.ndarray]:
@@ -99,7 +95,7 @@ class TrajectoryBuffer:
         s = np.asarray(s, dtype=float)
         if s.size and max(s.ravel().tolist()) > self.s_head + 1e-9:
             raise ValueError(f"arc length {float(np.max(s))} lies ahead of the leader (s_head = {self.s_head})")
-        seg = self._data[: self._n]
+        seg = self.segments
         k = np.searchsorted(seg[:, 0], s, side="right") - 1
         row = seg[np.maximum(k, 0)]
         kappa = np.where(k < 0, 0.0, row[..., 4])  # behind the oldest point: straight along its heading
@@ -113,7 +109,7 @@ class TrajectoryBuffer:
         if s > self.s_head + 1e-9:
             raise ValueError(f"arc length {s} lies ahead of the leader (s_head = {self.s_head})")
         k = bisect.bisect_right(self._starts, s) - 1
-        s0, x0, y0, th0, kappa = self._data[max(k, 0)].tolist()
+        s0, x0, y0, th0, kappa = self._rows[max(k, 0)]
         if k < 0:
             kappa = 0.0  # behind the oldest point: straight along its heading
         return (*arc_pose(x0, y0, th0, kappa, s - s0), kappa)
