@@ -57,43 +57,43 @@ class LidarConfig:
         return np.linspace(-self.fov / 2.0, self.fov / 2.0, self.n_beams)
 
 
-def _cross(p, q):
-    """2-D cross product p x q of vectors stored as complex numbers: Im(conj(p) q)."""
-    return (p.conjugate() * q).imag
+def _first_hits(origins, rot, beams, a, e, own, circles, max_range):
+    """Nearest hit (S, K) [m] for S sensors at complex ``origins`` (S,) whose frames turn world vectors by
+    ``rot`` = exp(-i theta) (S,), casting K beams along the sensor-frame unit vectors ``beams`` (K, 2), over
+    the segments a -> a + e ((M,) complex each; ``own`` (M, S) is NaN where segment m is sensor s's own
+    body, else 0) and the circles (C, 3) rows x, y, r. ``max_range`` where nothing is hit.
 
-
-def _first_hits(origins, dirs, a, e, keep, circles, max_range):
-    """Nearest hit (S, K) for S sensors at complex ``origins`` (S,) casting K beams along unit complex
-    ``dirs`` (S, K), over the segments a -> a + e ((M,) complex each; pairs where ``keep`` (S, M) is False
-    are ignored) and the circles (C, 3) rows x, y, r. ``max_range`` where nothing is hit.
-
-    Ray o + t d meets segment a + u e where t = cross(w, e) / cross(d, e), u = cross(w, d) / cross(d, e),
-    w = a - o; a hit needs 0 <= t <= max_range and 0 <= u <= 1.
+    In a sensor's frame the beams are the same K constant directions d, so every (primitive, sensor, beam)
+    term is a primitive-by-sensor number times d: one matrix product each. Ray t d meets segment p + u q
+    (p, q: the segment's start and edge in that frame) where t = cross(p, q) / cross(d, q),
+    u = cross(p, d) / cross(d, q); a hit needs t >= 0 and 0 <= u <= 1. Ray t d meets the circle of centre
+    c and radius r at t = b - sqrt(b^2 - |c|^2 + r^2), b = c . d, for a sensor outside it (|c| >= r).
+    Hits beyond ``max_range`` need no test: the final minimum with it drops them. The (M, S, K) layout
+    puts the reduction over primitives on the leading axis (several times cheaper than the last).
     """
-    best = np.full(dirs.shape, float(max_range))
-    o, d = origins[:, None, None], dirs[:, :, None]
+    S = len(origins)
+    best = np.full((S, len(beams)), float(max_range))
     with np.errstate(divide="ignore", invalid="ignore"):
         if len(a):
-            w = a - o  # (S, 1, M): the same for every beam of a sensor
-            cwe = _cross(w, e)  # (S, 1, M)
-            # the (S, K, M) terms in real arithmetic (complex products there cost ~3x, measured)
-            dx, dy, ex, ey, wx, wy = d.real, d.imag, e.real, e.imag, w.real, w.imag
-            den = dx * ey - dy * ex  # cross(d, e)
-            t = cwe / den  # cross(w, e) / cross(d, e)
-            u = (wx * dy - wy * dx) / den  # cross(w, d) / cross(d, e)
-            # hits beyond max_range need no test: the minimum with max_range below drops them
+            p = (a[:, None] - origins) * rot  # (M, S) segment starts in each sensor's frame
+            q = e[:, None] * rot  # (M, S) segment edges
+            # cross(d, q) = d . (q_y, -q_x) and cross(p, d) = d . (-p_y, p_x): the real and imaginary parts of
+            # -i q and i p, dotted with d in one product
+            rows = np.concatenate([-1j * q, 1j * p]).view(float).reshape(-1, 2) @ beams.T
+            den, num = rows.reshape(2, len(a), S, -1)
+            t = ((p.conjugate() * q).imag + own)[:, :, None] / den  # cross(p, q) / cross(d, q); NaN: own body
+            u = num / den
             hit = (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
-            if keep is not None:
-                hit &= keep[:, None, :]
-            best = np.minimum(best, np.where(hit, t, np.inf).min(axis=2))
+            np.minimum(best, np.where(hit, t, np.inf).min(axis=0), out=best)
         if len(circles):
-            m = o - (circles[:, 0] + 1j * circles[:, 1])  # (S, 1, C)
-            b = (m.conjugate() * d).real  # m . d
-            c = (m * m.conjugate()).real - circles[:, 2] ** 2
-            disc = b * b - c
-            t = -b - np.sqrt(np.maximum(disc, 0.0))
-            hit = (disc >= 0.0) & (c >= 0.0) & (t >= 0.0) & (t <= max_range)
-            best = np.minimum(best, np.where(hit, t, np.inf).min(axis=2))
+            c = (circles[:, 0] + 1j * circles[:, 1])[:, None]
+            m = (c - origins) * rot  # (C, S) centres in each sensor's frame
+            b = (m.view(float).reshape(-1, 2) @ beams.T).reshape(len(circles), S, -1)  # c . d
+            out = (m * m.conjugate()).real - circles[:, 2:3] ** 2  # |c|^2 - r^2 >= 0: the sensor is outside
+            disc = b * b - out[:, :, None]
+            t = b - np.sqrt(np.maximum(disc, 0.0))
+            hit = (disc >= 0.0) & (out[:, :, None] >= 0.0) & (t >= 0.0)
+            np.minimum(best, np.where(hit, t, np.inf).min(axis=0), out=best)
     return best
 
 
@@ -103,7 +103,7 @@ class Lidar:
     def __init__(self, config: LidarConfig | None = None):
         self.config = config if config is not None else LidarConfig()
         self._bearings = self.config.bearings()
-        self._unit = np.exp(1j * self._bearings)  # beam directions in the sensor frame, as complex numbers
+        self._unit = np.stack([np.cos(self._bearings), np.sin(self._bearings)], axis=1)  # (K, 2) sensor frame
         self._cache: dict = {}
 
     @property
@@ -132,7 +132,7 @@ class Lidar:
         headings ``u`` = exp(i theta) (N,) (the env computes them once per step for all its geometry)."""
         n = len(z)
         idx = np.arange(n) if sensors is None else np.asarray(sensors, dtype=int)
-        local, edge, a, e, keep = self._buffers(params, geometry, n, idx)
+        local, edge, a, e, own = self._buffers(params, geometry, n, idx)
         # footprint edges of every vehicle after the scene's segments, in the preallocated buffers
         M = len(geometry.segments)
         uc = u[:, None]
@@ -140,7 +140,7 @@ class Lidar:
         e[M:] = (uc * edge).ravel()
         us = u[idx]
         origins = z[idx] + params.center_offset * us  # footprint centres of the sensing vehicles
-        ranges = _first_hits(origins, us[:, None] * self._unit, a, e, keep, geometry.circles, self.config.max_range)
+        ranges = _first_hits(origins, us.conjugate(), self._unit, a, e, own, geometry.circles, self.config.max_range)
         if self.config.noise_std > 0.0:
             if rng is None:
                 raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")
@@ -149,7 +149,8 @@ class Lidar:
 
     def _buffers(self, params: vm.VehicleParams, geometry: StaticGeometry, n: int, idx: np.ndarray):
         """Cached per (params, scene, N, sensors): the footprint corners and edges in the vehicle frame, the
-        segment buffers (static part filled) and which (sensor, segment) pairs count (not its own body)."""
+        segment buffers (static part filled) and the (segment, sensor) pairs that do not count (its own
+        body: NaN)."""
         key = (id(params), id(geometry), n, idx.tobytes())
         if self._cache.get("key") != key:
             local = params.footprint_local()
@@ -162,6 +163,6 @@ class Lidar:
             self._cache = {
                 "key": key,
                 "refs": (params, geometry),  # keep the ids above valid
-                "value": (local[:, 0] + 1j * local[:, 1], edge[:, 0] + 1j * edge[:, 1], a, e, idx[:, None] != owner[None, :]),
+                "value": (local[:, 0] + 1j * local[:, 1], edge[:, 0] + 1j * edge[:, 1], a, e, np.where(owner[:, None] == idx[None, :], np.nan, 0.0)),
             }
         return self._cache["value"]
