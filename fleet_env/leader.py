@@ -128,8 +128,8 @@ class Leader:
         sc = self.sc
         self.buffer = fm.TrajectoryBuffer(sc.leader_start, prefill=self._prefill, keep=self._prefill)
         self.formation_name = sc.nominal
-        self.formation = sc.formations[sc.nominal].copy()
         self.sfr: fm.Reconfiguration | None = None
+        self._set_formation(sc.formations[sc.nominal].copy())
         self.sfr_target: str | None = None
         self.waypoint = 0
         self.progress = 0.0
@@ -141,6 +141,12 @@ class Leader:
         self._bound_key, self._bound = None, math.inf
         self._limits_key, self._limits = None, None
         self._want = self.wanted_formation()  # updated after every step while no SFR runs
+
+    def _set_formation(self, F: np.ndarray) -> None:
+        """The formation (N, 2) and, for the per-step float arithmetic, its rows and rate rows as lists."""
+        self.formation = F
+        self._rows = F.tolist()
+        self._rate_rows = None if self.sfr is None else self.sfr.rate.tolist()
 
     @property
     def reconfiguring(self) -> bool:
@@ -156,7 +162,7 @@ class Leader:
         sc = self.sc
         if sc.narrow is None:
             return sc.nominal
-        rear = float(np.min(self.formation[:, 0]))
+        rear = min(h for h, _ in self._rows)
         for z in self.zones:
             if z.s_start - sc.lookahead <= self.progress and self.progress + rear <= z.s_end + _PASS_MARGIN:
                 return sc.narrow
@@ -182,7 +188,7 @@ class Leader:
         key = (self.formation_name, want) if self.sfr is None else None
         if key is not None and key == self._limits_key:
             return self._limits
-        l_m = float(np.abs(self.formation[:, 1]).max())
+        l_m = max(abs(l) for _, l in self._rows)
         if want != self.formation_name or self.sfr is not None:
             l_m = max(l_m, self._reach[want])
         self._limits_key, self._limits = key, limits_for_offset(l_m, self.params.v_max, self.params.r_c_min)
@@ -194,7 +200,8 @@ class Leader:
         key = (self.formation_name, lim.l_m) if self.sfr is None else None
         if key is not None and key == self._bound_key:
             return self._bound
-        bound = speed_bound(self.formation[:, 1], self.formation_rate, (lim.kappa_max, -lim.kappa_max), self.params.v_max)
+        rates = self._rate_rows if self._rate_rows is not None else [(0.0, 0.0)] * len(self._rows)
+        bound = speed_bound([l for _, l in self._rows], rates, (lim.kappa_max, -lim.kappa_max), self.params.v_max)
         self._bound_key, self._bound = key, bound
         return self._bound
 
@@ -203,11 +210,13 @@ class Leader:
         """(v, gamma) for the leader at ``pose`` = (x, y, theta)."""
         sc, p = self.sc, self.params
         route = sc.route
-        while self.waypoint < len(route) - 1 and math.hypot(route[self.waypoint].x - pose[0], route[self.waypoint].y - pose[1]) < sc.waypoint_threshold:
+        pose = [float(c) for c in pose]  # one vehicle: the float path throughout
+        x, y = pose[0], pose[1]
+        while self.waypoint < len(route) - 1 and math.hypot(route[self.waypoint].x - x, route[self.waypoint].y - y) < sc.waypoint_threshold:
             self.waypoint += 1
         wp = route[self.waypoint]
         last = self.waypoint == len(route) - 1
-        if last and wp.v == 0.0 and math.hypot(wp.x - pose[0], wp.y - pose[1]) < _STOP_DISTANCE:
+        if last and wp.v == 0.0 and math.hypot(wp.x - x, wp.y - y) < _STOP_DISTANCE:
             self.done = True  # the law has brought it to rest at its final waypoint (v_T = 0)
         if self.done:
             return 0.0, 0.0
@@ -219,7 +228,7 @@ class Leader:
             ellipse, m = avoid
             v, gamma = avoidance_command(ellipse, pose, v_cap, m, self.lc, p, gamma_max=g_max)
             return min(v, v_cap), gamma
-        err = tracking_errors(pose.tolist(), (wp.x, wp.y, wp.theta))  # one vehicle: the float path
+        err = tracking_errors(pose, (wp.x, wp.y, wp.theta))
         v, gamma = lyapunov_control(err, wp.v, 0.0, self.gains, p)
         return min(v, v_cap), min(max(gamma, -g_max), g_max)
 
@@ -227,22 +236,24 @@ class Leader:
         """Record the step the leader actually made, advance the SFR, decide on reconfigurations."""
         self.step_count += 1
         self.buffer.extend(vm.curvature(float(gamma), self.params.wheelbase), float(v) * dt)
-        self.progress, self._segment = self.route.project(pose[:2], self._segment)
+        self.progress, self._segment = self.route.project((float(pose[0]), float(pose[1])), self._segment)
         if self.sfr is not None:
-            self.formation = self.sfr.step(dt)
+            F = self.sfr.step(dt)
             if self.sfr.done:
                 self.formation_name = self.sfr_target
                 self.events[-1]["end_step"] = self.step_count
                 self.sfr, self.sfr_target = None, None
+            self._set_formation(F)
         if self.sfr is None:
             want = self._want = self.wanted_formation()
             if want != self.formation_name:
                 A = self.sc.matrices[(self.formation_name, want)]
                 self.sfr = fm.Reconfiguration(A, self.formation, self.sc.formations[want], tol=self.sc.sfr_tolerance)
+                self._set_formation(self.formation)  # now with its rate
                 self.sfr_target = want
                 self._E0 = self.sfr.error_norm
                 self.events.append({"from": self.formation_name, "to": want, "start_step": self.step_count, "end_step": None})
 
     def targets(self, v_leader: float) -> fm.Targets:
         """The followers' virtual targets now (eq. (2)-(4))."""
-        return fm.virtual_targets(self.buffer, v_leader, self.formation, None if self.sfr is None else self.sfr.rate)
+        return fm.virtual_targets(self.buffer, v_leader, self._rows, self._rate_rows)

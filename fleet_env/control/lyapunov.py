@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -60,9 +61,9 @@ class LyapunovGains:
             raise ValueError(f"gains.e_theta_max must lie in (0, pi/2), got {self.e_theta_max!r}")
 
 
-@dataclass(frozen=True)
-class TrackingErrors:
-    """Errors of SPEC 5, each (N,): e_x, e_y [m] (vehicle frame), e_theta, e_RT [rad], d [m]."""
+class TrackingErrors(NamedTuple):
+    """Errors of SPEC 5, each (N,) (or floats for one vehicle): e_x, e_y [m] (vehicle frame), e_theta, e_RT
+    [rad], d [m]. A named tuple: built at every control step, where a frozen dataclass costs ~3x more."""
 
     e_x: np.ndarray
     e_y: np.ndarray

@@ -70,13 +70,17 @@ def target_velocities(v_leader: float, kappa, formation, formation_rate=None):
 
 def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, formation_rate=None) -> Targets:
     """All targets for the leader's recorded trajectory, its speed ``v_leader`` [m/s], the formation
-    (N, 2) and its rate f' (N, 2) (``None`` = constant formation): eq. (2)-(4).
+    (N, 2) and its rate f' (N, 2) (``None`` = constant formation; either may be given as lists of rows):
+    eq. (2)-(4).
 
     One target at a time on Python floats (N is a handful; the same eq. (2)-(4) functions as the
     vectorised :func:`target_poses` / :func:`target_velocities`).
     """
-    F = np.asarray(formation, dtype=float).tolist()
-    rates = [(0.0, 0.0)] * len(F) if formation_rate is None else np.asarray(formation_rate, dtype=float).tolist()
+    F = formation if isinstance(formation, list) else np.asarray(formation, dtype=float).tolist()
+    if formation_rate is None:
+        rates = [(0.0, 0.0)] * len(F)
+    else:
+        rates = formation_rate if isinstance(formation_rate, list) else np.asarray(formation_rate, dtype=float).tolist()
     rows = []
     for (h, l), (h_dot, l_dot) in zip(F, rates):
         x_L, y_L, th_L, kappa = buffer.pose_at_offset(h)
