@@ -92,7 +92,7 @@ from fleet_env import config as cfgmod
 from fleet_env import vehicle as vm
 from fleet_env._validate import all_finite
 from fleet_env.conditions import Channel
-from fleet_env.control.ellipses import frames_from, scene_ellipses
+from fleet_env.control.ellipses import ellipse_in_frame, scene_ellipses
 from fleet_env.leader import Leader
 from fleet_env.scenarios import make_spec
 from fleet_env.sensors import Lidar
@@ -180,8 +180,7 @@ class FleetParallelEnv(ParallelEnv):
         self.world.reset(sc.start_poses())
         ctrl = self.config.control
         self.leader = Leader(sc, ctrl.gains, ctrl.limit_cycle)
-        self._ellipses = scene_ellipses(sc.scene)
-        self._ellipse_centres = self._ellipses[:, 0] + 1j * self._ellipses[:, 1]
+        self._ellipse_rows = [(complex(cx, cy), A, B, om) for cx, cy, A, B, om in scene_ellipses(sc.scene).tolist()]
         self.step_count = 0
         self.agents = list(self.possible_agents)
         self._prev_cmd = [(0.0, 0.0)] * self.n_followers
@@ -255,21 +254,21 @@ class FleetParallelEnv(ParallelEnv):
 
         Planar geometry runs on complex numbers: a point is x + iy, a heading is exp(i theta), and a vector
         in a follower's frame is the world vector times conj(exp(i theta)) (one multiply for both axes).
-        The lidar and the obstacle frames are vectorised; the per-follower terms below are a few dozen
-        scalars each, for which Python floats cost a fraction of numpy calls on arrays of N.
+        The lidar is vectorised; the per-follower terms below (targets, neighbours, obstacle ellipses,
+        rewards) are a few dozen scalars each, for which Python floats cost a fraction of numpy calls on
+        arrays of N.
         """
         p, oc, rc = self.params, self.config.observation, self.config.reward
         world, tg = self.world, self.targets
         pose = world.pose
         n, k = self.n_followers, oc.k_nearest
-        z = pose[:, 0] + 1j * pose[:, 1]  # rear axles
-        u = np.exp(1j * pose[:, 2])
-        to_own = u[1:].conjugate()  # world -> each follower's frame
+        P = pose.tolist()
+        Z = [complex(x, y) for x, y, _ in P]  # rear axles
+        U = [complex(math.cos(th), math.sin(th)) for _, _, th in P]  # headings
+        TH = [th for _, _, th in P]
         rng = self.np_random if oc.lidar.noise_std > 0 else None
-        lidar = self.lidar.scan_at(z, u, p, world.geometry, rng, sensors=self._sensors)
-        ell = frames_from(self._ellipses, z[1:], to_own, pose[1:, 2], self._ellipse_centres)
+        lidar = self.lidar.scan_at(np.array(Z), np.array(U), p, world.geometry, rng, sensors=self._sensors)
         # plain Python numbers from here on
-        Z, U, TH = z.tolist(), u.tolist(), pose[:, 2].tolist()
         V, G = world.v.tolist(), world.gamma.tolist()
         T, VT, WT = tg.pose.tolist(), tg.v.tolist(), tg.omega.tolist()
         off, l_b = p.center_offset, p.wheelbase
@@ -286,7 +285,7 @@ class FleetParallelEnv(ParallelEnv):
         reconf = 1.0 if self.leader.reconfiguring else 0.0
         hit = [bool(c) for c in collided]
         missing = [oc.max_vehicle_distance, 0.0, 0.0, 0.0] * max(0, k - n)
-        rows, terms, reward, prev = [], [], [], self._prev_cmd
+        rows, terms, reward, ellipses, prev = [], [], [], [], self._prev_cmd
         for i in range(n):
             j = i + 1  # the follower's vehicle index (0 is the leader)
             rot = U[j].conjugate()
@@ -310,6 +309,7 @@ class FleetParallelEnv(ParallelEnv):
             row += missing
             row.append(reconf)
             rows.append(row)
+            ellipses.append([ellipse_in_frame(c, A, B, om, Z[j], rot, TH[j]) for c, A, B, om in self._ellipse_rows])
             # reward terms
             d = abs(err)
             r_track = -rc.w_tracking * min(d, rc.tracking_clip)
@@ -352,7 +352,7 @@ class FleetParallelEnv(ParallelEnv):
                 "reward_terms": reward_terms,
                 "broadcast_age": age[i],
                 "fleet": fleet,
-                "privileged": {"obstacle_ellipses": ell[i]},
+                "privileged": {"obstacle_ellipses": np.array(ellipses[i], dtype=float).reshape(-1, 5)},
             }
         return obs_out, infos, reward
 

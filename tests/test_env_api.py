@@ -131,6 +131,34 @@ def test_action_mapping_and_infos():
     assert info["privileged"]["obstacle_ellipses"].shape == (1, 5)
 
 
+def test_privileged_ellipses_are_the_scene_ellipses_in_each_followers_frame():
+    """Back in the world frame (rotate by theta, add the rear axle) each ellipse is the scene's again (Omega
+    modulo pi), and the float path per follower equals the vectorised to_frames."""
+    from fleet_env.control.ellipses import scene_ellipses, to_frames
+
+    env = fleet_env.parallel_env("random", scenario_options={"n_followers": 3})
+    env.reset(seed=4)
+    world = scene_ellipses(env.scenario.scene)
+    assert len(world) >= 1
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        _, _, _, _, infos = env.step(_random_actions(env, rng))
+        frames = to_frames(world, env.world.pose[1:])
+        for i, agent in enumerate(env.possible_agents):
+            ell = infos[agent]["privileged"]["obstacle_ellipses"]
+            np.testing.assert_allclose(ell, frames[i], rtol=0, atol=1e-12)
+            x, y, th = env.world.pose[i + 1]
+            c, s = np.cos(th), np.sin(th)
+            back_x, back_y = x + c * ell[:, 0] - s * ell[:, 1], y + s * ell[:, 0] + c * ell[:, 1]
+            np.testing.assert_allclose(np.column_stack([back_x, back_y]), world[:, :2], atol=1e-9)
+            np.testing.assert_array_equal(ell[:, 2:4], world[:, 2:4])
+            d_omega = (ell[:, 4] + th - world[:, 4] + np.pi / 2) % np.pi - np.pi / 2
+            np.testing.assert_allclose(d_omega, 0.0, atol=1e-9)
+            assert np.all((-np.pi / 2 <= ell[:, 4]) & (ell[:, 4] < np.pi / 2))
+        if not env.agents:
+            break
+
+
 def test_collision_ends_the_episode_for_all_and_can_be_disabled():
     for end in (True, False):
         env = fleet_env.parallel_env("paper", termination={"end_on_collision": end}, max_steps=300)

@@ -96,17 +96,25 @@ def to_frames(ellipses, poses) -> np.ndarray:
     return frames_from(e, poses[:, 0] + 1j * poses[:, 1], np.exp(-1j * th), th)
 
 
+def ellipse_in_frame(centre, A, B, omega, z, to_frame, theta):
+    """One ellipse (centre as a complex number x + iy) in the frame with origin ``z`` (complex), rotation
+    ``to_frame`` = exp(-i theta) and heading ``theta``: ``(x, y, A, B, Omega)`` with Omega wrapped to
+    [-pi/2, pi/2) (an ellipse is symmetric under Omega + pi). Floats or broadcasting arrays: the centre
+    offset (c - z) * exp(-i theta) gives both coordinates in one complex multiply."""
+    rel = (centre - z) * to_frame
+    return rel.real, rel.imag, A, B, (omega - theta + math.pi / 2) % math.pi - math.pi / 2
+
+
 def frames_from(ellipses: np.ndarray, z, to_frame, theta, centres=None) -> np.ndarray:
     """:func:`to_frames` for frames given as complex origins ``z`` (N,), rotations ``to_frame`` =
-    exp(-i theta) (N,) and headings ``theta`` (N,): the centre offset (c - z) * exp(-i theta) gives both
-    coordinates in one complex multiply. ``centres``: the ellipses' centres as complex numbers, if known."""
+    exp(-i theta) (N,) and headings ``theta`` (N,) (:func:`ellipse_in_frame` over every pair).
+    ``centres``: the ellipses' centres as complex numbers, if known."""
     out = np.empty((len(z), len(ellipses), 5))
     if len(ellipses):
         c = ellipses[:, 0] + 1j * ellipses[:, 1] if centres is None else centres
-        rel = (c - z[:, None]) * to_frame[:, None]
-        out[..., 0], out[..., 1] = rel.real, rel.imag
+        x, y, _, _, om = ellipse_in_frame(c, None, None, ellipses[:, 4], z[:, None], to_frame[:, None], theta[:, None])
+        out[..., 0], out[..., 1], out[..., 4] = x, y, om
         out[..., 2:4] = ellipses[:, 2:4]
-        out[..., 4] = (ellipses[:, 4] - theta[:, None] + math.pi / 2) % math.pi - math.pi / 2
     return out
 
 
