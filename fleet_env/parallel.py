@@ -90,7 +90,6 @@ from pettingzoo import ParallelEnv
 
 from fleet_env import config as cfgmod
 from fleet_env import vehicle as vm
-from fleet_env._validate import all_finite
 from fleet_env.conditions import Channel
 from fleet_env.control.ellipses import ellipse_in_frame, scene_ellipses
 from fleet_env.leader import Leader
@@ -185,9 +184,7 @@ class FleetParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._prev_cmd = [(0.0, 0.0)] * self.n_followers
         self._sensors = np.arange(1, self.n_followers + 1)
-        self._act_scale = np.array([0.5 * sc.vehicle.v_max, sc.vehicle.gamma_max])
-        self._act_offset = np.array([0.5 * sc.vehicle.v_max, 0.0])
-        self._v_cmd, self._g_cmd = np.empty(self.n_followers + 1), np.empty(self.n_followers + 1)
+        self._half_v_max = 0.5 * sc.vehicle.v_max
         self.targets = self.leader.targets(0.0)
         tg = self.targets
         self.channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
@@ -196,7 +193,9 @@ class FleetParallelEnv(ParallelEnv):
         obs, infos, _ = self._observe([False] * self.n_followers, first=True)
         return obs, infos
 
-    def _actions_to_commands(self, actions) -> tuple[np.ndarray, np.ndarray]:
+    def _actions_to_commands(self, actions) -> tuple[list[float], list[float]]:
+        """The followers' (v, gamma) commands as lists of floats, agent order; ValueError naming the agent
+        for a missing, unknown, wrongly shaped or non-finite action."""
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
@@ -208,7 +207,8 @@ class FleetParallelEnv(ParallelEnv):
             arr = np.array([actions[a] for a in self.agents], dtype=float)
         except (TypeError, ValueError):
             arr = None
-        if arr is None or arr.shape != (self.n_followers, 2) or not all_finite(arr):
+        rows = arr.tolist() if arr is not None and arr.shape == (self.n_followers, 2) else None
+        if rows is None or not math.isfinite(sum(a0 + a1 for a0, a1 in rows)):  # a NaN or inf (or overflow)
             for agent in self.agents:  # find the culprit for the message
                 a = np.asarray(actions[agent], dtype=float)
                 if a.shape != (2,):
@@ -216,20 +216,21 @@ class FleetParallelEnv(ParallelEnv):
                 if not np.all(np.isfinite(a)):
                     raise ValueError(f"action for {agent} is not finite: {a.tolist()}")
         # clip to [-1, 1], then (a0, a1) -> (v, gamma) = ((a0 + 1) v_max / 2, a1 gamma_max)
-        cmd = np.minimum(np.maximum(arr, -1.0), 1.0) * self._act_scale + self._act_offset
-        return cmd[:, 0], cmd[:, 1]
+        half_v, g_max = self._half_v_max, self.params.gamma_max
+        v = [(min(max(a0, -1.0), 1.0) + 1.0) * half_v for a0, _ in rows]
+        g = [min(max(a1, -1.0), 1.0) * g_max for _, a1 in rows]
+        return v, g
 
     def step(self, actions):
         if not self.agents:
             raise RuntimeError("step() called on an ended episode (or before reset()); call reset() first")
         v_f, g_f = self._actions_to_commands(actions)
         world, leader = self.world, self.leader
-        v, g = self._v_cmd, self._g_cmd  # leader first, then the followers
-        v[0], g[0] = leader.command(world.pose[0])
-        v[1:], g[1:] = v_f, g_f
-        result = world.step(v, g)
-        leader.after_step(world.pose[0], world.v[0], world.gamma[0], self.dt)
-        self.targets = tg = leader.targets(float(world.v[0]))
+        v_L, g_L = leader.command(world.pose[0])
+        result = world.step(np.array([v_L] + v_f), np.array([g_L] + g_f))  # leader first, then the followers
+        v_L, g_L = float(world.v[0]), float(world.gamma[0])  # as applied (clipped, or 0 if held)
+        leader.after_step(world.pose[0], v_L, g_L, self.dt)
+        self.targets = tg = leader.targets(v_L)
         if not self.config.conditions.ideal_link:
             self.channel.transmit(tg.pose, tg.v, tg.omega, self.np_random)
         self.step_count += 1
