@@ -183,7 +183,7 @@ class FleetParallelEnv(ParallelEnv):
         self.step_count = 0
         self.agents = list(self.possible_agents)
         self._prev_cmd = [(0.0, 0.0)] * self.n_followers
-        self._sensors = np.arange(1, self.n_followers + 1)
+        self._sensors = range(1, self.n_followers + 1)  # the followers' vehicles carry the lidars
         self._half_v_max = 0.5 * sc.vehicle.v_max
         self.targets = self.leader.targets(0.0)
         tg = self.targets

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -57,44 +58,57 @@ class LidarConfig:
         return np.linspace(-self.fov / 2.0, self.fov / 2.0, self.n_beams)
 
 
-def _first_hits(origins, rot, beams, a, e, own, circles, max_range):
+def _first_hits(origins, rot, beams, normals, a, e, own, circles, max_range, pq):
     """Nearest hit (S, K) [m] for S sensors at complex ``origins`` (S,) whose frames turn world vectors by
-    ``rot`` = exp(-i theta) (S,), casting K beams along the sensor-frame unit vectors ``beams`` (K, 2), over
-    the segments a -> a + e ((M,) complex each; ``own`` (M, S) is NaN where segment m is sensor s's own
-    body, else 0) and the circles (C, 3) rows x, y, r. ``max_range`` where nothing is hit.
+    ``rot`` = exp(-i theta) (S,), casting K beams along the sensor-frame unit vectors d: ``beams`` (2, K)
+    rows d_x, d_y, ``normals`` (2, K) rows -d_y, d_x. Obstacles: the segments a -> a + e ((M,) complex each;
+    ``own`` (M, S) is NaN where segment m is sensor s's own body, else 0) and the circles (C, 3) rows
+    x, y, r. ``pq``: a (2, M, S) complex work buffer. ``max_range`` where nothing is hit.
 
-    In a sensor's frame the beams are the same K constant directions d, so every (primitive, sensor, beam)
-    term is a primitive-by-sensor number times d: one matrix product each. Ray t d meets segment p + u q
-    (p, q: the segment's start and edge in that frame) where t = cross(p, q) / cross(d, q),
-    u = cross(p, d) / cross(d, q); a hit needs t >= 0 and 0 <= u <= 1. Ray t d meets the circle of centre
-    c and radius r at t = b - sqrt(b^2 - |c|^2 + r^2), b = c . d, for a sensor outside it (|c| >= r).
-    Hits beyond ``max_range`` need no test: the final minimum with it drops them. The (M, S, K) layout
-    puts the reduction over primitives on the leading axis (several times cheaper than the last).
+    In a sensor's frame the beams are the same K constant directions, so every (primitive, sensor, beam)
+    term is a (primitive, sensor) vector dotted with d or its normal: one matrix product. Ray t d meets
+    segment p + u q (start and edge in that frame) where, with cross(d, q) = q . n,
+    t = cross(p, q) / cross(d, q) and u = cross(p, d) / cross(d, q) = -(p . n) / (q . n); a hit needs
+    t >= 0 and 0 <= u <= 1. Ray t d meets the circle of centre c and radius r at t = b - sqrt(b^2 - |c|^2
+    + r^2), b = c . d, for a sensor outside it (|c| >= r). Hits beyond ``max_range`` need no test: the
+    final minimum with it drops them. The (primitive, sensor, beam) layout puts the reduction over
+    primitives on the leading axis (several times cheaper than over the last).
     """
-    S = len(origins)
-    best = np.full((S, len(beams)), float(max_range))
+    S, K = len(origins), beams.shape[1]
     with np.errstate(divide="ignore", invalid="ignore"):
-        if len(a):
-            p = (a[:, None] - origins) * rot  # (M, S) segment starts in each sensor's frame
-            q = e[:, None] * rot  # (M, S) segment edges
-            # cross(d, q) = d . (q_y, -q_x) and cross(p, d) = d . (-p_y, p_x): the real and imaginary parts of
-            # -i q and i p, dotted with d in one product
-            rows = np.concatenate([-1j * q, 1j * p]).view(float).reshape(-1, 2) @ beams.T
-            den, num = rows.reshape(2, len(a), S, -1)
-            t = ((p.conjugate() * q).imag + own)[:, :, None] / den  # cross(p, q) / cross(d, q); NaN: own body
-            u = num / den
-            hit = (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
-            np.minimum(best, np.where(hit, t, np.inf).min(axis=0), out=best)
+        np.multiply(a[:, None] - origins, rot, out=pq[0])  # p: segment starts in each sensor's frame
+        np.multiply(e[:, None], rot, out=pq[1])  # q: segment edges
+        p_n, q_n = (pq.view(float).reshape(-1, 2) @ normals).reshape(2, len(a), S, K)
+        t = ((pq[0].conjugate() * pq[1]).imag + own)[:, :, None] / q_n  # NaN for the own body: no hit
+        minus_u = p_n / q_n
+        hit = (t >= 0.0) & (minus_u <= 0.0) & (minus_u >= -1.0)
+        best = np.where(hit, t, np.inf).min(axis=0)
         if len(circles):
-            c = (circles[:, 0] + 1j * circles[:, 1])[:, None]
-            m = (c - origins) * rot  # (C, S) centres in each sensor's frame
-            b = (m.view(float).reshape(-1, 2) @ beams.T).reshape(len(circles), S, -1)  # c . d
+            m = ((circles[:, 0] + 1j * circles[:, 1])[:, None] - origins) * rot  # (C, S) centres, sensor frames
+            b = (m.view(float).reshape(-1, 2) @ beams).reshape(len(circles), S, K)  # c . d
             out = (m * m.conjugate()).real - circles[:, 2:3] ** 2  # |c|^2 - r^2 >= 0: the sensor is outside
             disc = b * b - out[:, :, None]
             t = b - np.sqrt(np.maximum(disc, 0.0))
             hit = (disc >= 0.0) & (out[:, :, None] >= 0.0) & (t >= 0.0)
             np.minimum(best, np.where(hit, t, np.inf).min(axis=0), out=best)
-    return best
+    return np.minimum(best, float(max_range), out=best)
+
+
+class _Layout(NamedTuple):
+    """What :meth:`Lidar.scan_at` keeps per (vehicle model, scene, N, sensors)."""
+
+    key: tuple
+    refs: tuple  # the keyed objects, so their ids stay valid
+    sensors: object  # the sensors argument it was built for (identity fast path)
+    select: object  # slice (contiguous sensors) or index array
+    local: np.ndarray  # (4,) complex footprint corners, vehicle frame
+    edge: np.ndarray  # (4,) complex footprint edges
+    a: np.ndarray  # (M + 4N,) complex segment starts: scene, then vehicles (filled per scan)
+    e: np.ndarray  # (M + 4N,) complex segment edges
+    a_vehicles: np.ndarray  # (N, 4) view of a's vehicle part
+    e_vehicles: np.ndarray  # (N, 4) view of e's vehicle part
+    own: np.ndarray  # (M + 4N, S) NaN where a segment is the sensor's own body, else 0
+    pq: np.ndarray  # (2, M + 4N, S) complex work buffer
 
 
 class Lidar:
@@ -103,8 +117,10 @@ class Lidar:
     def __init__(self, config: LidarConfig | None = None):
         self.config = config if config is not None else LidarConfig()
         self._bearings = self.config.bearings()
-        self._unit = np.stack([np.cos(self._bearings), np.sin(self._bearings)], axis=1)  # (K, 2) sensor frame
-        self._cache: dict = {}
+        c, s = np.cos(self._bearings), np.sin(self._bearings)
+        self._beams = np.array([c, s])  # (2, K) beam directions d in the sensor frame
+        self._normals = np.array([-s, c])  # (2, K) their left normals
+        self._cache: _Layout | None = None
 
     @property
     def bearings(self) -> np.ndarray:
@@ -130,29 +146,38 @@ class Lidar:
     def scan_at(self, z, u, params: vm.VehicleParams, geometry: StaticGeometry, rng: np.random.Generator | None = None, sensors=None):
         """:meth:`scan` for vehicles given as complex numbers: rear-axle positions ``z`` = x + iy (N,) and
         headings ``u`` = exp(i theta) (N,) (the env computes them once per step for all its geometry)."""
-        n = len(z)
-        idx = np.arange(n) if sensors is None else np.asarray(sensors, dtype=int)
-        local, edge, a, e, own = self._buffers(params, geometry, n, idx)
+        lay = self._layout(params, geometry, len(z), sensors)
         # footprint edges of every vehicle after the scene's segments, in the preallocated buffers
-        M = len(geometry.segments)
         uc = u[:, None]
-        a[M:] = (z[:, None] + uc * local).ravel()
-        e[M:] = (uc * edge).ravel()
-        us = u[idx]
-        origins = z[idx] + params.center_offset * us  # footprint centres of the sensing vehicles
-        ranges = _first_hits(origins, us.conjugate(), self._unit, a, e, own, geometry.circles, self.config.max_range)
-        if self.config.noise_std > 0.0:
+        np.add(np.multiply(uc, lay.local, out=lay.a_vehicles), z[:, None], out=lay.a_vehicles)
+        np.multiply(uc, lay.edge, out=lay.e_vehicles)
+        us = u[lay.select]
+        origins = z[lay.select] + params.center_offset * us  # footprint centres of the sensing vehicles
+        c = self.config
+        ranges = _first_hits(origins, us.conjugate(), self._beams, self._normals, lay.a, lay.e, lay.own, geometry.circles, c.max_range, lay.pq)
+        if c.noise_std > 0.0:
             if rng is None:
                 raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")
-            ranges = np.clip(ranges + rng.normal(0.0, self.config.noise_std, ranges.shape), 0.0, self.config.max_range)
+            ranges = np.clip(ranges + rng.normal(0.0, c.noise_std, ranges.shape), 0.0, c.max_range)
         return ranges
 
-    def _buffers(self, params: vm.VehicleParams, geometry: StaticGeometry, n: int, idx: np.ndarray):
-        """Cached per (params, scene, N, sensors): the footprint corners and edges in the vehicle frame, the
-        segment buffers (static part filled) and the (segment, sensor) pairs that do not count (its own
-        body: NaN)."""
-        key = (id(params), id(geometry), n, idx.tobytes())
-        if self._cache.get("key") != key:
+    def _layout(self, params: vm.VehicleParams, geometry: StaticGeometry, n: int, sensors) -> _Layout:
+        """The cached :class:`_Layout` (rebuilt when the model, the scene, N or the sensors change)."""
+        lay = self._cache
+        if (
+            lay is not None
+            and sensors is lay.sensors
+            and isinstance(sensors, (type(None), tuple, range))  # immutable: the same object, the same sensors
+            and lay.refs[0] is params
+            and lay.refs[1] is geometry
+            and lay.key[2] == n
+        ):
+            return lay
+        idx = np.arange(n) if sensors is None else np.asarray(sensors, dtype=int).reshape(-1)
+        if len(idx) and (idx.min() < 0 or idx.max() >= n):
+            raise ValueError(f"lidar sensors must be vehicle indices in [0, {n}), got {idx.tolist()}")
+        key = (id(params), id(geometry), n, tuple(idx.tolist()))
+        if lay is None or lay.key != key:
             local = params.footprint_local()
             edge = np.roll(local, -1, axis=0) - local
             M = len(geometry.segments)
@@ -160,9 +185,20 @@ class Lidar:
             a, e = np.empty(M + 4 * n, dtype=complex), np.empty(M + 4 * n, dtype=complex)
             a[:M], e[:M] = segs[:, 0], segs[:, 1] - segs[:, 0]
             owner = np.concatenate([np.full(M, -1), np.repeat(np.arange(n), 4)])
-            self._cache = {
-                "key": key,
-                "refs": (params, geometry),  # keep the ids above valid
-                "value": (local[:, 0] + 1j * local[:, 1], edge[:, 0] + 1j * edge[:, 1], a, e, np.where(owner[:, None] == idx[None, :], np.nan, 0.0)),
-            }
-        return self._cache["value"]
+            contiguous = len(idx) > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx)))
+            lay = _Layout(
+                key=key,
+                refs=(params, geometry),
+                sensors=sensors,
+                select=slice(int(idx[0]), int(idx[0]) + len(idx)) if contiguous else idx,
+                local=local[:, 0] + 1j * local[:, 1],
+                edge=edge[:, 0] + 1j * edge[:, 1],
+                a=a,
+                e=e,
+                a_vehicles=a[M:].reshape(n, 4),
+                e_vehicles=e[M:].reshape(n, 4),
+                own=np.where(owner[:, None] == idx[None, :], np.nan, 0.0),
+                pq=np.empty((2, M + 4 * n, len(idx)), dtype=complex),
+            )
+        self._cache = lay._replace(sensors=sensors)
+        return self._cache

@@ -117,3 +117,20 @@ def test_field_of_view_and_config_errors():
         LidarConfig(max_range=-1.0)
     with pytest.raises(ValueError, match="noise_std"):
         LidarConfig(noise_std=-0.1)
+
+
+def test_sensor_subsets_reuse_nothing_stale():
+    """One Lidar scanning with changing sensor subsets (contiguous, not, a mutated array, a range) gives
+    each time the rows of the full scan."""
+    rng = np.random.default_rng(7)
+    world = _random_world(rng, n_vehicles=5)
+    lidar = Lidar(LidarConfig(n_beams=24, max_range=25.0))
+    full = Lidar(LidarConfig(n_beams=24, max_range=25.0)).scan(world.pose, P, world.geometry)
+    chosen = np.array([0, 2, 4])
+    for sensors in ([1, 2], chosen, range(2, 5), None, (3,)):
+        rows = np.arange(5) if sensors is None else np.asarray(sensors)
+        np.testing.assert_allclose(lidar.scan(world.pose, P, world.geometry, sensors=sensors), full[rows], rtol=0, atol=1e-12)
+    chosen[:] = [4, 1, 3]  # the same array object, other sensors
+    np.testing.assert_allclose(lidar.scan(world.pose, P, world.geometry, sensors=chosen), full[[4, 1, 3]], rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="sensors"):
+        lidar.scan(world.pose, P, world.geometry, sensors=[5])
