@@ -58,30 +58,30 @@ class LidarConfig:
         return np.linspace(-self.fov / 2.0, self.fov / 2.0, self.n_beams)
 
 
-def _first_hits(origins, rot, beams, normals, a, e, own, circles, max_range, pq):
+def _first_hits(origins, rot, beams, normals, ends, own, circles, max_range, pq):
     """Nearest hit (S, K) [m] for S sensors at complex ``origins`` (S,) whose frames turn world vectors by
     ``rot`` = exp(-i theta) (S,), casting K beams along the sensor-frame unit vectors d: ``beams`` (2, K)
-    rows d_x, d_y, ``normals`` (2, K) rows -d_y, d_x. Obstacles: the segments a -> a + e ((M,) complex each;
-    ``own`` (M, S) is NaN where segment m is sensor s's own body, else 0) and the circles (C, 3) rows
-    x, y, r. ``pq``: a (2, M, S) complex work buffer. ``max_range`` where nothing is hit.
+    rows d_x, d_y, ``normals`` (2, K) rows -d_y, d_x. Obstacles: M segments given by ``ends`` (2M,)
+    complex, their start points then their end points; ``own`` (M, S) is NaN where segment m is sensor s's own body, else 0; the circles (C, 3)
+    rows x, y, r. ``pq``: a (2M, S) complex work buffer. ``max_range`` where nothing is hit.
 
     In a sensor's frame the beams are the same K constant directions, so every (primitive, sensor, beam)
-    term is a (primitive, sensor) vector dotted with d or its normal: one matrix product. Ray t d meets
-    segment p + u q (start and edge in that frame) where, with cross(d, q) = q . n,
-    t = cross(p, q) / cross(d, q) and u = cross(p, d) / cross(d, q) = -(p . n) / (q . n); a hit needs
-    t >= 0 and 0 <= u <= 1. Ray t d meets the circle of centre c and radius r at t = b - sqrt(b^2 - |c|^2
-    + r^2), b = c . d, for a sensor outside it (|c| >= r). Hits beyond ``max_range`` need no test: the
-    final minimum with it drops them. The (primitive, sensor, beam) layout puts the reduction over
-    primitives on the leading axis (several times cheaper than over the last).
+    term is a (primitive, sensor) vector dotted with d or its normal n: one matrix product. Ray t d meets
+    the segment from p to r (its ends in that frame) where t = cross(p, r) / cross(d, r - p); it crosses
+    the segment's line between the ends when p . n and r . n differ in sign (cross(p, d) = -p . n), and a
+    hit needs t >= 0. Ray t d meets the circle of centre c and radius r at t = b - sqrt(b^2 - |c|^2 +
+    r^2), b = c . d, for a sensor outside it (|c| >= r). Hits beyond ``max_range`` need no test: the final
+    minimum with it drops them. The (primitive, sensor, beam) layout puts the reduction over primitives
+    on the leading axis (several times cheaper than over the last).
     """
     S, K = len(origins), beams.shape[1]
+    M = len(ends) // 2
     with np.errstate(divide="ignore", invalid="ignore"):
-        np.multiply(a[:, None] - origins, rot, out=pq[0])  # p: segment starts in each sensor's frame
-        np.multiply(e[:, None], rot, out=pq[1])  # q: segment edges
-        p_n, q_n = (pq.view(float).reshape(-1, 2) @ normals).reshape(2, len(a), S, K)
-        t = ((pq[0].conjugate() * pq[1]).imag + own)[:, :, None] / q_n  # NaN for the own body: no hit
-        minus_u = p_n / q_n
-        hit = (t >= 0.0) & (minus_u <= 0.0) & (minus_u >= -1.0)
+        np.multiply(ends[:, None] - origins, rot, out=pq)  # segment ends in each sensor's frame
+        p, r = pq[:M], pq[M:]
+        p_n, r_n = (pq.view(float).reshape(-1, 2) @ normals).reshape(2, M, S, K)
+        t = ((p.conjugate() * r).imag + own)[:, :, None] / (r_n - p_n)  # NaN for the own body: no hit
+        hit = (p_n * r_n <= 0.0) & (t >= 0.0)
         best = np.where(hit, t, np.inf).min(axis=0)
         if len(circles):
             m = ((circles[:, 0] + 1j * circles[:, 1])[:, None] - origins) * rot  # (C, S) centres, sensor frames
@@ -102,13 +102,12 @@ class _Layout(NamedTuple):
     sensors: object  # the sensors argument it was built for (identity fast path)
     select: object  # slice (contiguous sensors) or index array
     local: np.ndarray  # (4,) complex footprint corners, vehicle frame
-    edge: np.ndarray  # (4,) complex footprint edges
-    a: np.ndarray  # (M + 4N,) complex segment starts: scene, then vehicles (filled per scan)
-    e: np.ndarray  # (M + 4N,) complex segment edges
-    a_vehicles: np.ndarray  # (N, 4) view of a's vehicle part
-    e_vehicles: np.ndarray  # (N, 4) view of e's vehicle part
+    local_next: np.ndarray  # (4,) the next corner of each (the edges' ends)
+    ends: np.ndarray  # (2 (M + 4N),) complex segment starts, then ends: scene, then vehicles (filled per scan)
+    starts_vehicles: np.ndarray  # (N, 4) view of the vehicles' segment starts in ``ends``
+    ends_vehicles: np.ndarray  # (N, 4) view of the vehicles' segment ends
     own: np.ndarray  # (M + 4N, S) NaN where a segment is the sensor's own body, else 0
-    pq: np.ndarray  # (2, M + 4N, S) complex work buffer
+    pq: np.ndarray  # (2 (M + 4N), S) complex work buffer
 
 
 class Lidar:
@@ -148,13 +147,13 @@ class Lidar:
         headings ``u`` = exp(i theta) (N,) (the env computes them once per step for all its geometry)."""
         lay = self._layout(params, geometry, len(z), sensors)
         # footprint edges of every vehicle after the scene's segments, in the preallocated buffers
-        uc = u[:, None]
-        np.add(np.multiply(uc, lay.local, out=lay.a_vehicles), z[:, None], out=lay.a_vehicles)
-        np.multiply(uc, lay.edge, out=lay.e_vehicles)
+        uc, zc = u[:, None], z[:, None]
+        np.add(np.multiply(uc, lay.local, out=lay.starts_vehicles), zc, out=lay.starts_vehicles)
+        np.add(np.multiply(uc, lay.local_next, out=lay.ends_vehicles), zc, out=lay.ends_vehicles)
         us = u[lay.select]
         origins = z[lay.select] + params.center_offset * us  # footprint centres of the sensing vehicles
         c = self.config
-        ranges = _first_hits(origins, us.conjugate(), self._beams, self._normals, lay.a, lay.e, lay.own, geometry.circles, c.max_range, lay.pq)
+        ranges = _first_hits(origins, us.conjugate(), self._beams, self._normals, lay.ends, lay.own, geometry.circles, c.max_range, lay.pq)
         if c.noise_std > 0.0:
             if rng is None:
                 raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")
@@ -179,11 +178,12 @@ class Lidar:
         key = (id(params), id(geometry), n, tuple(idx.tolist()))
         if lay is None or lay.key != key:
             local = params.footprint_local()
-            edge = np.roll(local, -1, axis=0) - local
+            local = local[:, 0] + 1j * local[:, 1]
             M = len(geometry.segments)
             segs = geometry.segments[:, :, 0] + 1j * geometry.segments[:, :, 1]  # (M, 2) complex
-            a, e = np.empty(M + 4 * n, dtype=complex), np.empty(M + 4 * n, dtype=complex)
-            a[:M], e[:M] = segs[:, 0], segs[:, 1] - segs[:, 0]
+            total = M + 4 * n
+            ends = np.empty(2 * total, dtype=complex)
+            ends[:M], ends[total : total + M] = segs[:, 0], segs[:, 1]
             owner = np.concatenate([np.full(M, -1), np.repeat(np.arange(n), 4)])
             contiguous = len(idx) > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx)))
             lay = _Layout(
@@ -191,14 +191,13 @@ class Lidar:
                 refs=(params, geometry),
                 sensors=sensors,
                 select=slice(int(idx[0]), int(idx[0]) + len(idx)) if contiguous else idx,
-                local=local[:, 0] + 1j * local[:, 1],
-                edge=edge[:, 0] + 1j * edge[:, 1],
-                a=a,
-                e=e,
-                a_vehicles=a[M:].reshape(n, 4),
-                e_vehicles=e[M:].reshape(n, 4),
+                local=local,
+                local_next=np.roll(local, -1),
+                ends=ends,
+                starts_vehicles=ends[M:total].reshape(n, 4),
+                ends_vehicles=ends[total + M :].reshape(n, 4),
                 own=np.where(owner[:, None] == idx[None, :], np.nan, 0.0),
-                pq=np.empty((2, M + 4 * n, len(idx)), dtype=complex),
+                pq=np.empty((2 * total, len(idx)), dtype=complex),
             )
         self._cache = lay._replace(sensors=sensors)
         return self._cache
