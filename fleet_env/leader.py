@@ -210,7 +210,7 @@ class Leader:
         """(v, gamma) for the leader at ``pose`` = (x, y, theta)."""
         sc, p = self.sc, self.params
         route = sc.route
-        pose = [float(c) for c in pose]  # one vehicle: the float path throughout
+        pose = pose.tolist() if isinstance(pose, np.ndarray) else [float(c) for c in pose]  # one vehicle: floats
         x, y = pose[0], pose[1]
         while self.waypoint < len(route) - 1 and math.hypot(route[self.waypoint].x - x, route[self.waypoint].y - y) < sc.waypoint_threshold:
             self.waypoint += 1

@@ -270,6 +270,7 @@ class FleetParallelEnv(ParallelEnv):
         rng = self.np_random if oc.lidar.noise_std > 0 else None
         lidar = self.lidar.scan_at(np.array(Z), np.array(U), p, world.geometry, rng, sensors=self._sensors)
         # plain Python numbers from here on
+        ranges = lidar.tolist()
         V, G = world.v.tolist(), world.gamma.tolist()
         T, VT, WT = tg.pose.tolist(), tg.v.tolist(), tg.omega.tolist()
         off, l_b = p.center_offset, p.wheelbase
@@ -301,9 +302,9 @@ class FleetParallelEnv(ParallelEnv):
                 e_seen = complex(xs - xm, ys - ym) * complex(math.cos(thm), -math.sin(thm))
                 row = [e_seen.real, e_seen.imag, math.sin(ths - thm), math.cos(ths - thm), seen[1][i], seen[2][i]]
             row += (V[j], G[j])
-            row += lidar[i].tolist()
+            row += ranges[i]
             # the k nearest other vehicles (leader included), nearest first; ties by index
-            dist = sorted((abs(centre[m] - centre[j]), m) for m in range(n + 1) if m != j)
+            dist = sorted([(abs(centre[m] - centre[j]), m) for m in range(n + 1) if m != j])
             for _, m in dist[:k]:
                 rel, dv = (centre[m] - centre[j]) * rot, (vel[m] - vel[j]) * rot
                 row += (rel.real, rel.imag, dv.real, dv.imag)
@@ -339,6 +340,7 @@ class FleetParallelEnv(ParallelEnv):
         target_velocity = np.array([VT, WT]).T
         command = np.array([V[1:], G[1:]]).T
         age = self.channel.age.tolist()
+        ellipses = np.array(ellipses, dtype=float).reshape(n, len(self._ellipse_rows), 5)
         obs_out, infos = {}, {}
         for i, agent in enumerate(self.agents):
             d, nearest, reward_terms = terms[i]
@@ -353,7 +355,7 @@ class FleetParallelEnv(ParallelEnv):
                 "reward_terms": reward_terms,
                 "broadcast_age": age[i],
                 "fleet": fleet,
-                "privileged": {"obstacle_ellipses": np.array(ellipses[i], dtype=float).reshape(-1, 5)},
+                "privileged": {"obstacle_ellipses": ellipses[i]},
             }
         return obs_out, infos, reward
 

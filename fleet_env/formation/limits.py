@@ -14,16 +14,16 @@ l_m = max |l_i| over the current and the requested formation:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from fleet_env.formation.shapes import as_formation
 
 
-@dataclass(frozen=True)
-class LeaderLimits:
-    """Bounds on the leader's motion for a formation (or a reconfiguration between formations).
+class LeaderLimits(NamedTuple):
+    """Bounds on the leader's motion for a formation (or a reconfiguration between formations). A named
+    tuple: the leader rebuilds it at every step of a reconfiguration.
 
     Attributes:
         v_max: corrected eq. (29), v_max / (1 + l_m / r_c_min) [m/s].
@@ -105,7 +105,7 @@ def speed_bound(l, rate, kappas, v_max: float) -> float:
     for li, (h_dot, l_dot) in zip(l, rate):
         rows.append((li, math.sqrt(max(v_max * v_max - l_dot * l_dot, 0.0)), h_dot))
     best = math.inf
-    for kappa in np.ravel(kappas).tolist():
+    for kappa in kappas if isinstance(kappas, tuple) else np.ravel(kappas).tolist():
         for li, lateral, h_dot in rows:
             best = min(best, lateral / max(abs(1.0 - li * kappa), 1e-12) - h_dot)
     return max(best, 0.0)
