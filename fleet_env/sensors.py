@@ -58,12 +58,12 @@ class LidarConfig:
         return np.linspace(-self.fov / 2.0, self.fov / 2.0, self.n_beams)
 
 
-def _first_hits(origins, rot, beams, normals, ends, own, circles, max_range, pq):
+def _first_hits(lay: "_Layout", origins, rot, beams, normals, circles, max_range):
     """Nearest hit (S, K) [m] for S sensors at complex ``origins`` (S,) whose frames turn world vectors by
     ``rot`` = exp(-i theta) (S,), casting K beams along the sensor-frame unit vectors d: ``beams`` (2, K)
-    rows d_x, d_y, ``normals`` (2, K) rows -d_y, d_x. Obstacles: M segments given by ``ends`` (2M,)
-    complex, their start points then their end points; ``own`` (M, S) is NaN where segment m is sensor s's own body, else 0; the circles (C, 3)
-    rows x, y, r. ``pq``: a (2M, S) complex work buffer. ``max_range`` where nothing is hit.
+    rows d_x, d_y, ``normals`` (2, K) rows -d_y, d_x. Obstacles: the T segments whose start and end points
+    are ``lay.ends`` (2T,) complex (the sensors' own bodies excluded by ``lay.own``) and the circles (C, 3)
+    rows x, y, r. ``max_range`` where nothing is hit. The work arrays are ``lay``'s.
 
     In a sensor's frame the beams are the same K constant directions, so every (primitive, sensor, beam)
     term is a (primitive, sensor) vector dotted with d or its normal n: one matrix product. Ray t d meets
@@ -75,13 +75,13 @@ def _first_hits(origins, rot, beams, normals, ends, own, circles, max_range, pq)
     on the leading axis (several times cheaper than over the last).
     """
     S, K = len(origins), beams.shape[1]
-    M = len(ends) // 2
     with np.errstate(divide="ignore", invalid="ignore"):
-        np.multiply(ends[:, None] - origins, rot, out=pq)  # segment ends in each sensor's frame
-        p, r = pq[:M], pq[M:]
-        p_n, r_n = (pq.view(float).reshape(-1, 2) @ normals).reshape(2, M, S, K)
-        t = ((p.conjugate() * r).imag + own)[:, :, None] / (r_n - p_n)  # NaN for the own body: no hit
-        hit = (p_n * r_n <= 0.0) & (t >= 0.0)
+        np.multiply(lay.ends[:, None] - origins, rot, out=lay.pq)  # segment ends in each sensor's frame
+        np.matmul(lay.pq_xy, normals, out=lay.dots)  # p . n and r . n for every beam
+        np.multiply(np.conjugate(lay.p, out=lay.work), lay.r, out=lay.work)
+        np.add(lay.work.imag, lay.own, out=lay.cross)  # cross(p, r); NaN for the own body: no hit
+        t = lay.cross_ / (lay.r_n - lay.p_n)
+        hit = (lay.p_n * lay.r_n <= 0.0) & (t >= 0.0)
         best = np.where(hit, t, np.inf).min(axis=0)
         if len(circles):
             m = ((circles[:, 0] + 1j * circles[:, 1])[:, None] - origins) * rot  # (C, S) centres, sensor frames
@@ -95,19 +95,27 @@ def _first_hits(origins, rot, beams, normals, ends, own, circles, max_range, pq)
 
 
 class _Layout(NamedTuple):
-    """What :meth:`Lidar.scan_at` keeps per (vehicle model, scene, N, sensors)."""
+    """What :meth:`Lidar.scan_at` keeps per (vehicle model, scene, N, sensors): the segment buffers and the
+    work arrays of :func:`_first_hits` (so one Lidar serves one env at a time; it is not thread-safe)."""
 
     key: tuple
     refs: tuple  # the keyed objects, so their ids stay valid
     sensors: object  # the sensors argument it was built for (identity fast path)
     select: object  # slice (contiguous sensors) or index array
-    local: np.ndarray  # (4,) complex footprint corners, vehicle frame
-    local_next: np.ndarray  # (4,) the next corner of each (the edges' ends)
-    ends: np.ndarray  # (2 (M + 4N),) complex segment starts, then ends: scene, then vehicles (filled per scan)
-    starts_vehicles: np.ndarray  # (N, 4) view of the vehicles' segment starts in ``ends``
-    ends_vehicles: np.ndarray  # (N, 4) view of the vehicles' segment ends
-    own: np.ndarray  # (M + 4N, S) NaN where a segment is the sensor's own body, else 0
-    pq: np.ndarray  # (2 (M + 4N), S) complex work buffer
+    corners: np.ndarray  # (2, 1, 4) complex footprint corners, vehicle frame: each edge's start, then end
+    ends: np.ndarray  # (2T,) complex: T = M + 4N segment starts (scene, then vehicles), then their ends
+    vehicle_ends: np.ndarray  # (2, N, 4) view of the vehicles' starts and ends in ``ends`` (filled per scan)
+    own: np.ndarray  # (T, S) NaN where a segment is the sensor's own body, else 0
+    pq: np.ndarray  # (2T, S) complex: the ends in each sensor's frame
+    p: np.ndarray  # (T, S) view: starts
+    r: np.ndarray  # (T, S) view: ends
+    pq_xy: np.ndarray  # (2T S, 2) float view of ``pq``
+    dots: np.ndarray  # (2T S, K) float: ends . beam normals
+    p_n: np.ndarray  # (T, S, K) view: p . n
+    r_n: np.ndarray  # (T, S, K) view: r . n
+    work: np.ndarray  # (T, S) complex scratch
+    cross: np.ndarray  # (T, S) float: cross(p, r) (+ own)
+    cross_: np.ndarray  # (T, S, 1) view of ``cross``
 
 
 class Lidar:
@@ -146,14 +154,13 @@ class Lidar:
         """:meth:`scan` for vehicles given as complex numbers: rear-axle positions ``z`` = x + iy (N,) and
         headings ``u`` = exp(i theta) (N,) (the env computes them once per step for all its geometry)."""
         lay = self._layout(params, geometry, len(z), sensors)
-        # footprint edges of every vehicle after the scene's segments, in the preallocated buffers
-        uc, zc = u[:, None], z[:, None]
-        np.add(np.multiply(uc, lay.local, out=lay.starts_vehicles), zc, out=lay.starts_vehicles)
-        np.add(np.multiply(uc, lay.local_next, out=lay.ends_vehicles), zc, out=lay.ends_vehicles)
+        # the vehicles' footprint edges (start and end corners) after the scene's segments, in place
+        veh = lay.vehicle_ends
+        np.add(np.multiply(u[:, None], lay.corners, out=veh), z[:, None], out=veh)
         us = u[lay.select]
         origins = z[lay.select] + params.center_offset * us  # footprint centres of the sensing vehicles
         c = self.config
-        ranges = _first_hits(origins, us.conjugate(), self._beams, self._normals, lay.ends, lay.own, geometry.circles, c.max_range, lay.pq)
+        ranges = _first_hits(lay, origins, us.conjugate(), self._beams, self._normals, geometry.circles, c.max_range)
         if c.noise_std > 0.0:
             if rng is None:
                 raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")
@@ -181,23 +188,34 @@ class Lidar:
             local = local[:, 0] + 1j * local[:, 1]
             M = len(geometry.segments)
             segs = geometry.segments[:, :, 0] + 1j * geometry.segments[:, :, 1]  # (M, 2) complex
-            total = M + 4 * n
-            ends = np.empty(2 * total, dtype=complex)
-            ends[:M], ends[total : total + M] = segs[:, 0], segs[:, 1]
+            T, S, K = M + 4 * n, len(idx), len(self._bearings)
+            ends = np.empty(2 * T, dtype=complex)
+            ends[:M], ends[T : T + M] = segs[:, 0], segs[:, 1]
             owner = np.concatenate([np.full(M, -1), np.repeat(np.arange(n), 4)])
-            contiguous = len(idx) > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx)))
+            contiguous = S > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + S))
+            pq = np.empty((2 * T, S), dtype=complex)
+            dots = np.empty((2 * T * S, K))
+            cross = np.empty((T, S))
             lay = _Layout(
                 key=key,
                 refs=(params, geometry),
                 sensors=sensors,
-                select=slice(int(idx[0]), int(idx[0]) + len(idx)) if contiguous else idx,
-                local=local,
-                local_next=np.roll(local, -1),
+                select=slice(int(idx[0]), int(idx[0]) + S) if contiguous else idx,
+                corners=np.stack([local, np.roll(local, -1)])[:, None, :],
                 ends=ends,
-                starts_vehicles=ends[M:total].reshape(n, 4),
-                ends_vehicles=ends[total + M :].reshape(n, 4),
+                vehicle_ends=ends.reshape(2, T)[:, M:].reshape(2, n, 4),
                 own=np.where(owner[:, None] == idx[None, :], np.nan, 0.0),
-                pq=np.empty((2 * total, len(idx)), dtype=complex),
+                pq=pq,
+                p=pq[:T],
+                r=pq[T:],
+                pq_xy=pq.view(float).reshape(-1, 2),
+                dots=dots,
+                p_n=dots[: T * S].reshape(T, S, K),
+                r_n=dots[T * S :].reshape(T, S, K),
+                work=np.empty((T, S), dtype=complex),
+                cross=cross,
+                cross_=cross[:, :, None],
             )
+            assert np.shares_memory(lay.vehicle_ends, ends) and np.shares_memory(lay.p_n, dots)  # views, not copies
         self._cache = lay._replace(sensors=sensors)
         return self._cache

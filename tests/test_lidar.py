@@ -134,3 +134,19 @@ def test_sensor_subsets_reuse_nothing_stale():
     np.testing.assert_allclose(lidar.scan(world.pose, P, world.geometry, sensors=chosen), full[[4, 1, 3]], rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="sensors"):
         lidar.scan(world.pose, P, world.geometry, sensors=[5])
+
+
+def test_one_lidar_over_moving_vehicles_equals_fresh_scans():
+    """The work buffers a Lidar reuses between scans carry nothing over: scanning a moving world with one
+    Lidar gives what a new Lidar gives at every step."""
+    rng = np.random.default_rng(11)
+    world = _random_world(rng, n_vehicles=4)
+    cfg = LidarConfig(n_beams=32, max_range=20.0)
+    lidar = Lidar(cfg)
+    sensors = range(1, 4)
+    for _ in range(40):
+        world.step(rng.uniform(0.0, 2.0, 4), rng.uniform(-0.5, 0.5, 4))
+        np.testing.assert_array_equal(
+            lidar.scan(world.pose, P, world.geometry, sensors=sensors),
+            Lidar(cfg).scan(world.pose, P, world.geometry, sensors=sensors),
+        )
