@@ -69,6 +69,6 @@ numpy = _Numpy()
 def namespace(*values):
     """``scalar`` when every value is a Python (or numpy) float or int, else ``numpy``."""
     for v in values:
-        if not isinstance(v, (float, int)):
+        if type(v) is not float and not isinstance(v, (float, int)):  # exact floats: the quick test
             return numpy
     return scalar

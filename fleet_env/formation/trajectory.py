@@ -69,8 +69,9 @@ class TrajectoryBuffer:
     def s_tail(self) -> float:
         return self._starts[0]
 
-    def extend(self, kappa: float, ds: float) -> np.ndarray:
-        """Record the leader driving ``ds`` >= 0 metres at curvature ``kappa``; returns the new head pose."""
+    def extend(self, kappa: float, ds: float) -> None:
+        """Record the leader driving ``ds`` >= 0 metres at curvature ``kappa`` (the new head pose is
+        :attr:`head`)."""
         if not (math.isfinite(kappa) and math.isfinite(ds)) or ds < 0:
             raise ValueError(f"extend needs finite kappa and ds >= 0, got kappa={kappa!r}, ds={ds!r}")
         kappa, ds = float(kappa), float(ds)
@@ -87,7 +88,6 @@ class TrajectoryBuffer:
             if len(starts) > 1 and starts[1] <= limit:  # segments wholly behind the kept stretch go
                 drop = bisect.bisect_right(starts, limit) - 1
                 del rows[:drop], starts[:drop]
-        return self.head
 
     # --------------------------------------------------------------- queries
     def query(self, s) -> tuple[np.ndarray, np.ndarray]:
