@@ -182,7 +182,7 @@ class FleetParallelEnv(ParallelEnv):
         self._ellipse_rows = [(complex(cx, cy), A, B, om) for cx, cy, A, B, om in scene_ellipses(sc.scene).tolist()]
         self.step_count = 0
         self.agents = list(self.possible_agents)
-        self._prev_cmd = [(0.0, 0.0)] * self.n_followers
+        self._prev_cmd = ([0.0] * (self.n_followers + 1),) * 2  # (v, gamma) of every vehicle, last step
         self._sensors = range(1, self.n_followers + 1)  # the followers' vehicles carry the lidars
         self._half_v_max = 0.5 * sc.vehicle.v_max
         self.targets = self.leader.targets(0.0)
@@ -319,12 +319,12 @@ class FleetParallelEnv(ParallelEnv):
             if first:
                 r_smooth = 0.0
             else:
-                dv_n, dg_n = (V[j] - prev[i][0]) / p.v_max, (G[j] - prev[i][1]) / p.gamma_max
+                dv_n, dg_n = (V[j] - prev[0][j]) / p.v_max, (G[j] - prev[1][j]) / p.gamma_max
                 r_smooth = -rc.w_smoothness * (dv_n * dv_n + dg_n * dg_n)
             r_coll = -rc.collision_penalty if hit[i] else 0.0
             reward.append(r_track + r_head + r_smooth + r_coll)
             terms.append((d, dist[0][0], {"tracking": r_track, "heading": r_head, "smoothness": r_smooth, "collision": r_coll}))
-        self._prev_cmd = [(V[j], G[j]) for j in range(1, n + 1)]
+        self._prev_cmd = (V, G)
         obs = np.array(rows, dtype=np.float32)
         np.minimum(np.maximum(obs, self._obs_low, out=obs), self._obs_high, out=obs)
         leader = self.leader

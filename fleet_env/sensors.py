@@ -82,7 +82,7 @@ def _first_hits(lay: "_Layout", origins, rot, beams, normals, circles, max_range
         np.add(lay.work.imag, lay.own, out=lay.cross)  # cross(p, r); NaN for the own body: no hit
         t = lay.cross_ / (lay.r_n - lay.p_n)
         hit = (lay.p_n * lay.r_n <= 0.0) & (t >= 0.0)
-        best = np.where(hit, t, np.inf).min(axis=0)
+        best = np.minimum.reduce(np.where(hit, t, np.inf), axis=0)
         if len(circles):
             m = ((circles[:, 0] + 1j * circles[:, 1])[:, None] - origins) * rot  # (C, S) centres, sensor frames
             b = (m.view(float).reshape(-1, 2) @ beams).reshape(len(circles), S, K)  # c . d
@@ -90,7 +90,7 @@ def _first_hits(lay: "_Layout", origins, rot, beams, normals, circles, max_range
             disc = b * b - out[:, :, None]
             t = b - np.sqrt(np.maximum(disc, 0.0))
             hit = (disc >= 0.0) & (out[:, :, None] >= 0.0) & (t >= 0.0)
-            np.minimum(best, np.where(hit, t, np.inf).min(axis=0), out=best)
+            np.minimum(best, np.minimum.reduce(np.where(hit, t, np.inf), axis=0), out=best)
     return np.minimum(best, float(max_range), out=best)
 
 

@@ -199,8 +199,9 @@ def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: 
 
 
 #: Up to this many vehicles :func:`step` runs the same functions on Python floats, one vehicle at a time:
-#: for a handful of vehicles that costs about half the numpy calls on length-N arrays (measured).
-_FLOAT_PATH_MAX_N = 4
+#: inside an env step that costs less than numpy calls on length-N arrays (measured: about half for 3
+#: vehicles, still less for 7, the leader and 6 followers).
+_FLOAT_PATH_MAX_N = 8
 
 
 def _float_list(values, n: int) -> list[float]:

@@ -306,3 +306,27 @@ def test_formation_infeasible_for_the_vehicle_limits_is_a_clear_error():
         fleet_env.parallel_env("paper", scenario_options={"triangle": [[-5.0, float("nan")], [-5.0, 3.0]]})
     env = fleet_env.parallel_env("paper", scenario_options={"triangle": [[-6.0, -2.5], [-6.0, 2.5]]})
     assert env.scenario.matrices[("triangle", "line")] is not None  # designed for the new pair
+
+
+def test_reward_terms_follow_their_formulas():
+    """Each term from the infos it is defined by: tracking from tracking_error, heading from the observed
+    cos e_theta, smoothness from this and the previous step's applied commands."""
+    env = fleet_env.parallel_env("paper", reward={"w_smoothness": 0.7, "w_heading": 0.3, "tracking_clip": 0.5})
+    obs, infos = env.reset(seed=2)
+    rc, p = env.config.reward, env.params
+    cos_i = env.observation_layout["cos_e_theta"]
+    rng = np.random.default_rng(3)
+    prev = {a: np.zeros(2) for a in env.agents}  # the vehicles start at rest
+    for _ in range(30):
+        obs, rewards, _, _, infos = env.step(_random_actions(env, rng))
+        for a in env.possible_agents:
+            info, terms = infos[a], infos[a]["reward_terms"]
+            assert terms["tracking"] == pytest.approx(-rc.w_tracking * min(info["tracking_error"], rc.tracking_clip))
+            assert terms["heading"] == pytest.approx(-rc.w_heading * (1.0 - float(obs[a][cos_i][0])), abs=1e-6)
+            dv, dg = (info["command"] - prev[a]) / [p.v_max, p.gamma_max]
+            assert terms["smoothness"] == pytest.approx(-rc.w_smoothness * (dv * dv + dg * dg))
+            assert terms["collision"] == (-rc.collision_penalty if info["collision"] else 0.0)
+            assert rewards[a] == pytest.approx(sum(terms.values()))
+            prev[a] = info["command"].copy()
+        if not env.agents:
+            break
