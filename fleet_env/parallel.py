@@ -198,7 +198,7 @@ class FleetParallelEnv(ParallelEnv):
         for a missing, unknown, wrongly shaped or non-finite action."""
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
-        if len(actions) != len(self.agents) or any(a not in actions for a in self.agents):
+        if actions.keys() != set(self.agents):
             unknown = [a for a in actions if a not in self.agents]
             if unknown:
                 raise ValueError(f"actions for unknown or inactive agent(s) {unknown}; active agents are {self.agents}")

@@ -129,6 +129,11 @@ class Lidar:
         self._normals = np.array([-s, c])  # (2, K) their left normals
         self._cache: _Layout | None = None
 
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_cache"] = None  # its arrays are views of one another, which pickling would turn into copies
+        return state
+
     @property
     def bearings(self) -> np.ndarray:
         return self._bearings

@@ -330,3 +330,23 @@ def test_reward_terms_follow_their_formulas():
             prev[a] = info["command"].copy()
         if not env.agents:
             break
+
+
+def test_an_env_pickled_mid_episode_carries_on_identically():
+    """A copy made by pickling in the middle of an episode (lidar work buffers, trajectory buffer, SFR and
+    RNG state included) steps exactly like the original."""
+    env = fleet_env.parallel_env("paper", conditions={"packet_loss": 0.2}, observation={"lidar": {"noise_std": 0.05}})
+    env.reset(seed=5)
+    rng = np.random.default_rng(6)
+    for _ in range(100):
+        env.step({a: np.array([0.6, 0.0], dtype=np.float32) for a in env.agents})
+    copy = pickle.loads(pickle.dumps(env))
+    for _ in range(200):
+        actions = _random_actions(env, rng)
+        a = env.step(actions)
+        b = copy.step(actions)
+        for agent in a[0]:
+            np.testing.assert_array_equal(a[0][agent], b[0][agent])
+            assert a[1][agent] == b[1][agent]
+        if not env.agents:
+            break
