@@ -1,8 +1,9 @@
 """Environment speed: steps/s for `paper` (N = 2) and `random` with N = 6, random actions and the expert,
 plus a per-component breakdown of one env step. Prints figures; asserts nothing.
 
-Each figure is the median over a few windows (slowest-fastest in brackets): timings on a shared machine
-vary from run to run, and the median of several windows moves less than one long window.
+Each figure is the median over a few windows, with the slowest and the fastest window: timings on a
+shared machine vary from run to run (noise only ever adds time, so the fastest window is the best estimate
+of what the code itself costs; the median is what a training run sees).
 
 Run: python benchmarks/env_speed.py [--seconds S] [--repeats R]
 """
@@ -118,7 +119,8 @@ def main() -> None:
         env, name = _make(n)
         rnd = steps_per_second(env, None, args.seconds, args.repeats)
         exp = steps_per_second(env, ExpertPolicy(env, "oracle"), args.seconds, args.repeats)
-        print(f"{name:14s} random actions {rnd[0]:6.0f} steps/s ({rnd[1]:.0f}-{rnd[2]:.0f})   expert (oracle) {exp[0]:6.0f} steps/s ({exp[1]:.0f}-{exp[2]:.0f})")
+        for label, (median, slowest, fastest) in (("random actions", rnd), ("expert (oracle)", exp)):
+            print(f"{name:14s} {label:16s} {median:6.0f} steps/s median   (slowest window {slowest:.0f}, fastest {fastest:.0f})")
         for k, us in breakdown(env).items():
             print(f"    {k:44s} {us:7.1f} us")
 
