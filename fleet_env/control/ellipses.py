@@ -112,9 +112,9 @@ def frames_from(ellipses: np.ndarray, z, to_frame, theta, centres=None) -> np.nd
     out = np.empty((len(z), len(ellipses), 5))
     if len(ellipses):
         c = ellipses[:, 0] + 1j * ellipses[:, 1] if centres is None else centres
-        x, y, _, _, om = ellipse_in_frame(c, None, None, ellipses[:, 4], z[:, None], to_frame[:, None], theta[:, None])
-        out[..., 0], out[..., 1], out[..., 4] = x, y, om
-        out[..., 2:4] = ellipses[:, 2:4]
+        out[..., 0], out[..., 1], out[..., 2], out[..., 3], out[..., 4] = ellipse_in_frame(
+            c, ellipses[:, 2], ellipses[:, 3], ellipses[:, 4], z[:, None], to_frame[:, None], theta[:, None]
+        )
     return out
 
 

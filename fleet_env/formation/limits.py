@@ -96,9 +96,10 @@ def leader_speed_bound(F, kappa: float, v_max: float, formation_rate=None) -> fl
 
 
 def speed_bound(l, rate, kappas, v_max: float) -> float:
-    """:func:`leader_speed_bound` for lateral offsets ``l`` (N,), rates (N, 2) (arrays or lists) and one curvature or several
-    (the bound holds for all of them: the minimum); no argument checks (the hot path, on floats: N targets
-    times a couple of curvatures). A target on the turn's centre (1 - l kappa = 0) sets no speed bound."""
+    """:func:`leader_speed_bound` for lateral offsets ``l`` (N,), rates (N, 2) (arrays or lists) and one
+    curvature or several (a tuple, or an array; the bound holds for all of them: the minimum); no argument
+    checks (the hot path, on floats: N targets times a couple of curvatures). A target on the turn's centre
+    (1 - l kappa = 0) sets no speed bound."""
     rows = []  # (l_i, sqrt(v_max^2 - l_i'^2), h_i') per target
     l = l if isinstance(l, list) else np.asarray(l, dtype=float).tolist()
     rate = rate if isinstance(rate, list) else np.asarray(rate, dtype=float).tolist()
