@@ -43,3 +43,13 @@ def all_finite(a: np.ndarray) -> bool:
     """True if every entry of the (small) array ``a`` is finite. One sum: it is finite unless an entry is
     NaN or infinite, or finite entries overflow (then the element-wise test decides)."""
     return math.isfinite(sum(a.ravel().tolist())) or bool(np.isfinite(a).all())
+
+
+def finite_floats(values: list) -> bool:
+    """True if every entry of the list of numbers ``values`` is finite (one sum, as :func:`all_finite`);
+    False for anything that is not a list of numbers."""
+    try:
+        total = sum(values)
+    except TypeError:
+        return False
+    return math.isfinite(total) or all(math.isfinite(x) for x in values)

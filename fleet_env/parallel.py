@@ -227,7 +227,7 @@ class FleetParallelEnv(ParallelEnv):
         v_f, g_f = self._actions_to_commands(actions)
         world, leader = self.world, self.leader
         v_L, g_L = leader.command(world.pose[0])
-        result = world.step(np.array([v_L] + v_f), np.array([g_L] + g_f))  # leader first, then the followers
+        result = world.step([v_L] + v_f, [g_L] + g_f)  # leader first, then the followers
         v_L, g_L = float(world.v[0]), float(world.gamma[0])  # as applied (clipped, or 0 if held)
         leader.after_step(world.pose[0], v_L, g_L, self.dt)
         self.targets = tg = leader.targets(v_L)

@@ -206,6 +206,8 @@ _FLOAT_PATH_MAX_N = 8
 
 def _float_list(values, n: int) -> list[float]:
     """``values`` broadcast to n Python floats."""
+    if type(values) is list and len(values) == n:
+        return values
     if isinstance(values, np.ndarray) and values.shape == (n,):
         return values.astype(float, copy=False).tolist()
     return np.broadcast_to(np.asarray(values, dtype=float), (n,)).tolist()

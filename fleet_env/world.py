@@ -29,7 +29,7 @@ import numpy as np
 import pymunk
 
 from fleet_env import vehicle as vm
-from fleet_env._validate import all_finite
+from fleet_env._validate import all_finite, finite_floats
 from fleet_env._validate import point as _point
 from fleet_env._validate import positive as _positive
 
@@ -302,17 +302,19 @@ class World:
 
     # ------------------------------------------------------------------ stepping
     def step(self, v_cmd, gamma_cmd) -> StepResult:
-        """Apply commands (N,) for one step of ``dt``; returns the contacts and the held vehicles."""
+        """Apply commands (N,) (arrays, or lists of floats) for one step of ``dt``; returns the contacts and
+        the held vehicles."""
         if self.space is None:
             raise RuntimeError("World.step() called before World.reset()")
         n = self.n_vehicles
-        v_cmd = np.asarray(v_cmd, dtype=float)
-        gamma_cmd = np.asarray(gamma_cmd, dtype=float)
-        if v_cmd.shape != (n,) or gamma_cmd.shape != (n,):
-            v_cmd, gamma_cmd = np.broadcast_to(v_cmd, (n,)), np.broadcast_to(gamma_cmd, (n,))
-        if not (all_finite(v_cmd) and all_finite(gamma_cmd)):
-            bad = np.flatnonzero(~(np.isfinite(v_cmd) & np.isfinite(gamma_cmd)))
-            raise ValueError(f"non-finite command for vehicle(s) {bad.tolist()}")
+        if not (type(v_cmd) is list and type(gamma_cmd) is list and len(v_cmd) == n == len(gamma_cmd) and finite_floats(v_cmd + gamma_cmd)):
+            v_cmd = np.asarray(v_cmd, dtype=float)  # lists of n finite numbers (the env's) go on as they are
+            gamma_cmd = np.asarray(gamma_cmd, dtype=float)
+            if v_cmd.shape != (n,) or gamma_cmd.shape != (n,):
+                v_cmd, gamma_cmd = np.broadcast_to(v_cmd, (n,)), np.broadcast_to(gamma_cmd, (n,))
+            if not (all_finite(v_cmd) and all_finite(gamma_cmd)):
+                bad = np.flatnonzero(~(np.isfinite(v_cmd) & np.isfinite(gamma_cmd)))
+                raise ValueError(f"non-finite command for vehicle(s) {bad.tolist()}")
         new_pose, v, gamma = vm.step(self.pose, self.v, self.gamma, v_cmd, gamma_cmd, self.params, self.dt)
         old_pose = self.pose
         # Velocities that carry each body from its pose to the exact arc end pose in one step. The body sits

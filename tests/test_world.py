@@ -176,3 +176,31 @@ def test_all_finite_catches_nan_inf_and_survives_overflowing_sums():
     assert not all_finite(np.array([1.0, np.nan]))
     assert not all_finite(np.array([[np.inf, -np.inf]]))
     assert not all_finite(np.array([1e308, np.inf]))
+
+
+def test_finite_floats_for_lists():
+    from fleet_env._validate import finite_floats
+
+    assert finite_floats([1.0, -2.0, 0.0]) and finite_floats([1e308, 1e308])  # overflowing sum, finite entries
+    assert not finite_floats([1.0, math.nan]) and not finite_floats([math.inf, -math.inf])
+    assert not finite_floats(["1.0", 2.0])  # not numbers: the caller's array path reports it
+
+
+def test_commands_as_lists_equal_commands_as_arrays_and_are_checked():
+    """The env hands the world lists of floats; they move the vehicles exactly as arrays do, and a
+    non-finite entry is still reported with the vehicle's index."""
+    scene = Scene(obstacles=(Box((20.0, 0.0), (2.0, 2.0)),))
+    a, b = World(scene, P), World(scene, P)
+    start = [[0.0, 0.0, 0.0], [-6.0, 3.0, 0.1], [-6.0, -3.0, -0.1]]
+    a.reset(start), b.reset(start)
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        v, g = rng.uniform(-0.5, 3.0, 3), rng.uniform(-1.0, 1.0, 3)
+        a.step(v, g)
+        b.step(v.tolist(), g.tolist())
+        np.testing.assert_array_equal(a.pose, b.pose)
+        np.testing.assert_array_equal(a.v, b.v)
+    with pytest.raises(ValueError, match=r"vehicle\(s\) \[1\]"):
+        b.step([1.0, math.nan, 1.0], [0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="could not convert"):
+        b.step([1.0, "fast", 1.0], [0.0, 0.0, 0.0])
