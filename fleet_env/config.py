@@ -44,14 +44,22 @@ def merge(cfg, overrides: dict[str, Any] | None, path: str = ""):
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Per-follower reward, each term reported in ``infos[agent]["reward_terms"]``.
+    """Per-follower reward (env v1), each term reported in ``infos[agent]["reward_terms"]``.
 
-    reward = - w_tracking * min(d, tracking_clip) - w_heading * (1 - cos e_theta)
-             - w_smoothness * ((dv / v_max)^2 + (dgamma / gamma_max)^2) - collision_penalty * collision
+    With the proximity p = 1 - min(d, tracking_clip) / tracking_clip in [0, 1] (d: distance to the target)::
+
+        tracking   = w_tracking * p
+        heading    = w_heading * p * (1 + cos e_theta) / 2
+        smoothness = w_smoothness * p * (1 - min(1, (dv / v_max)^2 + (dgamma / gamma_max)^2))
+        collision  = -collision_penalty on a step with a contact of this follower, else 0
+
+    Every step without a contact earns >= 0 (at most w_tracking + w_heading + w_smoothness = 1.3 with the
+    defaults), so ending an episode early never pays; a collision step earns < 0 whenever
+    collision_penalty > w_tracking + w_heading + w_smoothness.
     """
 
     w_tracking: float = 1.0
-    tracking_clip: float = 10.0  # [m]
+    tracking_clip: float = 5.0  # [m] d_c: the distance at which the proximity reaches 0
     w_heading: float = 0.2
     w_smoothness: float = 0.1
     collision_penalty: float = 10.0
@@ -59,6 +67,8 @@ class RewardConfig:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             non_negative(f"reward.{f.name}", getattr(self, f.name))
+        if not self.tracking_clip > 0:
+            raise ValueError(f"reward.tracking_clip must be positive, got {self.tracking_clip!r}")
 
 
 @dataclass(frozen=True)
@@ -91,7 +101,9 @@ class ObservationConfig:
 
 @dataclass(frozen=True)
 class TerminationConfig:
-    """Episode end: ``end_on_collision`` ends it for every agent when any vehicle touches anything."""
+    """Episode end: with ``end_on_collision`` a contact ends the episode for the whole fleet on that step
+    (the followers in the contact terminated, the others truncated); otherwise colliders are held and the
+    episode goes on."""
 
     end_on_collision: bool = True
 

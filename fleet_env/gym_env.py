@@ -1,9 +1,12 @@
-"""``fleet_env/Follower-v0``: the single-agent view of the fleet.
+"""``fleet_env/Follower-v1``: the single-agent view of the fleet.
 
 ``follower_0`` is the learner; every other follower is driven by the expert (oracle perception). The
 observation and action spaces are follower_0's; the reward is its reward; the episode ends when the
-ParallelEnv's does (any collision: terminated; horizon: truncated). Keyword arguments go to
-:func:`fleet_env.parallel_env` (``scenario``, ``scenario_options``, ``reward``, ...).
+ParallelEnv's does: terminated when follower_0 is in the contact that ends it, truncated when another
+vehicle's contact or the horizon ends it. Keyword arguments go to :func:`fleet_env.parallel_env`
+(``scenario``, ``scenario_options``, ``reward``, ...).
+
+Version history: v1 with the env's v1 reward and per-agent termination; v0 the initial release.
 """
 
 from __future__ import annotations

@@ -39,15 +39,27 @@ Missing neighbours (fewer than k other vehicles) read (max_vehicle_distance, 0, 
 
 ## Rewards
 
-Per follower, each term in ``infos[agent]["reward_terms"]`` (weights in ``RewardConfig``):
-``tracking = -w_tracking * min(d, tracking_clip)``, ``heading = -w_heading (1 - cos e_theta)``,
-``smoothness = -w_smoothness ((dv / v_max)^2 + (dgamma / gamma_max)^2)``,
-``collision = -collision_penalty`` on a step with any contact of this follower.
+Per follower, each term in ``infos[agent]["reward_terms"]`` (weights in ``RewardConfig``). Every step
+without a contact earns >= 0, so no policy gains by ending an episode early; the shaping terms live inside
+the proximity p = 1 - min(d, tracking_clip) / tracking_clip (d: distance to the target), so a follower far
+from its target earns nothing from them:
+
+| term | value | range (defaults) |
+|---|---|---|
+| tracking | w_tracking * p | [0, 1] |
+| heading | w_heading * p * (1 + cos e_theta) / 2 | [0, 0.2] |
+| smoothness | w_smoothness * p * (1 - min(1, (dv / v_max)^2 + (dgamma / gamma_max)^2)) | [0, 0.1] |
+| collision | -collision_penalty on a step with any contact of this follower | {-10, 0} |
+
+Defaults: w_tracking 1, tracking_clip 5 m, w_heading 0.2, w_smoothness 0.1, collision_penalty 10.
 
 ## Episode end
 
-* terminated (all agents): any vehicle touches an obstacle or another vehicle
-  (``termination.end_on_collision``, default True; otherwise the colliders are held and the episode goes on);
+* a contact (``termination.end_on_collision``, default True) ends the episode for the whole fleet on that
+  step: the followers in the contact are **terminated**; every other follower is **truncated** (its episode
+  was cut short by something outside its control, so learners should bootstrap). A leader contact
+  truncates every follower (the leader is part of the environment). With ``end_on_collision=False`` the
+  colliders are held at their last free pose and the episode goes on;
 * truncated (all agents): after ``max_steps`` steps (default: the scenario's horizon).
 
 ## Conditions
@@ -76,6 +88,9 @@ the valid ones.
 
 ## Version history
 
+* v1: rewards >= 0 on every step without a contact (bounded tracking term with heading and smoothness
+  shaped inside it; returns change meaning); a collision terminates only the followers in the contact and
+  truncates the others.
 * v0: initial release.
 """
 
@@ -99,7 +114,7 @@ from fleet_env.world import World
 
 
 class FleetParallelEnv(ParallelEnv):
-    metadata = {"name": "fleet_v0", "render_modes": ["human", "rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata = {"name": "fleet_v1", "render_modes": ["human", "rgb_array"], "render_fps": 10, "is_parallelizable": True}
 
     def __init__(self, scenario: str = "paper", render_mode: str | None = None, **overrides):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -241,10 +256,10 @@ class FleetParallelEnv(ParallelEnv):
         obs, infos, reward = self._observe(hit[1:], first=False)
         rewards = dict(zip(self.agents, reward))
         end = bool(self.config.termination.end_on_collision and any(hit))
-        trunc = self.step_count >= self.max_steps
-        terminations = {a: end for a in self.agents}
-        truncations = {a: bool(trunc and not end) for a in self.agents}
-        if end or trunc:
+        time_up = self.step_count >= self.max_steps
+        terminations = {a: end and hit[i + 1] for i, a in enumerate(self.agents)}
+        truncations = {a: (end or time_up) and not terminations[a] for a in self.agents}
+        if end or time_up:
             self.agents = []
         return obs, rewards, terminations, truncations, infos
 
@@ -312,15 +327,17 @@ class FleetParallelEnv(ParallelEnv):
             row.append(reconf)
             rows.append(row)
             ellipses.append([ellipse_in_frame(c, A, B, om, Z[j], rot, TH[j]) for c, A, B, om in self._ellipse_rows])
-            # reward terms
+            # reward terms: >= 0 without a contact, shaped inside the proximity p in [0, 1]
             d = abs(err)
-            r_track = -rc.w_tracking * min(d, rc.tracking_clip)
-            r_head = -rc.w_heading * (1.0 - cos_e)
+            near = 1.0 - min(d, rc.tracking_clip) / rc.tracking_clip
+            r_track = rc.w_tracking * near
+            r_head = rc.w_heading * near * 0.5 * (1.0 + cos_e)
             if first:
-                r_smooth = 0.0
+                jerk = 0.0
             else:
                 dv_n, dg_n = (V[j] - prev[0][j]) / p.v_max, (G[j] - prev[1][j]) / p.gamma_max
-                r_smooth = -rc.w_smoothness * (dv_n * dv_n + dg_n * dg_n)
+                jerk = min(1.0, dv_n * dv_n + dg_n * dg_n)
+            r_smooth = rc.w_smoothness * near * (1.0 - jerk)
             r_coll = -rc.collision_penalty if hit[i] else 0.0
             reward.append(r_track + r_head + r_smooth + r_coll)
             terms.append((d, dist[0][0], {"tracking": r_track, "heading": r_head, "smoothness": r_smooth, "collision": r_coll}))

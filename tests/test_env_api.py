@@ -159,23 +159,54 @@ def test_privileged_ellipses_are_the_scene_ellipses_in_each_followers_frame():
             break
 
 
-def test_collision_ends_the_episode_for_all_and_can_be_disabled():
-    for end in (True, False):
-        env = fleet_env.parallel_env("paper", termination={"end_on_collision": end}, max_steps=300)
-        env.reset(seed=0)
-        # follower_1 (left, at y = +3) steers hard right into follower_0's path
-        hit = None
-        for k in range(200):
-            _, rewards, terms, truncs, infos = env.step({"follower_0": np.array([-1.0, 0.0]), "follower_1": np.array([1.0, -1.0])})
-            if any(i["collision"] for i in infos.values()):
-                hit = k
-                break
-        assert hit is not None
-        assert rewards["follower_1"] < -5  # the collision penalty
-        if end:
-            assert all(terms.values()) and not env.agents
-        else:
-            assert not any(terms.values()) and env.agents
+def _drive_follower_0_into_the_leader(env):
+    """follower_0 (right, at y = -3) at full speed, steering a little left, runs into the leader's back;
+    follower_1 stands still. Returns the step outputs of the first step with a contact."""
+    for k in range(200):
+        out = env.step({"follower_0": np.array([1.0, 0.1]), "follower_1": np.array([-1.0, 0.0])})
+        if any(i["collision"] for i in out[4].values()):
+            return out
+    raise AssertionError("no contact within 200 steps")
+
+
+def test_a_collision_terminates_the_colliders_and_truncates_the_others():
+    env = fleet_env.parallel_env("paper", max_steps=300)
+    env.reset(seed=0)
+    _, rewards, terms, truncs, infos = _drive_follower_0_into_the_leader(env)
+    assert infos["follower_0"]["collision"] and not infos["follower_1"]["collision"]
+    assert terms == {"follower_0": True, "follower_1": False}
+    assert truncs == {"follower_0": False, "follower_1": True}  # cut short by another vehicle's contact
+    assert not env.agents  # the episode ends for the whole fleet on that step
+    assert rewards["follower_0"] < -5 <= 0 <= rewards["follower_1"]  # only the collider pays
+
+
+def test_collision_can_be_told_not_to_end_the_episode():
+    env = fleet_env.parallel_env("paper", termination={"end_on_collision": False}, max_steps=300)
+    env.reset(seed=0)
+    _, rewards, terms, truncs, _ = _drive_follower_0_into_the_leader(env)
+    assert not any(terms.values()) and not any(truncs.values()) and env.agents
+    assert rewards["follower_0"] < -5
+
+
+def test_rewards_are_never_negative_without_a_contact():
+    """The reward-sign property: over many layouts and random actions every contact-free step earns >= 0
+    and every contact step earns < 0, so no policy gains by ending an episode early."""
+    rng = np.random.default_rng(11)
+    free = contact = 0
+    for seed in range(12):
+        env = fleet_env.parallel_env("random", scenario_options={"n_followers": 1 + seed % 6}, max_steps=150,
+                                     termination={"end_on_collision": False})
+        env.reset(seed=seed)
+        while env.agents:
+            _, rewards, _, _, infos = env.step(_random_actions(env, rng))
+            for a, r in rewards.items():
+                if infos[a]["collision"]:
+                    contact += 1
+                    assert r < 0, (seed, a, infos[a]["reward_terms"])
+                else:
+                    free += 1
+                    assert 0.0 <= r <= 1.3 + 1e-12, (seed, a, infos[a]["reward_terms"])
+    assert free > 1000 and contact > 10  # both kinds of step were seen
 
 
 def test_truncation_at_the_horizon():
@@ -309,27 +340,36 @@ def test_formation_infeasible_for_the_vehicle_limits_is_a_clear_error():
 
 
 def test_reward_terms_follow_their_formulas():
-    """Each term from the infos it is defined by: tracking from tracking_error, heading from the observed
-    cos e_theta, smoothness from this and the previous step's applied commands."""
+    """Each term from the infos it is defined by: the proximity p from tracking_error, heading from the
+    observed cos e_theta, smoothness from this and the previous step's applied commands."""
     env = fleet_env.parallel_env("paper", reward={"w_smoothness": 0.7, "w_heading": 0.3, "tracking_clip": 0.5})
     obs, infos = env.reset(seed=2)
     rc, p = env.config.reward, env.params
     cos_i = env.observation_layout["cos_e_theta"]
     rng = np.random.default_rng(3)
     prev = {a: np.zeros(2) for a in env.agents}  # the vehicles start at rest
+    seen_near = False
     for _ in range(30):
         obs, rewards, _, _, infos = env.step(_random_actions(env, rng))
         for a in env.possible_agents:
             info, terms = infos[a], infos[a]["reward_terms"]
-            assert terms["tracking"] == pytest.approx(-rc.w_tracking * min(info["tracking_error"], rc.tracking_clip))
-            assert terms["heading"] == pytest.approx(-rc.w_heading * (1.0 - float(obs[a][cos_i][0])), abs=1e-6)
+            near = 1.0 - min(info["tracking_error"], rc.tracking_clip) / rc.tracking_clip
+            seen_near |= near > 0.1
+            assert terms["tracking"] == pytest.approx(rc.w_tracking * near)
+            assert terms["heading"] == pytest.approx(rc.w_heading * near * (1.0 + float(obs[a][cos_i][0])) / 2, abs=1e-6)
             dv, dg = (info["command"] - prev[a]) / [p.v_max, p.gamma_max]
-            assert terms["smoothness"] == pytest.approx(-rc.w_smoothness * (dv * dv + dg * dg))
+            assert terms["smoothness"] == pytest.approx(rc.w_smoothness * near * (1.0 - min(1.0, dv * dv + dg * dg)))
             assert terms["collision"] == (-rc.collision_penalty if info["collision"] else 0.0)
             assert rewards[a] == pytest.approx(sum(terms.values()))
             prev[a] = info["command"].copy()
         if not env.agents:
             break
+    assert seen_near  # the shaped terms were not all zero
+
+
+def test_tracking_clip_must_be_positive():
+    with pytest.raises(ValueError, match="reward.tracking_clip must be positive"):
+        fleet_env.parallel_env("paper", reward={"tracking_clip": 0.0})
 
 
 def test_an_env_pickled_mid_episode_carries_on_identically():

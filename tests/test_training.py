@@ -1,4 +1,4 @@
-"""Training: BC fits the expert, a short run beats an untrained policy, save/load round trip, Follower-v0
+"""Training: BC fits the expert, a short run beats an untrained policy, save/load round trip, Follower-v1
 with plain SB3 PPO, trained models in the benchmark."""
 
 import gymnasium
@@ -74,8 +74,8 @@ def test_ppo_fine_tunes_from_bc(bc_run, tmp_path):
     assert (tmp_path / "model.zip").exists() and (tmp_path / "vecnormalize.pkl").exists() and (tmp_path / "config.json").exists()
 
 
-def test_follower_v0_trains_with_plain_sb3_ppo():
-    env = gymnasium.make("fleet_env/Follower-v0", max_steps=50)
+def test_follower_v1_trains_with_plain_sb3_ppo():
+    env = gymnasium.make("fleet_env/Follower-v1", max_steps=50)
     model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(128)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
