@@ -7,7 +7,8 @@ x {ideal, latency 0.3 s, 20 % packet loss, localisation noise 0.1 m}; ``tiny`` (
 random N = 2, ideal, 60 steps.
 
 Seeds: episode ``k`` of every cell is reset with ``BENCHMARK_SEED_BASE + k``. Training must draw its seeds
-below ``BENCHMARK_SEED_BASE`` (see :data:`TRAIN_SEEDS`), so benchmark layouts are never trained on.
+from :data:`TRAIN_SEEDS` (0-499,999) and evaluate during training on :data:`EVAL_SEEDS` (500,000-999,999),
+so benchmark layouts are never trained on or selected on.
 
 Each episode is one task, run in its own process (``--workers``); tasks are independent and seeded, so
 the results do not depend on the number of workers. Outputs in ``DIR``: ``results.json`` (every episode and
@@ -27,8 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
+from fleet_env._progress import Progress
+
 BENCHMARK_SEED_BASE = 1_000_000
-TRAIN_SEEDS = range(0, BENCHMARK_SEED_BASE)  # the seeds training may use
+TRAIN_SEEDS = range(0, 500_000)  # the seeds training episodes are played on
+EVAL_SEEDS = range(500_000, BENCHMARK_SEED_BASE)  # evaluation during training (model selection)
 
 CONDITIONS = {
     "ideal": {},
@@ -109,33 +113,60 @@ def _interval(values) -> tuple[float, float]:
     return float(x.mean()), float(t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
 
 
+#: Metrics of the way a follower drives, averaged over completed (collision-free, run to the horizon)
+#: episodes only: a short episode that ended in a collision must not show a small tracking error.
+COMPLETED_ONLY = ("mean_tracking_error", "max_tracking_error", "smoothness", "saturation")
+
+
 def aggregate(episodes: list[dict]) -> list[dict]:
+    """Per policy x scenario x condition: ``episodes``, ``completed`` (collision-free episodes), the
+    COMPLETED_ONLY metrics over those (NaN when there is none) and the others over every episode, each
+    with its 95 % interval (``_ci95``)."""
     rows = {}
     for e in episodes:
         rows.setdefault((e["policy"], e["scenario"], e["condition"]), []).append(e)
     out = []
     for (policy, scenario, condition), eps in rows.items():
-        row = {"policy": policy, "scenario": scenario, "condition": condition, "episodes": len(eps)}
+        done = [e for e in eps if e["collision_free"]]
+        row = {"policy": policy, "scenario": scenario, "condition": condition, "episodes": len(eps), "completed": len(done)}
         for m in METRICS:
-            row[m], row[m + "_ci95"] = _interval([e[m] for e in eps])
+            pool = done if m in COMPLETED_ONLY else eps
+            row[m], row[m + "_ci95"] = _interval([e[m] for e in pool]) if pool else (math.nan, math.nan)
         out.append(row)
     return out
 
 
-def benchmark(policies, suite: str = "standard", episodes: int = 3, workers: int = 1, progress=True) -> dict:
+def select_cells(suite: str, scenarios=None) -> list[Cell]:
+    """The cells of ``suite``, or those among them whose label or scenario name is in ``scenarios``."""
+    cells = SUITES[suite][0]
+    if not scenarios:
+        return list(cells)
+    known = {c.label for c in cells} | {c.scenario for c in cells}
+    bad = [s for s in scenarios if s not in known]
+    if bad:
+        raise ValueError(f"scenario {bad[0]!r} is not in suite {suite!r}; valid: {sorted(known)}")
+    return [c for c in cells if c.label in scenarios or c.scenario in scenarios]
+
+
+def benchmark(policies, suite: str = "standard", episodes: int = 3, workers: int = 1, progress=True, scenarios=None) -> dict:
+    """Every policy on every cell of ``suite`` (or the cells named in ``scenarios``) x condition, ``episodes``
+    seeded episodes each."""
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; valid suites: {sorted(SUITES)}")
     from baselines import POLICIES
 
     bad = [p for p in policies if p not in POLICIES and not (p.partition(":")[0] in ("ppo", "bc") and p.partition(":")[2])]
     if bad:
-        raise ValueError(f"unknown policy {bad[0]!r}; valid policies: {list(POLICIES)}")
+        raise ValueError(f"unknown policy {bad[0]!r}; valid policies: {list(POLICIES)}, bc:PATH, ppo:PATH")
+    missing = [p for p in policies if ":" in p and not (Path(p.partition(":")[2]) / "model.zip").exists()]
+    if missing:
+        raise ValueError(f"no trained model for policy {missing[0]!r} (expected {Path(missing[0].partition(':')[2]) / 'model.zip'})")
     if episodes < 1 or workers < 1:
         raise ValueError("episodes and workers must be >= 1")
-    cells, conditions = SUITES[suite]
+    cells, conditions = select_cells(suite, scenarios), SUITES[suite][1]
     tasks = [(p, cell, cond, k) for p in policies for cell in cells for cond in conditions for k in range(episodes)]
     results = []
-    bar = _Bar(len(tasks)) if progress else None
+    bar = Progress(len(tasks), "benchmark") if progress else None
     if workers == 1:
         for t in tasks:
             results.append(_task(t))
@@ -150,75 +181,92 @@ def benchmark(policies, suite: str = "standard", episodes: int = 3, workers: int
             "table": aggregate(results)}
 
 
-class _Bar:
-    def __init__(self, total):
-        from fleet_env.cli import _Progress
-
-        self.p = _Progress(total, "benchmark")
-
-    def update(self):
-        self.p.update()
-
-    def close(self):
-        self.p.close()
-
-
 SHOWN = ("mean_tracking_error", "max_tracking_error", "min_vehicle_distance", "collision_free", "route_completion")
 
 
 def markdown(result: dict) -> str:
-    head = ["policy", "scenario", "condition", "n"] + list(SHOWN)
+    head = ["policy", "scenario", "condition", "n", "completed"] + list(SHOWN)
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in result["table"]:
-        cells = [r["policy"], r["scenario"], r["condition"], str(r["episodes"])]
+        cells = [r["policy"], r["scenario"], r["condition"], str(r["episodes"]), str(r["completed"])]
         for m in SHOWN:
             ci = r[m + "_ci95"]
-            cells.append(f"{r[m]:.3f}" + ("" if math.isnan(ci) else f" ± {ci:.3f}"))
+            cells.append(_fmt(r[m], ".3f") + ("" if math.isnan(ci) else f" ± {ci:.3f}"))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
+def _fmt(x: float, spec: str = ".2f") -> str:
+    return "n/a" if math.isnan(x) else format(x, spec)
+
+
 def summary_markdown(result: dict) -> str:
-    """Two compact tables: mean tracking error [m] (collision-free share) per policy x scenario under the
-    ideal condition, and per policy x condition averaged over the scenarios."""
+    """Compact tables: per policy x scenario under the first condition, and per policy x condition over the
+    scenarios, each cell ``tracking error [m] over completed episodes (collision-free share, route
+    completion)``; and, when the expert was run, every policy's tracking error relative to the expert's."""
     table = result["table"]
     policies = list(dict.fromkeys(r["policy"] for r in table))
     scenarios = list(dict.fromkeys(r["scenario"] for r in table))
     conditions = list(dict.fromkeys(r["condition"] for r in table))
     get = {(r["policy"], r["scenario"], r["condition"]): r for r in table}
 
-    def cell(rows):
-        err = np.mean([r["mean_tracking_error"] for r in rows])
-        ok = np.mean([r["collision_free"] for r in rows])
-        return f"{err:.2f} ({ok:.0%})"
+    def err(rows):
+        vals = [r["mean_tracking_error"] for r in rows if r["completed"]]
+        return float(np.mean(vals)) if vals else math.nan
 
-    lines = [f"Mean tracking error [m] (collision-free episodes), condition {conditions[0]}:", "",
+    def cell(rows):
+        ok = np.sum([r["completed"] for r in rows]) / np.sum([r["episodes"] for r in rows])
+        route = np.mean([r["route_completion"] for r in rows])
+        partial = "*" if any(not r["completed"] for r in rows) and any(r["completed"] for r in rows) else ""
+        return f"{_fmt(err(rows))}{partial} ({ok:.0%}, {route:.0%})"
+
+    lines = [f"Tracking error [m] over completed episodes (collision-free episodes, route completion), condition {conditions[0]}:", "",
              "| policy | " + " | ".join(scenarios) + " |", "|---|" + "---|" * len(scenarios)]
     for p in policies:
         lines.append(f"| {p} | " + " | ".join(cell([get[(p, sc, conditions[0])]]) for sc in scenarios) + " |")
     if len(conditions) > 1:
-        lines += ["", "Averaged over the scenarios, per condition:", "",
+        lines += ["", "Over the scenarios, per condition (* = averaged over the scenarios with a completed episode):", "",
                   "| policy | " + " | ".join(conditions) + " |", "|---|" + "---|" * len(conditions)]
         for p in policies:
             lines.append(f"| {p} | " + " | ".join(cell([get[(p, sc, c)] for sc in scenarios]) for c in conditions) + " |")
+    if "expert" in policies and len(policies) > 1:
+        lines += ["", f"Tracking error relative to the expert's (completed episodes), condition {conditions[0]}:", "",
+                  "| policy | " + " | ".join(scenarios) + " | mean |", "|---|" + "---|" * (len(scenarios) + 1)]
+        for p in policies:
+            if p == "expert":
+                continue
+            ratios = [err([get[(p, sc, conditions[0])]]) / err([get[("expert", sc, conditions[0])]]) for sc in scenarios]
+            mean = float(np.mean(ratios)) if not any(math.isnan(r) for r in ratios) else math.nan
+            lines.append(f"| {p} | " + " | ".join(_fmt(r) + "x" for r in ratios) + f" | {_fmt(mean)}x |")
     return "\n".join(lines) + "\n"
+
+
+def _nulls(x):
+    """``x`` with every NaN as None (JSON ``null``: NaN is not JSON)."""
+    if isinstance(x, float) and math.isnan(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _nulls(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_nulls(v) for v in x]
+    return x
 
 
 def write(result: dict, out: str | Path) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps(result, indent=1))
+    (out / "results.json").write_text(json.dumps(_nulls(result), indent=1, allow_nan=False))
     with open(out / "results.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(result["table"][0]))
         writer.writeheader()
         writer.writerows(result["table"])
-    (out / "results.md").write_text(summary_markdown(result) + "\nEvery cell (mean ± 95 % interval over episodes):\n\n" + markdown(result))
+    (out / "results.md").write_text(summary_markdown(result) + "\nEvery cell (mean ± 95 % interval over episodes; tracking error, smoothness and saturation over completed episodes):\n\n" + markdown(result))
     return [out / "results.json", out / "results.csv", out / "results.md"]
 
 
 def main(args) -> int:
     try:
-        result = benchmark(args.policy, args.suite, args.episodes, args.workers)
+        result = benchmark(args.policy, args.suite, args.episodes, args.workers, scenarios=args.scenario)
     except ValueError as exc:
         print(f"fleet-env benchmark: {exc}", file=sys.stderr)
         return 2

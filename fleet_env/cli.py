@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fleet_env._progress import Progress as _Progress
 from fleet_env._version import __version__
 
 
@@ -58,27 +59,6 @@ def _paper_numbers(seconds: float) -> int:
     print(f"\nlargest target speed {worst_speed:.3f} m/s (v_max {p.v_max}), closest targets {closest:.2f} m "
           f"(d_T_min 2.0), formation now {sfr.formation.round(3).tolist()}")
     return 0
-
-
-class _Progress:
-    """A minimal progress bar on stderr (no extra dependency)."""
-
-    def __init__(self, total: int, label: str = ""):
-        self.total, self.label, self.n, self._last = max(total, 1), label, 0, -1
-
-    def update(self, n: int = 1) -> None:
-        self.n += n
-        pct = int(100 * self.n / self.total)
-        tty = sys.stderr.isatty()
-        if pct != self._last and (tty or pct % 10 == 0):  # a log gets one line per 10 %
-            self._last = pct
-            bar = "#" * (pct // 4) + "." * (25 - pct // 4)
-            sys.stderr.write(f"{chr(13) if tty else ''}{self.label} [{bar}] {pct:3d}% ({self.n}/{self.total}){'' if tty else chr(10)}")
-            sys.stderr.flush()
-
-    def close(self) -> None:
-        if sys.stderr.isatty():
-            sys.stderr.write("\n")
 
 
 def _demo(args) -> int:
@@ -159,15 +139,22 @@ def _train(args) -> int:
     except ImportError:
         print("training needs the train extra: pip install torch==2.13.0 'fleet-env[train]'", file=sys.stderr)
         return 2
-    if args.algo == "ppo":
-        from training.ppo import train_ppo
+    try:
+        if args.algo == "ppo":
+            from training.ppo import train_ppo
 
-        config = train_ppo(args.scenario, args.timesteps, args.out, args.copies, args.workers, args.seed, args.init_from, args.eval_every)
-    else:
-        from training.bc import train_bc
+            config = train_ppo(args.scenario, args.timesteps, args.out, args.copies, args.workers, args.seed, args.init_from,
+                               args.eval_every, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs,
+                               learning_rate=args.lr, ent_coef=args.ent_coef, init_std=args.init_std, critic_warmup=args.critic_warmup)
+        else:
+            from training.bc import train_bc
 
-        config = train_bc(args.scenario, args.episodes, args.out, args.epochs, args.dagger, seed=args.seed)
-        config.pop("losses", None)
+            config = train_bc(args.scenario, args.episodes, args.out, args.epochs, args.dagger, args.dagger_episodes,
+                              seed=args.seed, batch_size=args.batch_size, learning_rate=args.lr, workers=args.workers)
+            config.pop("losses", None)
+    except ValueError as exc:
+        print(f"fleet-env train {args.algo}: {exc}", file=sys.stderr)
+        return 2
     print(json.dumps(config, indent=2, default=str))
     print(f"saved {args.out}")
     return 0
@@ -224,27 +211,42 @@ def main(argv: list[str] | None = None) -> int:
     bench = sub.add_parser("benchmark", help="benchmark policies on a held-out suite (markdown, CSV, JSON)")
     bench.add_argument("--policy", action="append", required=True, help="policy name (repeatable): expert, expert-lidar, pure-pursuit, proportional, zero, random")
     bench.add_argument("--suite", default="standard", help="suite: standard or tiny (default standard)")
+    bench.add_argument("--scenario", action="append", default=None, help="run only this cell of the suite (label such as 'random N=4', or scenario name; repeatable)")
     bench.add_argument("--episodes", type=int, default=3, help="episodes per policy x scenario x condition (default 3)")
     bench.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     bench.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
     train = sub.add_parser("train", help="train learned followers (needs the train extra)")
     algos = train.add_subparsers(dest="algo", required=True)
-    ppo = algos.add_parser("ppo", help="PPO with parameter sharing")
-    ppo.add_argument("--scenario", default="paper")
-    ppo.add_argument("--timesteps", type=int, default=200_000, help="transitions (rows x steps), default 200000")
-    ppo.add_argument("--copies", type=int, default=4, help="env copies (default 4)")
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    mix_help = ("scenario or mixture: NAME, NAME:N (random with N followers), comma-separated parts "
+                "(paper,random:2,random:4,random:6,corridor,slalom,curves) or a suite name (standard)")
+    ppo = algos.add_parser("ppo", help="PPO with parameter sharing", formatter_class=fmt)
+    ppo.add_argument("--scenario", default="standard", help=mix_help)
+    ppo.add_argument("--timesteps", type=int, default=200_000, help="transitions (rows x steps)")
+    ppo.add_argument("--copies", type=int, default=None, help="env copies (default: 2 per mixture part, at least 4)")
     ppo.add_argument("--workers", type=int, default=0, help="worker processes for the copies (0 = in process)")
-    ppo.add_argument("--seed", type=int, default=0)
-    ppo.add_argument("--init-from", default=None, help="a BC (or PPO) run folder to start from")
-    ppo.add_argument("--eval-every", type=int, default=50_000, help="transitions between evaluations")
-    ppo.add_argument("--out", default="models/ppo")
-    bc = algos.add_parser("bc", help="behaviour cloning from the expert (optional DAgger)")
-    bc.add_argument("--scenario", default="paper")
-    bc.add_argument("--episodes", type=int, default=10, help="expert episodes recorded (default 10)")
-    bc.add_argument("--epochs", type=int, default=30)
-    bc.add_argument("--dagger", type=int, default=0, help="DAgger rounds (default 0)")
-    bc.add_argument("--seed", type=int, default=0)
-    bc.add_argument("--out", default="models/bc")
+    ppo.add_argument("--seed", type=int, default=0, help="seed of the network and of the copies' training seeds")
+    ppo.add_argument("--init-from", default=None, help="a BC (or PPO) run folder to fine-tune")
+    ppo.add_argument("--eval-every", type=int, default=50_000, help="transitions between evaluations (on evaluation seeds)")
+    ppo.add_argument("--n-steps", type=int, default=256, help="rollout steps per row")
+    ppo.add_argument("--batch-size", type=int, default=1024, help="minibatch size")
+    ppo.add_argument("--n-epochs", type=int, default=5, help="epochs per rollout")
+    ppo.add_argument("--lr", type=float, default=3e-4, help="learning rate")
+    ppo.add_argument("--ent-coef", type=float, default=0.0, help="entropy bonus")
+    ppo.add_argument("--init-std", type=float, default=None, help="initial exploration std (default 1; 0.1 with --init-from)")
+    ppo.add_argument("--critic-warmup", type=int, default=0, help="with --init-from: transitions with the actor frozen first")
+    ppo.add_argument("--out", default="models/ppo", help="run folder")
+    bc = algos.add_parser("bc", help="behaviour cloning from the expert (optional DAgger)", formatter_class=fmt)
+    bc.add_argument("--scenario", default="standard", help=mix_help)
+    bc.add_argument("--episodes", type=int, default=10, help="expert episodes per seeded part (a fixed, noise-free layout is recorded once)")
+    bc.add_argument("--epochs", type=int, default=30, help="training epochs per round")
+    bc.add_argument("--dagger", type=int, default=0, help="DAgger rounds")
+    bc.add_argument("--dagger-episodes", type=int, default=4, help="learner-driven episodes per seeded part and round")
+    bc.add_argument("--batch-size", type=int, default=256, help="minibatch size")
+    bc.add_argument("--lr", type=float, default=1e-3, help="learning rate (cosine decay over each round)")
+    bc.add_argument("--workers", type=int, default=1, help="processes recording episodes")
+    bc.add_argument("--seed", type=int, default=0, help="seed of the network and of the training seeds")
+    bc.add_argument("--out", default="models/bc", help="run folder")
     rep = sub.add_parser("reproduce", help="the paper's Sec. VI experiment: figures and checked claims")
     rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     rep.add_argument("--max-steps", type=int, default=None, help="cut the episode (default: the full scenario)")

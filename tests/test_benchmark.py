@@ -24,8 +24,8 @@ def test_tiny_suite_tables_are_well_formed(tmp_path, capsys):
     rows = list(csv.DictReader(open(tmp_path / "results.csv")))
     assert len(rows) == 4 and set(rows[0]) == set(table[0])
     md = (tmp_path / "results.md").read_text().splitlines()
-    assert md[0].startswith("Mean tracking error") and md[2].startswith("| policy | paper | random N=2 |")
-    full = md.index(next(line for line in md if line.startswith("| policy | scenario | condition | n |")))
+    assert md[0].startswith("Tracking error [m] over completed episodes") and md[2].startswith("| policy | paper | random N=2 |")
+    full = md.index(next(line for line in md if line.startswith("| policy | scenario | condition | n | completed |")))
     assert len(md) == full + 2 + 4 and "±" in md[full + 2]
 
 
@@ -36,9 +36,37 @@ def test_results_do_not_depend_on_the_number_of_workers():
     assert one["table"] == two["table"]
 
 
-def test_benchmark_seeds_are_disjoint_from_training_seeds():
-    assert bm.BENCHMARK_SEED_BASE not in bm.TRAIN_SEEDS
-    assert max(bm.TRAIN_SEEDS) < bm.BENCHMARK_SEED_BASE
+def test_benchmark_seeds_are_disjoint_from_training_and_evaluation_seeds():
+    assert bm.BENCHMARK_SEED_BASE not in bm.TRAIN_SEEDS and bm.BENCHMARK_SEED_BASE not in bm.EVAL_SEEDS
+    assert max(bm.TRAIN_SEEDS) < min(bm.EVAL_SEEDS) and max(bm.EVAL_SEEDS) < bm.BENCHMARK_SEED_BASE
+
+
+def _episode(policy, err, free, route=1.0):
+    return {"policy": policy, "scenario": "s", "condition": "ideal", "mean_tracking_error": err, "max_tracking_error": err,
+            "min_vehicle_distance": 3.0, "collision_free": free, "smoothness": 0.0, "saturation": 0.0, "route_completion": route}
+
+
+def test_tracking_error_is_taken_over_completed_episodes_only():
+    """A short episode that ended in a collision (small error so far) must not lower the tracking error."""
+    rows = bm.aggregate([_episode("p", 0.01, False, 0.1), _episode("p", 0.5, True), _episode("p", 0.7, True)])
+    (row,) = rows
+    assert row["completed"] == 2 and row["mean_tracking_error"] == pytest.approx(0.6)
+    assert row["collision_free"] == pytest.approx(2 / 3) and row["route_completion"] == pytest.approx(0.7)
+    (none,) = bm.aggregate([_episode("q", 0.01, False, 0.2)])
+    assert none["completed"] == 0 and none["mean_tracking_error"] != none["mean_tracking_error"]  # NaN
+    md = bm.summary_markdown({"table": [none]})
+    assert "n/a (0%, 20%)" in md
+
+
+def test_a_subset_of_the_suite_and_null_in_json(tmp_path):
+    rc = main(["benchmark", "--policy", "zero", "--suite", "tiny", "--scenario", "random N=2", "--episodes", "1",
+               "--workers", "1", "--out", str(tmp_path)])
+    assert rc == 0
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert {e["scenario"] for e in data["episodes"]} == {"random N=2"}
+    assert "NaN" not in (tmp_path / "results.json").read_text()
+    with pytest.raises(ValueError, match="scenario 'papr' is not in suite 'tiny'"):
+        bm.benchmark(["zero"], "tiny", scenarios=["papr"], progress=False)
 
 
 def test_bad_arguments(capsys):

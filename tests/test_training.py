@@ -18,7 +18,7 @@ from training.common import POLICY_KWARGS, LearnedPolicy, make_vec_env, save_run
 @pytest.fixture(scope="module")
 def bc_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bc")
-    config = train_bc(episodes=2, epochs=25, out=out, max_steps=600, seed=0)
+    config = train_bc("paper,random:2", episodes=2, epochs=25, out=out, max_steps=600, seed=0, progress=False)
     return out, config
 
 
@@ -33,13 +33,49 @@ def _tracking(policy, steps=400, seed=3):
     return rec.summary()["fleet"]["mean_tracking_error"]
 
 
-def test_bc_fits_the_expert_actions(bc_run):
+def test_bc_records_a_fixed_layout_once_and_fits_the_expert_actions(bc_run):
     out, config = bc_run
-    assert config["samples"] == 2 * 600 * 2
-    assert config["loss_last"] < config["loss_first"] / 10  # an order of magnitude
     data = np.load(out / "demos.npz")
-    assert data["obs"].shape == (2400, fleet_env.parallel_env("paper").observation_space("follower_0").shape[0])
-    assert data["actions"].shape == (2400, 2) and np.abs(data["actions"]).max() <= 1.0
+    # paper is a fixed, noise-free layout: one episode; random:2 two episodes on distinct training seeds
+    assert sorted(set(zip(data["part"].tolist(), data["episode"].tolist()))) == [(0, 0), (1, 1), (1, 3)]
+    assert config["samples"] == len(data["obs"]) == 3 * 600 * 2
+    assert data["obs"].shape[1] == fleet_env.parallel_env("paper").observation_space("follower_0").shape[0]
+    assert data["actions"].shape == (3600, 2) and np.abs(data["actions"]).max() <= 1.0
+    assert config["loss_last"] < config["loss_first"] / 10  # an order of magnitude
+
+
+def test_bc_action_error_on_unseen_expert_data_is_small(bc_run):
+    """On an expert episode of a layout the run never saw, the learned action is within 0.1 (RMS, in the
+    [-1, 1] action units) of the expert's."""
+    from training.bc import _episode
+
+    out, _ = bc_run
+    held_out = _episode((0, {"scenario": "random", "scenario_options": {"n_followers": 2}, "max_steps": 300}, 777, None, 0))
+    policy = LearnedPolicy(None, out)
+    pred = np.concatenate([policy.act({"follower_0": row})["follower_0"][None] for row in held_out["obs"]])
+    rms = float(np.sqrt(np.mean((pred - held_out["actions"]) ** 2)))
+    assert rms < 0.1, rms
+
+
+def test_the_observation_scaling_has_a_floor():
+    """A dimension that never varied in the data (one lidar beam at max range) is scaled by the floor,
+    so a wall on that beam is at most 1 / OBS_STD_FLOOR stds away, not thousands."""
+    from training.common import OBS_STD_FLOOR, FlooredVecNormalize, std_floor
+
+    vec = make_vec_env("paper", 1, normalize=False)
+    vn = FlooredVecNormalize(vec, norm_obs=True, norm_reward=False, clip_obs=1e9)
+    space = vec.observation_space
+    lidar = fleet_env.parallel_env("paper").observation_layout["lidar"].start
+    vn.obs_rms.mean = (space.low + space.high).astype(np.float64) / 2
+    vn.obs_rms.var = np.zeros(space.shape)
+    vn.obs_rms.mean[lidar] = space.high[lidar]  # the beam always read max range
+    wall = vn.obs_rms.mean.copy()
+    wall[lidar] = 0.0
+    z = vn.normalize_obs(wall[None].astype(np.float32))[0]
+    assert z[lidar] == pytest.approx(-1.0 / OBS_STD_FLOOR)
+    np.testing.assert_allclose(std_floor(space), OBS_STD_FLOOR * (space.high - space.low), rtol=1e-6)
+    vn.obs_rms.var = np.full(space.shape, 1e6)  # a wide spread: the data's std is used, not the floor
+    assert vn.normalize_obs(wall[None].astype(np.float32))[0][lidar] == pytest.approx(-space.high[lidar] / 1e3)
 
 
 def test_a_short_training_run_tracks_better_than_an_untrained_policy(bc_run, tmp_path):
@@ -69,9 +105,29 @@ def test_ppo_fine_tunes_from_bc(bc_run, tmp_path):
     from training.ppo import train_ppo
 
     out, _ = bc_run
-    config = train_ppo(timesteps=1024, out=tmp_path, copies=1, init_from=out, eval_every=10**9, progress=False, n_steps=128, batch_size=128, n_epochs=1, max_steps=200)
-    assert config["transitions_per_second"] > 0
+    config = train_ppo("paper", timesteps=1024, out=tmp_path, copies=1, init_from=out, eval_every=10**9, progress=False,
+                       n_steps=128, batch_size=128, n_epochs=1, critic_warmup=512, max_steps=200)
+    assert config["transitions_per_second"] > 0 and config["critic_warmup"] == 512
     assert (tmp_path / "model.zip").exists() and (tmp_path / "vecnormalize.pkl").exists() and (tmp_path / "config.json").exists()
+    # the BC run's observation scaling is kept as it was, and the exploration std starts low
+    bc, tuned = LearnedPolicy(None, out), LearnedPolicy(None, tmp_path)
+    np.testing.assert_array_equal(bc.scaler.obs_rms.mean, tuned.scaler.obs_rms.mean)
+    np.testing.assert_array_equal(bc.scaler.obs_rms.var, tuned.scaler.obs_rms.var)
+    assert float(tuned.model.policy.log_std.exp().max()) < 0.2
+
+
+def test_a_critic_warmup_leaves_the_actor_unchanged(bc_run, tmp_path):
+    import torch
+
+    from training.ppo import _actor_params, train_ppo
+
+    out, _ = bc_run
+    train_ppo("paper", timesteps=512, out=tmp_path, copies=1, init_from=out, eval_every=10**9, progress=False,
+              n_steps=128, batch_size=128, n_epochs=2, critic_warmup=512, init_std=0.1, max_steps=200)
+    before, after = LearnedPolicy(None, out).model.policy, LearnedPolicy(None, tmp_path).model.policy
+    for p, q in zip(_actor_params(before)[:-1], _actor_params(after)[:-1]):
+        torch.testing.assert_close(p, q)
+    assert not torch.equal(before.value_net.weight, after.value_net.weight)  # the critic did learn
 
 
 def test_follower_v1_trains_with_plain_sb3_ppo():
@@ -90,3 +146,19 @@ def test_trained_policies_in_the_benchmark(bc_run):
     assert {r["policy"] for r in result["table"]} == {f"bc:{out}"}
     with pytest.raises(ValueError, match="no trained model"):
         make_policy("ppo:/nonexistent", fleet_env.parallel_env("paper"))
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["train", "bc", "--scenario", "papr"], "fleet-env train bc: mixture part 'papr': unknown scenario 'papr'"),
+        (["train", "ppo", "--scenario", "paper", "--init-from", "/nonexistent"], "fleet-env train ppo: no trained model at /nonexistent"),
+        (["benchmark", "--policy", "bc:/nonexistent", "--suite", "tiny"], "no trained model for policy 'bc:/nonexistent'"),
+    ],
+)
+def test_training_user_errors_are_one_line(argv, message, capsys, tmp_path):
+    from fleet_env.cli import main
+
+    assert main(argv + ["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -91,3 +91,77 @@ def test_bad_arguments():
     env.reset()
     with pytest.raises(ValueError, match="actions must have shape"):
         env.step(np.zeros((3, 2)))
+
+
+def test_only_the_collider_row_is_terminated():
+    """follower_0 runs into the leader: its row ends terminated, follower_1's row truncated (bootstrapped)."""
+    env = FleetVecEnv(1, "paper", max_steps=300)
+    env.seed(0)
+    env.reset()
+    for _ in range(200):
+        obs, rewards, dones, infos = env.step(np.array([[1.0, 0.1], [-1.0, 0.0]], dtype=np.float32))
+        if dones.any():
+            break
+    assert dones.all() and infos[0]["collision"] and not infos[1]["collision"]
+    assert infos[0]["TimeLimit.truncated"] is False and infos[1]["TimeLimit.truncated"] is True
+
+
+def test_a_mixture_of_scenarios_draws_distinct_training_seeds_only():
+    from fleet_env.benchmark import BENCHMARK_SEED_BASE, EVAL_SEEDS, TRAIN_SEEDS
+
+    env = FleetVecEnv(6, "paper,random:2,random:4", max_steps=3)
+    assert env.copy_labels == ["paper", "random:2", "random:4"] * 2
+    assert env.num_envs == 2 * (2 + 2 + 4) and list(env.offsets) == [0, 2, 4, 8, 10, 12, 16]
+    seen = []
+    for c in env._local.envs:  # record every reset's seed
+        orig = c.reset
+
+        def spy(seed=None, options=None, _orig=orig):
+            seen.append(seed)
+            return _orig(seed=seed, options=options)
+
+        c.reset = spy
+    env.seed(3)
+    env.reset()
+    for _ in range(3 * 4):  # four episodes of three steps per copy
+        env.step(np.zeros((env.num_envs, 2), dtype=np.float32))
+    assert len(seen) == 6 * 5 and len(set(seen)) == len(seen)  # distinct for every copy and episode
+    assert all(s in TRAIN_SEEDS and s not in EVAL_SEEDS and s < BENCHMARK_SEED_BASE for s in seen)
+    # the base wraps inside the training seeds, never into evaluation or benchmark seeds
+    env.seed(len(TRAIN_SEEDS) - 2)
+    env.reset()
+    assert all(s in TRAIN_SEEDS for s in seen[-6:])
+
+
+def test_a_mixture_with_different_observation_sizes_is_rejected():
+    with pytest.raises(ValueError, match=r"mixture parts 'paper' and 'random n_followers=2' have different observation sizes \(33 and 49\)"):
+        FleetVecEnv(2, ["paper", {"scenario": "random", "scenario_options": {"n_followers": 2}, "observation": {"lidar": {"n_beams": 32}}}])
+    with pytest.raises(ValueError, match="mixture part 'papr': unknown scenario 'papr'"):
+        FleetVecEnv(2, "paper,papr")
+    with pytest.raises(ValueError, match="follower count"):
+        FleetVecEnv(2, "random:x")
+
+
+def test_the_standard_mixture_is_the_benchmark_suite():
+    from fleet_env.benchmark import SUITES
+    from training.mixture import parse
+
+    parts = parse("standard")
+    assert [p.label for p in parts] == [c.label for c in SUITES["standard"][0]]
+    assert [p.kwargs["scenario"] for p in parts] == [c.scenario for c in SUITES["standard"][0]]
+
+
+def test_a_mixture_rolls_out_in_worker_processes_as_in_process():
+    local = FleetVecEnv(3, "paper,random:3", max_steps=20)
+    remote = FleetVecEnv(3, "paper,random:3", workers=2, max_steps=20)
+    try:
+        rng = np.random.default_rng(0)
+        local.seed(1), remote.seed(1)
+        np.testing.assert_array_equal(local.reset(), remote.reset())
+        for _ in range(25):
+            act = rng.uniform(-1, 1, (local.num_envs, 2)).astype(np.float32)
+            a, b = local.step(act), remote.step(act)
+            for x, y in zip(a[:3], b[:3]):
+                np.testing.assert_array_equal(x, y)
+    finally:
+        remote.close()

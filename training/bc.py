@@ -1,59 +1,111 @@
-"""Behaviour cloning from the expert, with optional DAgger rounds (``fleet-env train bc``).
+"""Behaviour cloning from the expert, with DAgger rounds, on one scenario or a mixture (``fleet-env train bc``).
 
-Demonstrations: the oracle expert drives ``episodes`` episodes (seeds 0, 1, ...); every follower's
-(observation, expert action) pair is a sample. Saved as ``demos.npz`` (arrays ``obs`` (M, D) float32,
-``actions`` (M, 2) float32, ``episode`` (M,) int, ``agent`` (M,) int): Minari's format is single-agent, and
-the multi-agent rows with parameter sharing fit a flat array more cleanly.
+Demonstrations: the oracle expert drives ``episodes`` episodes of every seeded part of the mixture (on
+training seeds, :func:`training.mixture.episode_seed`); a fixed layout without noise (``paper``,
+``corridor``, ``slalom``, ``curves`` under the ideal conditions) gives the same episode for every seed, so
+it is recorded once per round. Every follower's (observation, expert action) pair is a sample. Saved as
+``demos.npz`` (arrays ``obs`` (M, D) float32, ``actions`` (M, 2) float32, ``episode`` (M,) the seed,
+``agent`` (M,) the follower index, ``part`` (M,) the mixture part, ``round`` (M,) 0 for the expert's
+episodes, r for DAgger round r).
 
 The network is SB3's PPO ``MlpPolicy`` (same as ``training.ppo``), trained by regression of its mean action
-on the expert's, on observations normalised with the demonstrations' statistics (saved as a VecNormalize, so
-``fleet-env train ppo --init-from`` can fine-tune it). DAgger: the learner drives, the expert labels, the
-new samples join the data and the network is trained again.
+on the expert's, on observations scaled with the demonstrations' statistics and the std floor of
+:data:`training.common.OBS_STD_FLOOR` (saved as a VecNormalize, so ``fleet-env train ppo --init-from`` can
+fine-tune it). DAgger: the learner drives, the expert labels, the new samples join the data and the
+network is trained again. Episodes run in ``workers`` processes; results do not depend on their number.
 """
 
 from __future__ import annotations
 
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-from training.common import LearnedPolicy, POLICY_KWARGS, make_vec_env, save_run
+from fleet_env._progress import Progress
+from training import mixture
+from training.common import POLICY_KWARGS, LearnedPolicy, make_vec_env, save_run
 
 
-def record(scenario: str, episodes: int, seed_base: int = 0, driver=None, max_steps: int | None = None, **env_kwargs):
-    """Expert-labelled samples; ``driver`` (a policy) acts instead of the expert when given (DAgger)."""
+def deterministic(env) -> bool:
+    """Whether every reset of ``env`` gives the same episode under a deterministic policy: a fixed layout,
+    the ideal link and localisation, and a noise-free lidar."""
+    c = env.config
+    return not env.spec_.seeded and c.conditions.ideal_link and c.conditions.ideal_localisation and c.observation.lidar.noise_std == 0
+
+
+def _episode(task) -> dict:
+    """One labelled episode: (part index, env kwargs, seed, driver run folder or None, round)."""
     import fleet_env
     from baselines.expert import ExpertPolicy
 
-    if max_steps:
-        env_kwargs["max_steps"] = max_steps
-    obs_rows, act_rows, ep_rows, agent_rows = [], [], [], []
-    for k in range(episodes):
-        env = fleet_env.parallel_env(scenario, **env_kwargs)
-        expert = ExpertPolicy(env, "oracle")
-        obs, infos = env.reset(seed=seed_base + k)
-        while env.agents:
-            label = expert.act(obs, infos)
-            for i, a in enumerate(env.agents):
-                obs_rows.append(obs[a])
-                act_rows.append(label[a])
-                ep_rows.append(seed_base + k)
-                agent_rows.append(i)
-            actions = label if driver is None else driver.act(obs, infos)
-            obs, _, _, _, infos = env.step(actions)
-    return {"obs": np.asarray(obs_rows, np.float32), "actions": np.asarray(act_rows, np.float32),
-            "episode": np.asarray(ep_rows), "agent": np.asarray(agent_rows)}
+    part, kwargs, seed, driver_path, rnd = task
+    driver = None
+    if driver_path is not None:
+        import torch
+
+        torch.set_num_threads(1)
+        driver = LearnedPolicy(None, driver_path)
+    env = fleet_env.parallel_env(**kwargs)
+    expert = ExpertPolicy(env, "oracle")
+    obs, infos = env.reset(seed=seed)
+    rows = {"obs": [], "actions": [], "agent": []}
+    while env.agents:
+        label = expert.act(obs, infos)
+        for i, a in enumerate(env.agents):
+            rows["obs"].append(obs[a])
+            rows["actions"].append(label[a])
+            rows["agent"].append(int(a.rpartition("_")[2]))
+        obs, _, _, _, infos = env.step(label if driver is None else driver.act(obs, infos))
+    n = len(rows["obs"])
+    return {"obs": np.asarray(rows["obs"], np.float32).reshape(n, -1), "actions": np.asarray(rows["actions"], np.float32).reshape(n, 2),
+            "episode": np.full(n, seed), "agent": np.asarray(rows["agent"], dtype=int), "part": np.full(n, part), "round": np.full(n, rnd)}
 
 
-def _fit(model, obs_norm: np.ndarray, actions: np.ndarray, epochs: int, batch: int, lr: float, seed: int) -> list[float]:
+def plan(parts: list, episodes: int, seed: int, first_episode: int = 0) -> list[tuple[int, dict, int]]:
+    """(part index, env kwargs, seed) of the episodes to record: ``episodes`` per seeded part, on its
+    training seeds from episode ``first_episode`` on; one for a deterministic part."""
+    import fleet_env
+
+    tasks = []
+    for p, part in enumerate(parts):
+        once = deterministic(fleet_env.parallel_env(**part.kwargs))
+        for j in range(1 if once else episodes):
+            tasks.append((p, part.kwargs, mixture.episode_seed(seed, p, len(parts), first_episode + j)))
+    return tasks
+
+
+def record(parts: list, episodes: int, seed: int = 0, driver: str | Path | None = None, rnd: int = 0,
+           first_episode: int = 0, workers: int = 1, progress: bool = True) -> dict:
+    """Expert-labelled samples of the planned episodes; ``driver`` (a saved run folder) acts instead of
+    the expert when given (DAgger round ``rnd``)."""
+    tasks = [t + (None if driver is None else str(driver), rnd) for t in plan(parts, episodes, seed, first_episode)]
+    bar = Progress(len(tasks), "expert episodes" if driver is None else f"DAgger round {rnd}") if progress else None
+    out = []
+    if workers <= 1:
+        for t in tasks:
+            out.append(_episode(t))
+            bar and bar.update()
+    else:
+        with ProcessPoolExecutor(workers) as pool:
+            for r in pool.map(_episode, tasks, chunksize=1):
+                out.append(r)
+                bar and bar.update()
+    bar and bar.close()
+    return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
+
+
+def _fit(model, obs_norm: np.ndarray, actions: np.ndarray, epochs: int, batch: int, lr: float, seed: int, label: str, progress: bool) -> list[float]:
     import torch
 
     policy = model.policy
     opt = torch.optim.Adam(policy.parameters(), lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, epochs))
     x, y = torch.as_tensor(obs_norm), torch.as_tensor(actions)
     gen = torch.Generator().manual_seed(seed)
     losses = []
+    bar = Progress(epochs, label) if progress else None
     for _ in range(epochs):
         perm = torch.randperm(len(x), generator=gen)
         total = 0.0
@@ -65,12 +117,15 @@ def _fit(model, obs_norm: np.ndarray, actions: np.ndarray, epochs: int, batch: i
             loss.backward()
             opt.step()
             total += float(loss.detach()) * len(idx)
+        sched.step()
         losses.append(total / len(x))
+        bar and bar.update(note=f"loss {losses[-1]:.5f}")
+    bar and bar.close()
     return losses
 
 
 def train_bc(
-    scenario: str = "paper",
+    scenario="paper",
     episodes: int = 10,
     out: str | Path = "models/bc",
     epochs: int = 30,
@@ -80,38 +135,45 @@ def train_bc(
     batch_size: int = 256,
     learning_rate: float = 1e-3,
     max_steps: int | None = None,
+    workers: int = 1,
+    progress: bool = True,
     **env_kwargs,
 ) -> dict:
+    """BC (+ ``dagger`` DAgger rounds) on ``scenario`` (one name or a mixture, :mod:`training.mixture`);
+    returns the run's config, also saved as ``config.json`` beside the model."""
     import torch
     from stable_baselines3 import PPO
 
     torch.manual_seed(seed)
+    if max_steps:
+        env_kwargs["max_steps"] = max_steps
+    parts = mixture.parse(scenario, **env_kwargs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    data = record(scenario, episodes, 0, None, max_steps, **env_kwargs)
+    data = record(parts, episodes, seed, workers=workers, progress=progress)
     vec = make_vec_env(scenario, 1, **env_kwargs)
     vec.obs_rms.mean = data["obs"].mean(axis=0).astype(np.float64)
-    vec.obs_rms.var = data["obs"].var(axis=0).astype(np.float64) + 1e-6
+    vec.obs_rms.var = data["obs"].var(axis=0).astype(np.float64)
     vec.obs_rms.count = len(data["obs"])
     vec.training = False
     model = PPO("MlpPolicy", vec, seed=seed, policy_kwargs=POLICY_KWARGS, device="cpu", verbose=0)
 
-    def normalise(obs):
-        return np.clip((obs - vec.obs_rms.mean) / np.sqrt(vec.obs_rms.var + vec.epsilon), -vec.clip_obs, vec.clip_obs).astype(np.float32)
+    def fit(r):
+        x = vec._normalize_obs(data["obs"], vec.obs_rms).astype(np.float32)
+        return _fit(model, x, data["actions"], epochs, batch_size, learning_rate, seed + r, f"BC epochs (round {r})", progress)
 
-    losses = _fit(model, normalise(data["obs"]), data["actions"], epochs, batch_size, learning_rate, seed)
-    rounds = [losses]
-    for r in range(dagger):
+    rounds = [fit(0)]
+    for r in range(1, dagger + 1):
         save_run(model, vec, out, {})
-        more = record(scenario, dagger_episodes, 10_000 * (r + 1), LearnedPolicy(None, out), max_steps, **env_kwargs)
+        more = record(parts, dagger_episodes, seed, out, r, episodes + (r - 1) * dagger_episodes, workers, progress)
         data = {k: np.concatenate([data[k], more[k]]) for k in data}
-        rounds.append(_fit(model, normalise(data["obs"]), data["actions"], epochs, batch_size, learning_rate, seed + r + 1))
+        rounds.append(fit(r))
     np.savez_compressed(out / "demos.npz", **data)
-    config = {"algo": "bc", "scenario": scenario, "episodes": episodes, "epochs": epochs, "dagger": dagger,
+    config = {"algo": "bc", "scenario": mixture.label(parts), "episodes": episodes, "epochs": epochs, "dagger": dagger,
               "dagger_episodes": dagger_episodes, "seed": seed, "samples": int(len(data["obs"])),
               "loss_first": rounds[0][0], "loss_last": rounds[-1][-1], "losses": rounds,
-              "env_kwargs": env_kwargs, "max_steps": max_steps, "seconds": time.perf_counter() - t0}
+              "env_kwargs": env_kwargs, "seconds": time.perf_counter() - t0}
     save_run(model, vec, out, config)
     vec.close()
     return config

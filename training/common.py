@@ -6,22 +6,60 @@ import json
 from pathlib import Path
 
 import numpy as np
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+from fleet_env.benchmark import EVAL_SEEDS
 from training.vec_env import FleetVecEnv
 
-#: Evaluation during training uses seeds from here on: apart from the training copies' (0, 1, ...) and below
-#: the benchmark's held-out seeds (fleet_env.benchmark.BENCHMARK_SEED_BASE).
-EVAL_SEED_BASE = 500_000
+#: Evaluation during training uses seeds from here on: above the training seeds and below the benchmark's
+#: held-out seeds (fleet_env.benchmark).
+EVAL_SEED_BASE = EVAL_SEEDS.start
 
 #: The policy network of every learned follower (SB3's MlpPolicy with these layers).
 POLICY_KWARGS = {"net_arch": {"pi": [128, 128], "vf": [128, 128]}}
 
+#: Observation scaling floor: no dimension's std is taken below this share of the width of its bounds
+#: (``high - low`` of the observation space), so an in-bounds value the data never showed (a wall on a beam
+#: that always read max_range) is at most 1 / OBS_STD_FLOOR = 50 stds from the mean before the clip at 10,
+#: never thousands.
+OBS_STD_FLOOR = 0.02
 
-def make_vec_env(scenario: str, copies: int, workers: int = 0, normalize: bool = True, **env_kwargs):
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    env = VecMonitor(FleetVecEnv(copies, scenario, workers=workers, **env_kwargs))
-    return VecNormalize(env, norm_obs=True, norm_reward=True, clip_obs=10.0) if normalize else env
+def std_floor(space) -> np.ndarray:
+    """The per-dimension std floor of an observation Box (see :data:`OBS_STD_FLOOR`)."""
+    return (OBS_STD_FLOOR * (space.high.astype(np.float64) - space.low.astype(np.float64))).astype(np.float64)
+
+
+class FrozenStats(RunningMeanStd):
+    """Running statistics that no longer update: fine-tuning keeps the observation scaling a model was
+    trained with (a drifting scaling would change what every input means to it)."""
+
+    def update(self, arr) -> None:
+        pass
+
+
+class FlooredVecNormalize(VecNormalize):
+    """SB3's VecNormalize with a per-dimension floor on the observation std (``self.std_floor``, see
+    :data:`OBS_STD_FLOOR`), so a dimension that barely varied in the data cannot blow its readings up;
+    pickled with it, so ``bc:`` / ``ppo:`` policies scale exactly as in training."""
+
+    def __init__(self, venv, **kwargs):
+        super().__init__(venv, **kwargs)
+        self.std_floor = std_floor(venv.observation_space)
+
+    def _normalize_obs(self, obs, obs_rms):
+        std = np.maximum(np.sqrt(obs_rms.var + self.epsilon), self.std_floor)
+        return np.clip((obs - obs_rms.mean) / std, -self.clip_obs, self.clip_obs)
+
+
+def make_vec_env(scenario, copies: int, workers: int = 0, normalize: bool = True, monitor: str | None = None, seeds=None, **env_kwargs):
+    """FleetVecEnv (one scenario or a mixture) under VecMonitor (episode returns to ``monitor`` if given)
+    and, with ``normalize``, the floored VecNormalize of observations and rewards."""
+    if seeds is not None:
+        env_kwargs["seeds"] = seeds
+    env = VecMonitor(FleetVecEnv(copies, scenario, workers=workers, **env_kwargs), filename=monitor)
+    return FlooredVecNormalize(env, norm_obs=True, norm_reward=True, clip_obs=10.0) if normalize else env
 
 
 def save_run(model, vec_norm, out: Path, config: dict) -> None:
@@ -45,11 +83,10 @@ class LearnedPolicy:
         if not (path / "model.zip").exists():
             raise ValueError(f"no trained model at {path} (expected {path / 'model.zip'})")
         self.model = PPO.load(path / "model.zip", device="cpu")
-        self.obs_rms, self.clip = None, 10.0
+        self.scaler = None
         if (path / "vecnormalize.pkl").exists():
             with open(path / "vecnormalize.pkl", "rb") as fh:
-                vn = pickle.load(fh)
-            self.obs_rms, self.clip, self.eps = vn.obs_rms, vn.clip_obs, vn.epsilon
+                self.scaler = pickle.load(fh)  # the (floored) VecNormalize the model was trained with
 
     def reset(self, seed: int | None = None) -> None:
         pass
@@ -59,8 +96,8 @@ class LearnedPolicy:
         if not agents:
             return {}
         obs = np.stack([observations[a] for a in agents]).astype(np.float32)
-        if self.obs_rms is not None:
-            obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.eps), -self.clip, self.clip).astype(np.float32)
+        if self.scaler is not None:
+            obs = self.scaler._normalize_obs(obs, self.scaler.obs_rms).astype(np.float32)
         actions, _ = self.model.predict(obs, deterministic=True)
         actions = np.clip(actions, -1.0, 1.0).astype(np.float32)
         return {a: actions[i] for i, a in enumerate(agents)}

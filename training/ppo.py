@@ -1,76 +1,116 @@
-"""PPO with parameter sharing over the followers (``fleet-env train ppo``).
+"""PPO with parameter sharing over the followers, on one scenario or a mixture (``fleet-env train ppo``).
 
-Defaults (documented in the README): 4 env copies (8 rows on ``paper``), n_steps = 256 per row, batch 256,
-5 epochs, lr 3e-4, gamma 0.99, GAE 0.95, MLP 128x128 for actor and critic, VecNormalize on observations
-and rewards. Evaluation every ``eval_every`` transitions on held-out seeds (``EVAL_SEED_BASE``), checkpoints,
-the run's config, the VecNormalize statistics and ``monitor.csv`` (episode returns) saved in ``out``.
+From scratch: ``copies`` env copies (default: two per mixture part, at least 4), ``n_steps`` per row,
+MLP 128x128 for actor and critic, the floored VecNormalize on observations and rewards. Evaluation every
+``eval_every`` transitions on one copy of every part, on evaluation seeds (``fleet_env.benchmark.EVAL_SEEDS``,
+never a training or benchmark seed); checkpoints, the run's config, the VecNormalize statistics,
+``monitor.csv`` (training episode returns) and ``eval/evaluations.npz`` saved in ``out``.
+
+From a BC run (``init_from``), so that fine-tuning keeps what BC learned:
+
+* the observation scaling of the BC run is kept fixed (:class:`training.common.FrozenStats`);
+* the exploration std starts at ``init_std`` (default 0.1 of the action range's half-width; from scratch
+  the default is SB3's 1);
+* a critic warm-up of ``critic_warmup`` transitions with the actor frozen (the value net starts untrained,
+  and its first advantages would otherwise push the actor anywhere);
+* then actor and critic together, at the (small) ``learning_rate`` given.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import math
 import pickle
 import time
 from pathlib import Path
 
-from training.common import EVAL_SEED_BASE, POLICY_KWARGS, make_vec_env, save_run
+from training import mixture
+from training.common import EVAL_SEEDS, POLICY_KWARGS, FlooredVecNormalize, FrozenStats, make_vec_env, save_run
+
+
+def _actor_params(policy):
+    return list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters()) + [policy.log_std]
 
 
 def train_ppo(
-    scenario: str = "paper",
+    scenario="paper",
     timesteps: int = 200_000,
     out: str | Path = "models/ppo",
-    copies: int = 4,
+    copies: int | None = None,
     workers: int = 0,
     seed: int = 0,
     init_from: str | Path | None = None,
     eval_every: int = 50_000,
-    eval_episodes: int = 2,
+    eval_episodes: int = 1,
     progress: bool = True,
     n_steps: int = 256,
-    batch_size: int = 256,
+    batch_size: int = 1024,
     n_epochs: int = 5,
     learning_rate: float = 3e-4,
+    ent_coef: float = 0.0,
+    init_std: float | None = None,
+    critic_warmup: int = 0,
     **env_kwargs,
 ) -> dict:
+    """PPO from scratch or fine-tuned from ``init_from``; returns the run's config (also ``config.json``)."""
+    import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    base = make_vec_env(scenario, copies, workers, normalize=False, **env_kwargs)
-    base = VecMonitor(base.venv, filename=str(out / "monitor.csv"))  # episode returns for the learning curve
-    vec = VecNormalize(base, norm_obs=True, norm_reward=True, clip_obs=10.0)
-    tb = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
     if init_from is not None:
         init_from = Path(init_from)
+        if not (init_from / "model.zip").exists():
+            raise ValueError(f"no trained model at {init_from} (expected {init_from / 'model.zip'})")
+    parts = mixture.parse(scenario, **env_kwargs)
+    copies = copies or max(4, 2 * len(parts))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    base = make_vec_env(scenario, copies, workers, normalize=False, monitor=str(out / "monitor.csv"), **env_kwargs)
+    vec = FlooredVecNormalize(base, norm_obs=True, norm_reward=True, clip_obs=10.0)
+    tb = str(out / "tb") if importlib.util.find_spec("tensorboard") else None
+    if init_from is not None:
         model = PPO.load(init_from / "model.zip", env=vec, device="cpu", tensorboard_log=tb,
-                         custom_objects={"n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs, "learning_rate": learning_rate})
+                         custom_objects={"n_steps": n_steps, "batch_size": batch_size, "n_epochs": n_epochs,
+                                         "learning_rate": learning_rate, "ent_coef": ent_coef})
         if (init_from / "vecnormalize.pkl").exists():
             with open(init_from / "vecnormalize.pkl", "rb") as fh:
-                vec.obs_rms = pickle.load(fh).obs_rms  # the observation scaling the policy was trained with
+                rms = pickle.load(fh).obs_rms  # the observation scaling the policy was trained with, kept
+            frozen = FrozenStats(shape=rms.mean.shape)
+            frozen.mean, frozen.var, frozen.count = rms.mean, rms.var, rms.count
+            vec.obs_rms = frozen
+        with torch.no_grad():
+            model.policy.log_std.fill_(math.log(init_std or 0.1))
         model.set_random_seed(seed)
     else:
         model = PPO("MlpPolicy", vec, seed=seed, n_steps=n_steps, batch_size=batch_size, n_epochs=n_epochs,
-                    learning_rate=learning_rate, gamma=0.99, gae_lambda=0.95, policy_kwargs=POLICY_KWARGS,
-                    tensorboard_log=tb, device="cpu", verbose=0)
+                    learning_rate=learning_rate, gamma=0.99, gae_lambda=0.95, ent_coef=ent_coef,
+                    policy_kwargs=dict(POLICY_KWARGS, log_std_init=math.log(init_std or 1.0)), tensorboard_log=tb, device="cpu", verbose=0)
     vec.seed(seed)
-    eval_env = VecNormalize(make_vec_env(scenario, 1, normalize=False, **env_kwargs), training=False, norm_reward=False, clip_obs=10.0)
-    eval_env.seed(EVAL_SEED_BASE)
+    eval_base = make_vec_env(scenario, len(parts), normalize=False, seeds=EVAL_SEEDS, **env_kwargs)
+    eval_env = FlooredVecNormalize(eval_base, training=False, norm_reward=False, clip_obs=10.0)
+    eval_env.seed(0)
     every = max(1, eval_every // vec.num_envs)
     callbacks = [
-        EvalCallback(eval_env, n_eval_episodes=eval_episodes, eval_freq=every, log_path=str(out / "eval"),
-                     best_model_save_path=None, deterministic=True, verbose=0),
+        EvalCallback(eval_env, n_eval_episodes=eval_episodes * eval_env.num_envs, eval_freq=every, log_path=str(out / "eval"),
+                     best_model_save_path=str(out / "best"), deterministic=True, verbose=0),
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
     ]
     t0 = time.perf_counter()
-    model.learn(timesteps, callback=callbacks, progress_bar=progress, reset_num_timesteps=init_from is None)
+    warm = min(critic_warmup, timesteps) if init_from is not None else 0
+    if warm:
+        for p in _actor_params(model.policy):
+            p.requires_grad_(False)
+        model.learn(warm, callback=callbacks, progress_bar=progress, reset_num_timesteps=False)
+        for p in _actor_params(model.policy):
+            p.requires_grad_(True)
+    model.learn(timesteps - warm, callback=callbacks, progress_bar=progress, reset_num_timesteps=init_from is None and not warm)
     elapsed = time.perf_counter() - t0
-    config = {"algo": "ppo", "scenario": scenario, "timesteps": timesteps, "copies": copies, "workers": workers,
-              "seed": seed, "init_from": str(init_from) if init_from else None, "n_steps": n_steps,
-              "batch_size": batch_size, "n_epochs": n_epochs, "learning_rate": learning_rate, "env_kwargs": env_kwargs,
+    config = {"algo": "ppo", "scenario": mixture.label(parts), "timesteps": timesteps, "copies": copies, "rows": vec.num_envs,
+              "workers": workers, "seed": seed, "init_from": str(init_from) if init_from else None, "n_steps": n_steps,
+              "batch_size": batch_size, "n_epochs": n_epochs, "learning_rate": learning_rate, "ent_coef": ent_coef,
+              "init_std": init_std, "critic_warmup": warm, "env_kwargs": env_kwargs,
               "seconds": elapsed, "transitions_per_second": timesteps / elapsed}
     save_run(model, vec, out, config)
     vec.close()
+    eval_env.close()
     return config

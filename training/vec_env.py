@@ -1,14 +1,19 @@
 """An SB3 ``VecEnv`` over K copies of the ParallelEnv, with parameter sharing: one row per follower.
 
-``FleetVecEnv(n_copies=4, scenario="paper", workers=0, **env_kwargs)`` has ``num_envs = K * N`` rows (N
-followers per copy); row ``k * N + i`` is ``follower_i`` of copy ``k``. All followers of a copy end their
-episode together (the ParallelEnv ends it for all agents), so the copy is reset as a whole.
+``FleetVecEnv(n_copies=4, scenario="paper", workers=0, **env_kwargs)``: ``scenario`` is one scenario or a
+mixture (``"paper,random:2,random:6"``, ``"standard"``, see :mod:`training.mixture`); copy ``k`` plays part
+``k mod len(parts)``. Rows are the copies' followers in order: ``num_envs`` is the sum of their follower
+counts, and copy k's ``follower_i`` is row ``offsets[k] + i``.
 
-* Seeding: ``seed(s)`` (what ``PPO(..., seed=s)`` calls) gives copy k the seed ``s + k`` at its next reset;
-  later resets continue each copy's own generator, so copies differ and runs repeat.
+* Seeding: ``seed(s)`` (what ``PPO(..., seed=s)`` calls) makes copy k play its episode j on training seed
+  ``training.mixture.episode_seed(s, k, K, j)``: distinct for every copy and episode, always in
+  ``fleet_env.benchmark.TRAIN_SEEDS``, never an evaluation or benchmark seed. Without ``seed()`` the base is
+  drawn at random. ``seeds`` (default ``TRAIN_SEEDS``) is the range every seed falls in; evaluation during
+  training passes ``EVAL_SEEDS``. Fixed layouts (``paper``, ...) ignore the seed but their noise (conditions) does not.
 * Auto-reset: on the last step of an episode the returned observation is the new episode's first one, and
   ``infos[row]["terminal_observation"]`` holds the last one; ``infos[row]["TimeLimit.truncated"]`` is True
-  when the episode was cut by the horizon rather than ended by a collision.
+  for every follower the env truncated (the horizon, or another vehicle's collision) and False for the
+  followers it terminated (their own collision), so SB3 bootstraps exactly the rows it should.
 * ``workers=W`` (W >= 2) runs the copies in W worker processes (contiguous blocks), to use both cores.
 
 Works under ``VecNormalize`` and ``VecMonitor``. Infos are the ParallelEnv's per-agent infos, without the
@@ -23,55 +28,68 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from fleet_env.benchmark import TRAIN_SEEDS
 from fleet_env.parallel import FleetParallelEnv
+from training import mixture
 
 _DROP = ("fleet", "privileged")
 
 
 class _Copies:
-    """Some copies of the ParallelEnv, stepped in this process."""
+    """Some copies of the ParallelEnv (copy ids ``ids`` of ``n_total``), stepped in this process."""
 
-    def __init__(self, n: int, env_kwargs: dict):
-        self.envs = [FleetParallelEnv(**env_kwargs) for _ in range(n)]
-        self.agents = list(self.envs[0].possible_agents)
-
-    def _rows(self, obs: dict) -> np.ndarray:
-        return np.stack([obs[a] for a in self.agents])
+    def __init__(self, kwargs_per_copy: list[dict], ids: list[int], n_total: int, seeds: range):
+        self.envs = [FleetParallelEnv(**kw) for kw in kwargs_per_copy]
+        self.agents = [list(env.possible_agents) for env in self.envs]
+        self.ids, self.n_total, self.seeds = list(ids), n_total, seeds
+        # never seeded: a random base (``reset`` with a base restarts the count from it)
+        self.base = [int(np.random.default_rng().integers(len(seeds)))] * len(self.envs)
+        self.episode = [0] * len(self.envs)
 
     @staticmethod
     def _slim(info: dict) -> dict:
         return {k: v for k, v in info.items() if k not in _DROP}
 
-    def reset(self, seeds: list) -> tuple[np.ndarray, list[dict]]:
+    def _reset_copy(self, c: int):
+        seed = mixture.episode_seed(self.base[c], self.ids[c], self.n_total, self.episode[c], self.seeds)
+        self.episode[c] += 1
+        return self.envs[c].reset(seed=seed)
+
+    def reset(self, bases: list | None) -> tuple[np.ndarray, list[dict]]:
+        """Reset every copy: from ``bases`` (one per copy), or, when None, on each copy's next seed."""
         obs, infos = [], []
-        for env, seed in zip(self.envs, seeds):
-            o, i = env.reset(seed=seed)
-            obs.append(self._rows(o))
-            infos += [self._slim(i[a]) for a in self.agents]
-        return np.concatenate(obs), infos
+        for c in range(len(self.envs)):
+            if bases is not None:
+                self.base[c], self.episode[c] = int(bases[c]), 0
+            o, i = self._reset_copy(c)
+            obs += [o[a] for a in self.agents[c]]
+            infos += [self._slim(i[a]) for a in self.agents[c]]
+        return np.stack(obs), infos
 
     def step(self, actions: np.ndarray):
-        n = len(self.agents)
         obs, rewards, dones, infos = [], [], [], []
-        for k, env in enumerate(self.envs):
-            acts = {a: actions[k * n + i] for i, a in enumerate(self.agents)}
+        row = 0
+        for c, env in enumerate(self.envs):
+            agents = self.agents[c]
+            acts = {a: actions[row + i] for i, a in enumerate(agents)}
+            row += len(agents)
             o, r, term, trunc, info = env.step(acts)
-            rows = [self._slim(info[a]) for a in self.agents]
-            done = term[self.agents[0]] or trunc[self.agents[0]]
+            rows = [self._slim(info[a]) for a in agents]
+            done = not env.agents
             if done:
-                for a, row in zip(self.agents, rows):
-                    row["terminal_observation"] = o[a]
-                    row["TimeLimit.truncated"] = bool(trunc[a] and not term[a])
-                o, _ = env.reset()
-            obs.append(self._rows(o))
-            rewards += [r[a] for a in self.agents]
-            dones += [done] * n
+                for a, inf in zip(agents, rows):
+                    inf["terminal_observation"] = o[a]
+                    inf["TimeLimit.truncated"] = bool(trunc[a] and not term[a])
+                o, _ = self._reset_copy(c)
+            obs += [o[a] for a in agents]
+            rewards += [r[a] for a in agents]
+            dones += [done] * len(agents)
             infos += rows
-        return np.concatenate(obs), np.asarray(rewards, dtype=np.float32), np.asarray(dones), infos
+        return np.stack(obs), np.asarray(rewards, dtype=np.float32), np.asarray(dones), infos
 
 
-def _worker(conn, n: int, env_kwargs: dict) -> None:
-    copies = _Copies(n, env_kwargs)
+def _worker(conn, kwargs_per_copy: list[dict], ids: list[int], n_total: int, seeds: range) -> None:
+    copies = _Copies(kwargs_per_copy, ids, n_total, seeds)
     try:
         while True:
             cmd, arg = conn.recv()
@@ -88,17 +106,22 @@ def _worker(conn, n: int, env_kwargs: dict) -> None:
 
 
 class FleetVecEnv(VecEnv):
-    def __init__(self, n_copies: int = 4, scenario: str = "paper", workers: int = 0, **env_kwargs):
-        if not isinstance(n_copies, int) or n_copies < 1:
+    def __init__(self, n_copies: int = 4, scenario="paper", workers: int = 0, seeds: range = TRAIN_SEEDS, **env_kwargs):
+        if not isinstance(n_copies, int) or isinstance(n_copies, bool) or n_copies < 1:
             raise ValueError(f"n_copies must be a positive integer, got {n_copies!r}")
         if not isinstance(workers, int) or workers < 0 or workers == 1 or workers > n_copies:
             raise ValueError(f"workers must be 0 (in process) or 2..n_copies, got {workers!r}")
-        env_kwargs = dict(env_kwargs, scenario=scenario)
-        probe = FleetParallelEnv(**env_kwargs)
-        self.agents = list(probe.possible_agents)
-        self.n_followers = len(self.agents)
+        self.parts = mixture.parse(scenario, **env_kwargs)
+        self.copy_kwargs = [self.parts[k % len(self.parts)].kwargs for k in range(n_copies)]
+        probes = {p.label: FleetParallelEnv(**p.kwargs) for p in self.parts}
+        self.copy_labels = [self.parts[k % len(self.parts)].label for k in range(n_copies)]
+        counts = [probes[lab].n_followers for lab in self.copy_labels]
+        self.offsets = np.concatenate([[0], np.cumsum(counts)]).astype(int)
+        probe = probes[self.parts[0].label]
+        self.agents = list(probe.possible_agents)  # the first part's (a single scenario: every copy's)
+        self.n_followers = counts[0]
         self.n_copies = n_copies
-        self.env_kwargs = env_kwargs
+        self.env_kwargs = dict(env_kwargs, scenario=mixture.label(self.parts))
         self.workers = workers
         if workers:
             ctx = mp.get_context("spawn")
@@ -107,20 +130,23 @@ class FleetVecEnv(VecEnv):
             self._pipes, self._procs = [], []
             for ids in self._split:
                 parent, child = ctx.Pipe()
-                proc = ctx.Process(target=_worker, args=(child, len(ids), env_kwargs), daemon=True)
+                args = (child, [self.copy_kwargs[k] for k in ids], ids, n_copies, seeds)
+                proc = ctx.Process(target=_worker, args=args, daemon=True)
                 proc.start()
                 child.close()
                 self._pipes.append(parent)
                 self._procs.append(proc)
         else:
-            self._local = _Copies(n_copies, env_kwargs)
+            self._local = _Copies(self.copy_kwargs, list(range(n_copies)), n_copies, seeds)
         self._actions = None
-        super().__init__(n_copies * self.n_followers, probe.observation_space(self.agents[0]), probe.action_space(self.agents[0]))
+        super().__init__(int(self.offsets[-1]), probe.observation_space(self.agents[0]), probe.action_space(self.agents[0]))
 
     # ------------------------------------------------------------------ copies <-> rows
-    def _copy_seeds(self) -> list:
-        n = self.n_followers
-        return [self._seeds[k * n] for k in range(self.n_copies)]
+    def _copy_bases(self) -> list | None:
+        """Each copy's base seed: the one ``seed(s)`` set (the same for all: episode_seed spreads them); None
+        when no seed was set (every copy goes on with its next training seed)."""
+        s = self._seeds[0] if self._seeds else None
+        return None if s is None else [int(s)] * self.n_copies
 
     @staticmethod
     def _gather(parts: list):
@@ -128,13 +154,13 @@ class FleetVecEnv(VecEnv):
         return [np.concatenate(col) if isinstance(col[0], np.ndarray) else sum(col, []) for col in zip(*parts)]
 
     def reset(self):
-        seeds = self._copy_seeds()
+        bases = self._copy_bases()
         if self.workers:
             for pipe, ids in zip(self._pipes, self._split):
-                pipe.send(("reset", [seeds[k] for k in ids]))
+                pipe.send(("reset", None if bases is None else [bases[k] for k in ids]))
             obs, infos = self._gather([p.recv() for p in self._pipes])
         else:
-            obs, infos = self._local.reset(seeds)
+            obs, infos = self._local.reset(bases)
         self.reset_infos = infos
         self._reset_seeds()
         self._reset_options()
@@ -148,9 +174,9 @@ class FleetVecEnv(VecEnv):
 
     def step_wait(self):
         if self.workers:
-            n = self.n_followers
+            off = self.offsets
             for pipe, ids in zip(self._pipes, self._split):
-                pipe.send(("step", np.concatenate([self._actions[k * n : (k + 1) * n] for k in ids])))
+                pipe.send(("step", self._actions[off[ids[0]] : off[ids[-1] + 1]]))
             obs, rewards, dones, infos = self._gather([p.recv() for p in self._pipes])
         else:
             obs, rewards, dones, infos = self._local.step(self._actions)

@@ -1,0 +1,98 @@
+"""Scenario mixtures for training: several scenarios at once, each env copy drawing training seeds only.
+
+A mixture is written as a comma-separated list of parts, or as the name of a benchmark suite:
+
+* ``"paper"``: one scenario; ``"random:4"``: ``random`` with ``n_followers=4``;
+* ``"paper,random:2,random:4,random:6,corridor,slalom,curves"``: seven parts;
+* ``"standard"``: the scenarios of the benchmark's ``standard`` suite (the same seven parts), so a model
+  trained on it has seen every kind of layout the benchmark measures (on other seeds).
+
+From Python a mixture can also be a list whose items are such strings or dicts of env keyword arguments
+(``{"scenario": "random", "scenario_options": {"n_followers": 5}}``). Every part must give observations of
+the same size (parameter sharing feeds every follower to one network); a mixture whose parts differ is
+rejected, naming both.
+
+Seeds (:func:`episode_seed`): copy ``k`` of ``K`` reset with base seed ``s`` plays its episode ``j`` on
+seed ``(s + k + K j) mod |TRAIN_SEEDS|``: distinct for every copy and episode (until 500,000 episodes have
+been played) and always inside :data:`fleet_env.benchmark.TRAIN_SEEDS`, below the evaluation and
+benchmark seeds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from fleet_env.benchmark import SUITES, TRAIN_SEEDS
+
+
+@dataclass(frozen=True)
+class Part:
+    """One scenario of a mixture: a label and the env keyword arguments that build it."""
+
+    label: str
+    kwargs: dict = field(default_factory=dict)
+
+    @property
+    def scenario(self) -> str:
+        return self.kwargs["scenario"]
+
+
+def _parse_item(item) -> Part:
+    if isinstance(item, dict):
+        if "scenario" not in item:
+            raise ValueError(f"a mixture part given as a dict needs a 'scenario' key, got {sorted(item)}")
+        kwargs = dict(item)
+        opts = kwargs.get("scenario_options") or {}
+        label = kwargs["scenario"] + "".join(f" {k}={v}" for k, v in sorted(opts.items()))
+        return Part(label, kwargs)
+    if not isinstance(item, str) or not item.strip():
+        raise ValueError(f"a mixture part must be a scenario name, 'name:N' or a dict, got {item!r}")
+    name, sep, n = item.strip().partition(":")
+    if not sep:
+        return Part(name, {"scenario": name})
+    try:
+        count = int(n)
+    except ValueError:
+        raise ValueError(f"mixture part {item!r}: the number after ':' is the follower count, got {n!r}") from None
+    return Part(f"{name}:{count}", {"scenario": name, "scenario_options": {"n_followers": count}})
+
+
+def parse(mixture, **common) -> list[Part]:
+    """The parts of ``mixture`` (see the module docstring); ``common`` env keyword arguments (``max_steps``,
+    ``reward``, ...) go to every part. Unknown scenarios and options fail here, naming the part."""
+    from fleet_env.parallel import FleetParallelEnv
+
+    if isinstance(mixture, str) and mixture.strip() in SUITES:
+        cells, _ = SUITES[mixture.strip()]
+        items = [{"scenario": c.scenario, "scenario_options": dict(c.options), **({"max_steps": c.max_steps} if c.max_steps else {})} for c in cells]
+        labels = [c.label for c in cells]
+        parts = [Part(lab, it) for lab, it in zip(labels, items)]
+    else:
+        items = mixture.split(",") if isinstance(mixture, str) else list(mixture)
+        if not items:
+            raise ValueError("a mixture needs at least one scenario")
+        parts = [_parse_item(it) for it in items]
+    parts = [Part(p.label, {**common, **p.kwargs}) for p in parts]
+    sizes = {}
+    for p in parts:
+        try:
+            env = FleetParallelEnv(**p.kwargs)
+        except ValueError as exc:
+            raise ValueError(f"mixture part {p.label!r}: {exc}") from None
+        sizes[p.label] = env.observation_space(env.possible_agents[0]).shape
+    first = parts[0].label
+    for label, shape in sizes.items():
+        if shape != sizes[first]:
+            raise ValueError(f"mixture parts {first!r} and {label!r} have different observation sizes "
+                             f"({sizes[first][0]} and {shape[0]}); parameter sharing needs one size")
+    return parts
+
+
+def episode_seed(base: int, copy: int, n_copies: int, episode: int, seeds: range = TRAIN_SEEDS) -> int:
+    """The seed of ``episode`` (0, 1, ...) of ``copy`` among ``n_copies`` reset with ``base``: always in
+    ``seeds`` (training by default; evaluation during training passes ``fleet_env.benchmark.EVAL_SEEDS``)."""
+    return seeds.start + (base + copy + n_copies * episode) % len(seeds)
+
+
+def label(parts: list[Part]) -> str:
+    return ",".join(p.label for p in parts)
