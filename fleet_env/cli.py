@@ -139,13 +139,18 @@ def _train(args) -> int:
     except ImportError:
         print("training needs the train extra: pip install torch==2.13.0 'fleet-env[train]'", file=sys.stderr)
         return 2
+    if args.threads is not None:
+        import torch
+
+        torch.set_num_threads(args.threads)
     try:
         if args.algo == "ppo":
             from training.ppo import train_ppo
 
             config = train_ppo(args.scenario, args.timesteps, args.out, args.copies, args.workers, args.seed, args.init_from,
                                args.eval_every, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs,
-                               learning_rate=args.lr, ent_coef=args.ent_coef, init_std=args.init_std, critic_warmup=args.critic_warmup)
+                               learning_rate=args.lr, ent_coef=args.ent_coef, init_std=args.init_std, critic_warmup=args.critic_warmup,
+                               warmup_lr=args.warmup_lr)
         else:
             from training.bc import train_bc
 
@@ -235,6 +240,8 @@ def main(argv: list[str] | None = None) -> int:
     ppo.add_argument("--ent-coef", type=float, default=0.0, help="entropy bonus")
     ppo.add_argument("--init-std", type=float, default=None, help="initial exploration std (default 1; 0.1 with --init-from)")
     ppo.add_argument("--critic-warmup", type=int, default=0, help="with --init-from: transitions with the actor frozen first")
+    ppo.add_argument("--warmup-lr", type=float, default=3e-4, help="learning rate of the critic warm-up")
+    ppo.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
     ppo.add_argument("--out", default="models/ppo", help="run folder")
     bc = algos.add_parser("bc", help="behaviour cloning from the expert (optional DAgger)", formatter_class=fmt)
     bc.add_argument("--scenario", default="standard", help=mix_help)
@@ -246,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     bc.add_argument("--lr", type=float, default=1e-3, help="learning rate (cosine decay over each round)")
     bc.add_argument("--workers", type=int, default=1, help="processes recording episodes")
     bc.add_argument("--seed", type=int, default=0, help="seed of the network and of the training seeds")
+    bc.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
     bc.add_argument("--out", default="models/bc", help="run folder")
     rep = sub.add_parser("reproduce", help="the paper's Sec. VI experiment: figures and checked claims")
     rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")

@@ -113,7 +113,7 @@ def test_ppo_fine_tunes_from_bc(bc_run, tmp_path):
     bc, tuned = LearnedPolicy(None, out), LearnedPolicy(None, tmp_path)
     np.testing.assert_array_equal(bc.scaler.obs_rms.mean, tuned.scaler.obs_rms.mean)
     np.testing.assert_array_equal(bc.scaler.obs_rms.var, tuned.scaler.obs_rms.var)
-    assert float(tuned.model.policy.log_std.exp().max()) < 0.2
+    assert float(tuned.model.policy.log_std.detach().exp().max()) < 0.2
 
 
 def test_a_critic_warmup_leaves_the_actor_unchanged(bc_run, tmp_path):
@@ -162,3 +162,19 @@ def test_training_user_errors_are_one_line(argv, message, capsys, tmp_path):
     assert main(argv + ["--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_best_evaluated_checkpoint_is_selected_with_its_statistics(tmp_path):
+    from training.ppo import select_best
+
+    (tmp_path / "eval").mkdir()
+    (tmp_path / "checkpoints").mkdir()
+    np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=np.array([100, 200, 300]),
+             results=np.array([[1.0, 2.0], [5.0, 4.0], [3.0, 3.0]]), ep_lengths=np.ones((3, 2)))
+    for step in (100, 200, 300):
+        (tmp_path / "checkpoints" / f"rl_model_{step}_steps.zip").write_text(f"model {step}")
+        (tmp_path / "checkpoints" / f"rl_model_vecnormalize_{step}_steps.pkl").write_text(f"stats {step}")
+    assert select_best(tmp_path) == 200
+    assert (tmp_path / "model.zip").read_text() == "model 200" and (tmp_path / "vecnormalize.pkl").read_text() == "stats 200"
+    (tmp_path / "checkpoints" / "rl_model_vecnormalize_200_steps.pkl").unlink()  # the next best that has both files
+    assert select_best(tmp_path) == 300

@@ -11,14 +11,15 @@ From a BC run (``init_from``), so that fine-tuning keeps what BC learned:
 * the observation scaling of the BC run is kept fixed (:class:`training.common.FrozenStats`);
 * the exploration std starts at ``init_std`` (default 0.1 of the action range's half-width; from scratch
   the default is SB3's 1);
-* a critic warm-up of ``critic_warmup`` transitions with the actor frozen (the value net starts untrained,
-  and its first advantages would otherwise push the actor anywhere);
+* a critic warm-up of ``critic_warmup`` transitions with the actor frozen, at ``warmup_lr`` (the value net
+  starts untrained, and its first advantages would otherwise push the actor anywhere);
 * then actor and critic together, at the (small) ``learning_rate`` given.
 """
 
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 import pickle
 import time
@@ -26,6 +27,47 @@ from pathlib import Path
 
 from training import mixture
 from training.common import EVAL_SEEDS, POLICY_KWARGS, FlooredVecNormalize, FrozenStats, make_vec_env, save_run
+
+
+def _same_episodes_eval():
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    class SameEpisodesEval(EvalCallback):
+        """EvalCallback that replays the same evaluation episodes every time (the eval env is re-seeded
+        before each evaluation), so that evaluations, and the checkpoint selection, compare like with like."""
+
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.seed(0)
+            return super()._on_step()
+
+    return SameEpisodesEval
+
+
+def select_best(out: Path) -> int | None:
+    """Copy the checkpoint (model and its VecNormalize statistics) of the evaluation with the best mean
+    return into ``out``; returns its step, or None when no evaluation was made."""
+    import shutil
+
+    import numpy as np
+
+    path = out / "eval" / "evaluations.npz"
+    if not path.exists():
+        return None
+    ev = np.load(path)
+    steps, mean = ev["timesteps"], ev["results"].mean(axis=1)
+    for k in np.argsort(-mean, kind="stable"):  # the best evaluation that has its checkpoint
+        model = out / "checkpoints" / f"rl_model_{int(steps[k])}_steps.zip"
+        stats = out / "checkpoints" / f"rl_model_vecnormalize_{int(steps[k])}_steps.pkl"
+        if model.exists() and stats.exists():
+            shutil.copy(model, out / "model.zip")
+            shutil.copy(stats, out / "vecnormalize.pkl")
+            return int(steps[k])
+    return None
+
+
+def _constant(value: float):
+    return lambda _progress: value
 
 
 def _actor_params(policy):
@@ -50,12 +92,17 @@ def train_ppo(
     ent_coef: float = 0.0,
     init_std: float | None = None,
     critic_warmup: int = 0,
+    warmup_lr: float = 3e-4,
+    select: bool = True,
     **env_kwargs,
 ) -> dict:
-    """PPO from scratch or fine-tuned from ``init_from``; returns the run's config (also ``config.json``)."""
+    """PPO from scratch or fine-tuned from ``init_from``; returns the run's config (also ``config.json``).
+
+    With ``select`` the run folder's ``model.zip`` / ``vecnormalize.pkl`` are the checkpoint with the best
+    mean evaluation return (evaluation seeds only; :func:`select_best`); the last one is in ``final/``."""
     import torch
     from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CheckpointCallback
 
     if init_from is not None:
         init_from = Path(init_from)
@@ -90,9 +137,10 @@ def train_ppo(
     eval_env = FlooredVecNormalize(eval_base, training=False, norm_reward=False, clip_obs=10.0)
     eval_env.seed(0)
     every = max(1, eval_every // vec.num_envs)
+    _SameEpisodesEval = _same_episodes_eval()
     callbacks = [
-        EvalCallback(eval_env, n_eval_episodes=eval_episodes * eval_env.num_envs, eval_freq=every, log_path=str(out / "eval"),
-                     best_model_save_path=str(out / "best"), deterministic=True, verbose=0),
+        _SameEpisodesEval(eval_env, n_eval_episodes=eval_episodes * eval_env.num_envs, eval_freq=every, log_path=str(out / "eval"),
+                     best_model_save_path=None, deterministic=True, verbose=0),
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
     ]
     t0 = time.perf_counter()
@@ -100,17 +148,25 @@ def train_ppo(
     if warm:
         for p in _actor_params(model.policy):
             p.requires_grad_(False)
+        model.lr_schedule = _constant(warmup_lr)  # the critic starts from scratch: its own, larger rate
         model.learn(warm, callback=callbacks, progress_bar=progress, reset_num_timesteps=False)
         for p in _actor_params(model.policy):
             p.requires_grad_(True)
+        model.lr_schedule = _constant(learning_rate)
     model.learn(timesteps - warm, callback=callbacks, progress_bar=progress, reset_num_timesteps=init_from is None and not warm)
     elapsed = time.perf_counter() - t0
+    save_run(model, vec, out / "final", {})
+    selected = select_best(out) if select else None
     config = {"algo": "ppo", "scenario": mixture.label(parts), "timesteps": timesteps, "copies": copies, "rows": vec.num_envs,
               "workers": workers, "seed": seed, "init_from": str(init_from) if init_from else None, "n_steps": n_steps,
               "batch_size": batch_size, "n_epochs": n_epochs, "learning_rate": learning_rate, "ent_coef": ent_coef,
-              "init_std": init_std, "critic_warmup": warm, "env_kwargs": env_kwargs,
-              "seconds": elapsed, "transitions_per_second": timesteps / elapsed}
-    save_run(model, vec, out, config)
+              "init_std": init_std, "critic_warmup": warm, "warmup_lr": warmup_lr if warm else None, "env_kwargs": env_kwargs,
+              "seconds": elapsed, "transitions_per_second": timesteps / elapsed,
+              "selected_checkpoint": selected}
+    if selected is None:
+        save_run(model, vec, out, config)
+    else:
+        (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
     vec.close()
     eval_env.close()
     return config
