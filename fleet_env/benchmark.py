@@ -237,7 +237,8 @@ def summary_markdown(result: dict) -> str:
                 continue
             ratios = [err([get[(p, sc, conditions[0])]]) / err([get[("expert", sc, conditions[0])]]) for sc in scenarios]
             mean = float(np.mean(ratios)) if not any(math.isnan(r) for r in ratios) else math.nan
-            lines.append(f"| {p} | " + " | ".join(_fmt(r) + "x" for r in ratios) + f" | {_fmt(mean)}x |")
+            lines.append(f"| {p} | " + " | ".join(_fmt(r, ".2f") + ("" if math.isnan(r) else "x") for r in ratios)
+                         + f" | {_fmt(mean)}{'' if math.isnan(mean) else 'x'} |")
     return "\n".join(lines) + "\n"
 
 

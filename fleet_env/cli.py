@@ -150,7 +150,7 @@ def _train(args) -> int:
             config = train_ppo(args.scenario, args.timesteps, args.out, args.copies, args.workers, args.seed, args.init_from,
                                args.eval_every, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs,
                                learning_rate=args.lr, ent_coef=args.ent_coef, init_std=args.init_std, critic_warmup=args.critic_warmup,
-                               warmup_lr=args.warmup_lr)
+                               warmup_lr=args.warmup_lr, bc_steps=args.bc_steps, bc_lr=args.bc_lr)
         else:
             from training.bc import train_bc
 
@@ -241,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
     ppo.add_argument("--init-std", type=float, default=None, help="initial exploration std (default 1; 0.1 with --init-from)")
     ppo.add_argument("--critic-warmup", type=int, default=0, help="with --init-from: transitions with the actor frozen first")
     ppo.add_argument("--warmup-lr", type=float, default=3e-4, help="learning rate of the critic warm-up")
+    ppo.add_argument("--bc-steps", type=int, default=0, help="with --init-from: BC regression steps on its demos.npz after every PPO update")
+    ppo.add_argument("--bc-lr", type=float, default=1e-4, help="learning rate of the BC term")
     ppo.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
     ppo.add_argument("--out", default="models/ppo", help="run folder")
     bc = algos.add_parser("bc", help="behaviour cloning from the expert (optional DAgger)", formatter_class=fmt)

@@ -178,3 +178,20 @@ def test_the_best_evaluated_checkpoint_is_selected_with_its_statistics(tmp_path)
     assert (tmp_path / "model.zip").read_text() == "model 200" and (tmp_path / "vecnormalize.pkl").read_text() == "stats 200"
     (tmp_path / "checkpoints" / "rl_model_vecnormalize_200_steps.pkl").unlink()  # the next best that has both files
     assert select_best(tmp_path) == 300
+
+
+def test_the_bc_term_trains_the_actor_on_the_demonstrations(bc_run, tmp_path):
+    """With PPO's own learning rate at 0 only the BC term can move the actor: it does, and the BC run's
+    demonstrations are required for it."""
+    import torch
+
+    from training.ppo import _actor_params, train_ppo
+
+    out, _ = bc_run
+    train_ppo("paper", timesteps=768, out=tmp_path, copies=1, init_from=out, eval_every=10**9, progress=False,
+              n_steps=256, batch_size=128, n_epochs=1, learning_rate=0.0, bc_steps=3, max_steps=200)
+    before, after = LearnedPolicy(None, out).model.policy, LearnedPolicy(None, tmp_path).model.policy
+    assert not torch.equal(_actor_params(before)[0], _actor_params(after)[0])
+    with pytest.raises(ValueError, match="a BC term needs the BC run's demonstrations"):
+        train_ppo("paper", timesteps=256, out=tmp_path / "x", copies=1, init_from=tmp_path, eval_every=10**9,
+                  progress=False, n_steps=256, batch_size=128, bc_steps=3, max_steps=200)

@@ -1,7 +1,9 @@
 """Learning curves of the committed runs: ``python -m training.plot [--models models] [--out docs/learning_curves.png]``.
 
-PPO runs: mean episode return per follower (from ``monitor.csv``, smoothed over 20 episodes) and the held-out
-evaluation return (``eval/evaluations.npz``) against transitions; BC: regression loss per epoch.
+PPO runs: mean episode return per follower (from ``monitor.csv``, smoothed over 200 follower-episodes; the
+mixture's scenarios have different lengths, so this mixes them) and the mean return of the evaluations
+(``eval/evaluations.npz``: the same episodes on evaluation seeds every time) against transitions; BC:
+regression loss per epoch, DAgger rounds after one another.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ def main() -> None:
             rows = list(csv.DictReader(line for line in open(mon) if not line.startswith("#")))
             r = np.array([float(x["r"]) for x in rows])
             steps = np.cumsum([float(x["l"]) for x in rows])
-            k = 20
+            k = 200
             if len(r) >= k:
                 smooth = np.convolve(r, np.ones(k) / k, mode="valid")
                 # monitor rows are per follower row; transitions are summed over the rows that ended
@@ -39,7 +41,7 @@ def main() -> None:
             ev = run / "eval" / "evaluations.npz"
             if ev.exists():
                 d = np.load(ev)
-                axes[0].plot(d["timesteps"], d["results"].mean(axis=1), "o--", label=f"{run.name} (held-out eval)")
+                axes[0].plot(d["timesteps"], d["results"].mean(axis=1), "o--", label=f"{run.name} (evaluation seeds)")
         cfg = run / "config.json"
         if cfg.exists():
             c = json.loads(cfg.read_text())

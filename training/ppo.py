@@ -13,7 +13,9 @@ From a BC run (``init_from``), so that fine-tuning keeps what BC learned:
   the default is SB3's 1);
 * a critic warm-up of ``critic_warmup`` transitions with the actor frozen, at ``warmup_lr`` (the value net
   starts untrained, and its first advantages would otherwise push the actor anywhere);
-* then actor and critic together, at the (small) ``learning_rate`` given.
+* then actor and critic together, at the (small) ``learning_rate`` given;
+* optionally a BC term: ``bc_steps`` regression steps on the BC run's demonstrations (``demos.npz``, kept
+  beside it by ``fleet-env train bc``) after every PPO update, at ``bc_lr``.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ import math
 import pickle
 import time
 from pathlib import Path
+
+import numpy as np
 
 from training import mixture
 from training.common import EVAL_SEEDS, POLICY_KWARGS, FlooredVecNormalize, FrozenStats, make_vec_env, save_run
@@ -49,8 +53,6 @@ def select_best(out: Path) -> int | None:
     return into ``out``; returns its step, or None when no evaluation was made."""
     import shutil
 
-    import numpy as np
-
     path = out / "eval" / "evaluations.npz"
     if not path.exists():
         return None
@@ -64,6 +66,39 @@ def select_best(out: Path) -> int | None:
             shutil.copy(stats, out / "vecnormalize.pkl")
             return int(steps[k])
     return None
+
+
+def _bc_term(obs_norm, actions, steps: int, batch: int, lr: float, seed: int):
+    """A callback that, after every PPO update, takes ``steps`` regression steps of the actor's mean action
+    towards the expert's labels (the BC run's demonstrations), with an optimiser of its own: the BC term
+    that keeps the fine-tuned policy near what BC learned while PPO improves it. Idle while the actor is
+    frozen (critic warm-up)."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class BCTerm(BaseCallback):
+        def _init_callback(self) -> None:
+            if not hasattr(self, "opt"):
+                self.opt = torch.optim.Adam(_actor_params(self.model.policy)[:-1], lr=lr)
+                self.x, self.y = torch.as_tensor(obs_norm), torch.as_tensor(actions)
+                self.gen = torch.Generator().manual_seed(seed)
+
+        def _on_rollout_start(self) -> None:
+            policy = self.model.policy
+            if not policy.action_net.weight.requires_grad or self.model.num_timesteps == 0:
+                return
+            for _ in range(steps):
+                idx = torch.randint(len(self.x), (batch,), generator=self.gen)
+                loss = torch.mean((policy.get_distribution(self.x[idx]).distribution.mean - self.y[idx]) ** 2)
+                self.opt.zero_grad()
+                loss.backward()
+                self.opt.step()
+            self.logger.record("train/bc_loss", float(loss.detach()))
+
+        def _on_step(self) -> bool:
+            return True
+
+    return BCTerm()
 
 
 def _constant(value: float):
@@ -93,6 +128,8 @@ def train_ppo(
     init_std: float | None = None,
     critic_warmup: int = 0,
     warmup_lr: float = 3e-4,
+    bc_steps: int = 0,
+    bc_lr: float = 1e-4,
     select: bool = True,
     **env_kwargs,
 ) -> dict:
@@ -143,6 +180,13 @@ def train_ppo(
                      best_model_save_path=None, deterministic=True, verbose=0),
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
     ]
+    if init_from is not None and bc_steps:
+        demos = init_from / "demos.npz"
+        if not demos.exists():
+            raise ValueError(f"a BC term needs the BC run's demonstrations, {demos} is missing (rerun fleet-env train bc)")
+        data = np.load(demos)
+        x = vec._normalize_obs(data["obs"], vec.obs_rms).astype(np.float32)
+        callbacks.append(_bc_term(x, data["actions"], bc_steps, batch_size, bc_lr, seed))
     t0 = time.perf_counter()
     warm = min(critic_warmup, timesteps) if init_from is not None else 0
     if warm:
@@ -160,7 +204,8 @@ def train_ppo(
     config = {"algo": "ppo", "scenario": mixture.label(parts), "timesteps": timesteps, "copies": copies, "rows": vec.num_envs,
               "workers": workers, "seed": seed, "init_from": str(init_from) if init_from else None, "n_steps": n_steps,
               "batch_size": batch_size, "n_epochs": n_epochs, "learning_rate": learning_rate, "ent_coef": ent_coef,
-              "init_std": init_std, "critic_warmup": warm, "warmup_lr": warmup_lr if warm else None, "env_kwargs": env_kwargs,
+              "init_std": init_std, "critic_warmup": warm, "warmup_lr": warmup_lr if warm else None,
+              "bc_steps": bc_steps if init_from else 0, "bc_lr": bc_lr if init_from and bc_steps else None, "env_kwargs": env_kwargs,
               "seconds": elapsed, "transitions_per_second": timesteps / elapsed,
               "selected_checkpoint": selected}
     if selected is None:
