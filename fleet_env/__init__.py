@@ -13,14 +13,17 @@ Modules: :mod:`fleet_env.vehicle` (kinematics, eq. (1)), :mod:`fleet_env.world` 
 from fleet_env._version import __version__
 
 
-def parallel_env(scenario: str = "paper", render_mode: str | None = None, **overrides):
-    """The PettingZoo ParallelEnv (see :class:`fleet_env.parallel.FleetParallelEnv` for the spaces and options)."""
+def parallel_env(scenario="paper", render_mode: str | None = None, **overrides):
+    """The PettingZoo ParallelEnv (see :class:`fleet_env.parallel.FleetParallelEnv` for the spaces and options).
+
+    ``scenario``: a name (``paper``, ``random``, ``corridor``, ``slalom``, ``curves``), a built
+    :class:`fleet_env.scenarios.Scenario`, or a spec object with ``n_followers`` and ``build(rng)``."""
     from fleet_env.parallel import FleetParallelEnv
 
     return FleetParallelEnv(scenario=scenario, render_mode=render_mode, **overrides)
 
 
-def env(scenario: str = "paper", render_mode: str | None = None, **overrides):
+def env(scenario="paper", render_mode: str | None = None, **overrides):
     """The AEC version of :func:`parallel_env` (``pettingzoo.utils.parallel_to_aec``)."""
     from pettingzoo.utils import parallel_to_aec
 

@@ -136,10 +136,11 @@ class RenderConfig:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Everything an environment is built from. ``scenario`` names a registered scenario; its own fields
-    are overridden through ``scenario_options`` (validated by the scenario's spec)."""
+    """Everything an environment is built from. ``scenario`` names a registered scenario (its own fields
+    are overridden through ``scenario_options``, validated by the scenario's spec), or is a built
+    :class:`fleet_env.scenarios.Scenario` or a spec object with ``n_followers`` and ``build(rng)``."""
 
-    scenario: str = "paper"
+    scenario: Any = "paper"
     scenario_options: dict = field(default_factory=dict)
     max_steps: int | None = None
     reward: RewardConfig = field(default_factory=RewardConfig)

@@ -19,7 +19,7 @@ LEARNER = "follower_0"
 class FollowerEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    def __init__(self, scenario: str = "paper", render_mode: str | None = None, **overrides):
+    def __init__(self, scenario="paper", render_mode: str | None = None, **overrides):
         from baselines.expert import ExpertPolicy
         from fleet_env.parallel import FleetParallelEnv
 

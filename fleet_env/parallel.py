@@ -116,12 +116,13 @@ from fleet_env.world import World
 class FleetParallelEnv(ParallelEnv):
     metadata = {"name": "fleet_v1", "render_modes": ["human", "rgb_array"], "render_fps": 10, "is_parallelizable": True}
 
-    def __init__(self, scenario: str = "paper", render_mode: str | None = None, **overrides):
+    def __init__(self, scenario="paper", render_mode: str | None = None, **overrides):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.config = cfgmod.merge(cfgmod.EnvConfig(scenario=scenario), overrides)
         self.spec_ = make_spec(self.config.scenario, self.config.scenario_options)
-        if not self.spec_.seeded:  # a fixed layout: build (and validate) it now, once
+        self.seeded_layout = bool(getattr(self.spec_, "seeded", True))
+        if not self.seeded_layout:  # a fixed layout: build (and validate) it now, once
             self.scenario = self.spec_.build(None)
         self.render_mode = render_mode
         self.n_followers = self.spec_.n_followers
@@ -132,7 +133,7 @@ class FleetParallelEnv(ParallelEnv):
         self._build_spaces()
         self._np_random = None
         self._renderer = None
-        if self.spec_.seeded:
+        if self.seeded_layout:
             self.scenario = None
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / vm.T_S)))
 
@@ -182,7 +183,7 @@ class FleetParallelEnv(ParallelEnv):
             self._np_random, _ = seeding.np_random(seed)
         # ``options`` is accepted for API compatibility and unused: layouts come from the scenario config
         rng = self.np_random
-        if self.scenario is None or self.spec_.seeded:  # a fixed layout is built once
+        if self.scenario is None or self.seeded_layout:  # a fixed layout is built once
             self.scenario = self.spec_.build(rng)
         sc = self.scenario
         if sc.n_followers != self.n_followers:

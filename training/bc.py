@@ -32,7 +32,7 @@ def deterministic(env) -> bool:
     """Whether every reset of ``env`` gives the same episode under a deterministic policy: a fixed layout,
     the ideal link and localisation, and a noise-free lidar."""
     c = env.config
-    return not env.spec_.seeded and c.conditions.ideal_link and c.conditions.ideal_localisation and c.observation.lidar.noise_std == 0
+    return not env.seeded_layout and c.conditions.ideal_link and c.conditions.ideal_localisation and c.observation.lidar.noise_std == 0
 
 
 def _episode(task) -> dict:

@@ -43,7 +43,9 @@ def _parse_item(item) -> Part:
             raise ValueError(f"a mixture part given as a dict needs a 'scenario' key, got {sorted(item)}")
         kwargs = dict(item)
         opts = kwargs.get("scenario_options") or {}
-        label = kwargs["scenario"] + "".join(f" {k}={v}" for k, v in sorted(opts.items()))
+        sc = kwargs["scenario"]
+        name = sc if isinstance(sc, str) else getattr(getattr(sc, "scenario", sc), "name", type(sc).__name__)
+        label = name + "".join(f" {k}={v}" for k, v in sorted(opts.items()))
         return Part(label, kwargs)
     if not isinstance(item, str) or not item.strip():
         raise ValueError(f"a mixture part must be a scenario name, 'name:N' or a dict, got {item!r}")
