@@ -16,8 +16,9 @@ class Progress:
         self.n += n
         pct = int(100 * self.n / self.total)
         tty = sys.stderr.isatty()
-        if pct != self._last and (tty or pct % 10 == 0):  # a log gets one line per 10 %
-            self._last = pct
+        step = pct if tty else pct // 10  # a log gets a line each time a 10 % mark is passed
+        if step != self._last:
+            self._last = step
             bar = "#" * (pct // 4) + "." * (25 - pct // 4)
             sys.stderr.write(f"{chr(13) if tty else ''}{self.label} [{bar}] {pct:3d}% ({self.n}/{self.total}){' ' + note if note else ''}{'' if tty else chr(10)}")
             sys.stderr.flush()

@@ -7,6 +7,11 @@ import math
 import numpy as np
 
 
+class UsageError(ValueError):
+    """Bad input from the user of a command (a name, an option, a missing file), found before any work
+    starts: the command line prints it as one line and exits with 2; other errors keep their traceback."""
+
+
 def positive(name: str, value) -> float:
     """``value`` as a float, or ValueError naming ``name`` unless it is finite and > 0."""
     try:

@@ -8,7 +8,9 @@ random N = 2, ideal, 60 steps.
 
 Seeds: episode ``k`` of every cell is reset with ``BENCHMARK_SEED_BASE + k``. Training must draw its seeds
 from :data:`TRAIN_SEEDS` (0-499,999) and evaluate during training on :data:`EVAL_SEEDS` (500,000-999,999),
-so benchmark layouts are never trained on or selected on.
+so the benchmark's ``random`` layouts (and its noise) are never trained or selected on. The fixed layouts
+(``paper``, ``corridor``, ``slalom``, ``curves``) ignore the seed: under the ideal condition their benchmark
+episodes are the same as any training episode on them.
 
 Each episode is one task, run in its own process (``--workers``); tasks are independent and seeded, so
 the results do not depend on the number of workers. Outputs in ``DIR``: ``results.json`` (every episode and
@@ -141,6 +143,8 @@ def select_cells(suite: str, scenarios=None) -> list[Cell]:
     cells = SUITES[suite][0]
     if not scenarios:
         return list(cells)
+    # the training mixtures' spelling too: "random:2" for the cell "random N=2"
+    scenarios = [f"{s.partition(':')[0]} N={s.partition(':')[2]}" if ":" in s else s for s in scenarios]
     known = {c.label for c in cells} | {c.scenario for c in cells}
     bad = [s for s in scenarios if s not in known]
     if bad:

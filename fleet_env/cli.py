@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from fleet_env._progress import Progress as _Progress
+from fleet_env._validate import UsageError
 from fleet_env._version import __version__
 
 
@@ -140,6 +141,9 @@ def _train(args) -> int:
         print("training needs the train extra: pip install torch==2.13.0 'fleet-env[train]'", file=sys.stderr)
         return 2
     if args.threads is not None:
+        if args.threads < 1:
+            print(f"fleet-env train {args.algo}: --threads must be >= 1, got {args.threads}", file=sys.stderr)
+            return 2
         import torch
 
         torch.set_num_threads(args.threads)
@@ -150,14 +154,15 @@ def _train(args) -> int:
             config = train_ppo(args.scenario, args.timesteps, args.out, args.copies, args.workers, args.seed, args.init_from,
                                args.eval_every, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs,
                                learning_rate=args.lr, ent_coef=args.ent_coef, init_std=args.init_std, critic_warmup=args.critic_warmup,
-                               warmup_lr=args.warmup_lr, bc_steps=args.bc_steps, bc_lr=args.bc_lr)
+                               warmup_lr=args.warmup_lr, bc_steps=args.bc_steps, bc_lr=args.bc_lr, max_steps=args.max_steps)
         else:
             from training.bc import train_bc
 
             config = train_bc(args.scenario, args.episodes, args.out, args.epochs, args.dagger, args.dagger_episodes,
-                              seed=args.seed, batch_size=args.batch_size, learning_rate=args.lr, workers=args.workers)
+                              seed=args.seed, batch_size=args.batch_size, learning_rate=args.lr, workers=args.workers,
+                              max_steps=args.max_steps)
             config.pop("losses", None)
-    except ValueError as exc:
+    except UsageError as exc:
         print(f"fleet-env train {args.algo}: {exc}", file=sys.stderr)
         return 2
     print(json.dumps(config, indent=2, default=str))
@@ -198,6 +203,13 @@ def _show(frame, window, fps):
     return window
 
 
+class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Appends "(default: X)" to an option's help unless X is None (those say their default in words)."""
+
+    def _get_help_string(self, action):
+        return action.help if action.default is None else super()._get_help_string(action)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="fleet-env", description="fleet_env command line")
     parser.add_argument("--version", action="version", version=f"fleet-env {__version__}")
@@ -222,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     bench.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
     train = sub.add_parser("train", help="train learned followers (needs the train extra)")
     algos = train.add_subparsers(dest="algo", required=True)
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = _DefaultsFormatter
     mix_help = ("scenario or mixture: NAME, NAME:N (random with N followers), comma-separated parts "
                 "(paper,random:2,random:4,random:6,corridor,slalom,curves) or a suite name (standard)")
     ppo = algos.add_parser("ppo", help="PPO with parameter sharing", formatter_class=fmt)
@@ -244,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     ppo.add_argument("--bc-steps", type=int, default=0, help="with --init-from: BC regression steps on its demos.npz after every PPO update")
     ppo.add_argument("--bc-lr", type=float, default=1e-4, help="learning rate of the BC term")
     ppo.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
+    ppo.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
     ppo.add_argument("--out", default="models/ppo", help="run folder")
     bc = algos.add_parser("bc", help="behaviour cloning from the expert (optional DAgger)", formatter_class=fmt)
     bc.add_argument("--scenario", default="standard", help=mix_help)
@@ -256,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     bc.add_argument("--workers", type=int, default=1, help="processes recording episodes")
     bc.add_argument("--seed", type=int, default=0, help="seed of the network and of the training seeds")
     bc.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
+    bc.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
     bc.add_argument("--out", default="models/bc", help="run folder")
     rep = sub.add_parser("reproduce", help="the paper's Sec. VI experiment: figures and checked claims")
     rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")

@@ -180,6 +180,24 @@ def test_a_collision_terminates_the_colliders_and_truncates_the_others():
     assert rewards["follower_0"] < -5 <= 0 <= rewards["follower_1"]  # only the collider pays
 
 
+def test_a_leader_contact_truncates_every_follower(monkeypatch):
+    """The leader is part of the environment: its contact cuts every follower's episode short."""
+    from fleet_env.world import Contact, StepResult
+
+    env = fleet_env.parallel_env("paper", max_steps=300)
+    env.reset(seed=0)
+    real = env.world.step
+
+    def leader_hits_the_box(v, g):
+        res = real(v, g)
+        return StepResult([Contact("obstacle", 0, 0, (0.0, 0.0))], res.held)
+
+    monkeypatch.setattr(env.world, "step", leader_hits_the_box)
+    _, rewards, terms, truncs, infos = env.step({a: np.zeros(2) for a in env.agents})
+    assert not any(terms.values()) and all(truncs.values()) and not env.agents
+    assert all(not i["collision"] for i in infos.values()) and all(r >= 0 for r in rewards.values())
+
+
 def test_collision_can_be_told_not_to_end_the_episode():
     env = fleet_env.parallel_env("paper", termination={"end_on_collision": False}, max_steps=300)
     env.reset(seed=0)

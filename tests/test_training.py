@@ -45,16 +45,19 @@ def test_bc_records_a_fixed_layout_once_and_fits_the_expert_actions(bc_run):
 
 
 def test_bc_action_error_on_unseen_expert_data_is_small(bc_run):
-    """On an expert episode of a layout the run never saw, the learned action is within 0.1 (RMS, in the
-    [-1, 1] action units) of the expert's."""
+    """On a whole expert episode of a layout the run never saw (turns, obstacles), the learned action's RMS
+    error is below 0.6 of the expert action's own spread, for speed and steering alike: a constant
+    predictor scores 1.0 at best, an untrained network worse."""
     from training.bc import _episode
 
     out, _ = bc_run
-    held_out = _episode((0, {"scenario": "random", "scenario_options": {"n_followers": 2}, "max_steps": 300}, 777, None, 0))
+    held_out = _episode((0, {"scenario": "random", "scenario_options": {"n_followers": 2}}, 777, None, 0))
     policy = LearnedPolicy(None, out)
     pred = np.concatenate([policy.act({"follower_0": row})["follower_0"][None] for row in held_out["obs"]])
-    rms = float(np.sqrt(np.mean((pred - held_out["actions"]) ** 2)))
-    assert rms < 0.1, rms
+    rms = np.sqrt(np.mean((pred - held_out["actions"]) ** 2, axis=0))
+    spread = held_out["actions"].std(axis=0)
+    assert spread.min() > 0.1  # the episode does exercise both actions
+    assert np.all(rms < 0.6 * spread), (rms, spread)
 
 
 def test_the_observation_scaling_has_a_floor():
@@ -102,6 +105,8 @@ def test_save_load_round_trip_reproduces_actions(tmp_path):
 
 
 def test_ppo_fine_tunes_from_bc(bc_run, tmp_path):
+    import torch
+
     from training.ppo import train_ppo
 
     out, _ = bc_run
@@ -114,6 +119,10 @@ def test_ppo_fine_tunes_from_bc(bc_run, tmp_path):
     np.testing.assert_array_equal(bc.scaler.obs_rms.mean, tuned.scaler.obs_rms.mean)
     np.testing.assert_array_equal(bc.scaler.obs_rms.var, tuned.scaler.obs_rms.var)
     assert float(tuned.model.policy.log_std.detach().exp().max()) < 0.2
+    # after the 512 warm-up transitions the actor trains again
+    from training.ppo import _actor_params
+
+    assert not all(torch.equal(p, q) for p, q in zip(_actor_params(bc.model.policy)[:-1], _actor_params(tuned.model.policy)[:-1]))
 
 
 def test_a_critic_warmup_leaves_the_actor_unchanged(bc_run, tmp_path):
@@ -195,3 +204,22 @@ def test_the_bc_term_trains_the_actor_on_the_demonstrations(bc_run, tmp_path):
     with pytest.raises(ValueError, match="a BC term needs the BC run's demonstrations"):
         train_ppo("paper", timesteps=256, out=tmp_path / "x", copies=1, init_from=tmp_path, eval_every=10**9,
                   progress=False, n_steps=256, batch_size=128, bc_steps=3, max_steps=200)
+
+
+def test_a_real_run_keeps_its_best_checkpoint_and_ignores_an_earlier_run(tmp_path):
+    import json
+
+    from training.ppo import train_ppo
+
+    kw = dict(out=tmp_path, copies=1, progress=False, n_steps=64, batch_size=128, n_epochs=1, max_steps=40)
+    config = train_ppo("paper", 512, eval_every=128, **kw)
+    step = config["selected_checkpoint"]
+    ev = np.load(tmp_path / "eval" / "evaluations.npz")
+    assert step == int(ev["timesteps"][np.argmax(ev["results"].mean(axis=1))])
+    ckpt = tmp_path / "checkpoints" / f"rl_model_{step}_steps.zip"
+    assert (tmp_path / "model.zip").read_bytes() == ckpt.read_bytes()
+    # a second run in the same folder without an evaluation keeps its own last weights
+    config = train_ppo("paper", 128, eval_every=10**6, **kw)
+    assert config["selected_checkpoint"] is None and not list((tmp_path / "checkpoints").glob("*"))
+    assert (tmp_path / "model.zip").read_bytes() == (tmp_path / "final" / "model.zip").read_bytes()
+    assert json.loads((tmp_path / "final" / "config.json").read_text())["timesteps"] == 128

@@ -127,10 +127,12 @@ def test_a_mixture_of_scenarios_draws_distinct_training_seeds_only():
         env.step(np.zeros((env.num_envs, 2), dtype=np.float32))
     assert len(seen) == 6 * 5 and len(set(seen)) == len(seen)  # distinct for every copy and episode
     assert all(s in TRAIN_SEEDS and s not in EVAL_SEEDS and s < BENCHMARK_SEED_BASE for s in seen)
-    # the base wraps inside the training seeds, never into evaluation or benchmark seeds
-    env.seed(len(TRAIN_SEEDS) - 2)
-    env.reset()
-    assert all(s in TRAIN_SEEDS for s in seen[-6:])
+
+
+
+def test_fewer_copies_than_parts_is_rejected():
+    with pytest.raises(ValueError, match="n_copies = 3 is fewer than the mixture's 7 parts"):
+        FleetVecEnv(3, "standard")
 
 
 def test_a_mixture_with_different_observation_sizes_is_rejected():

@@ -9,7 +9,8 @@ it is recorded once per round. Every follower's (observation, expert action) pai
 episodes, r for DAgger round r).
 
 The network is SB3's PPO ``MlpPolicy`` (same as ``training.ppo``), trained by regression of its mean action
-on the expert's, on observations scaled with the demonstrations' statistics and the std floor of
+on the expert's, on observations scaled with the statistics of the expert's own demonstrations (round 0;
+DAgger rounds keep that scaling) and the std floor of
 :data:`training.common.OBS_STD_FLOOR` (saved as a VecNormalize, so ``fleet-env train ppo --init-from`` can
 fine-tune it). DAgger: the learner drives, the expert labels, the new samples join the data and the
 network is trained again. Episodes run in ``workers`` processes; results do not depend on their number.
@@ -24,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from fleet_env._progress import Progress
+from fleet_env._validate import UsageError
 from training import mixture
 from training.common import POLICY_KWARGS, LearnedPolicy, make_vec_env, save_run
 
@@ -144,15 +146,23 @@ def train_bc(
     import torch
     from stable_baselines3 import PPO
 
-    torch.manual_seed(seed)
     if max_steps:
         env_kwargs["max_steps"] = max_steps
-    parts = mixture.parse(scenario, **env_kwargs)
+    try:  # every check before any work
+        for name, value in (("episodes", episodes), ("epochs", epochs), ("batch_size", batch_size), ("workers", workers)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if isinstance(dagger, bool) or not isinstance(dagger, int) or dagger < 0 or (dagger and dagger_episodes < 1):
+            raise ValueError(f"dagger must be an integer >= 0 and dagger_episodes >= 1, got {dagger!r}, {dagger_episodes!r}")
+        parts = mixture.parse(scenario, **env_kwargs)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    torch.manual_seed(seed)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     data = record(parts, episodes, seed, workers=workers, progress=progress)
-    vec = make_vec_env(scenario, 1, **env_kwargs)
+    vec = make_vec_env(scenario, len(parts), **env_kwargs)  # for the spaces and the scaling statistics
     vec.obs_rms.mean = data["obs"].mean(axis=0).astype(np.float64)
     vec.obs_rms.var = data["obs"].var(axis=0).astype(np.float64)
     vec.obs_rms.count = len(data["obs"])

@@ -22,7 +22,9 @@ POLICY_KWARGS = {"net_arch": {"pi": [128, 128], "vf": [128, 128]}}
 #: Observation scaling floor: no dimension's std is taken below this share of the width of its bounds
 #: (``high - low`` of the observation space), so an in-bounds value the data never showed (a wall on a beam
 #: that always read max_range) is at most 1 / OBS_STD_FLOOR = 50 stds from the mean before the clip at 10,
-#: never thousands.
+#: never thousands. With an expert that tracks well the floor is also above the data's spread of e_x, e_y
+#: (0.8 m against ~0.2 m) and cos e_theta: those inputs are then scaled in physical units rather than by the
+#: data (about 4x smaller); the committed models were trained so (each model's floor is saved with it).
 OBS_STD_FLOOR = 0.02
 
 
@@ -48,9 +50,14 @@ class FlooredVecNormalize(VecNormalize):
         super().__init__(venv, **kwargs)
         self.std_floor = std_floor(venv.observation_space)
 
+    def _std(self, obs_rms) -> np.ndarray:
+        return np.maximum(np.sqrt(obs_rms.var + self.epsilon), self.std_floor)
+
     def _normalize_obs(self, obs, obs_rms):
-        std = np.maximum(np.sqrt(obs_rms.var + self.epsilon), self.std_floor)
-        return np.clip((obs - obs_rms.mean) / std, -self.clip_obs, self.clip_obs)
+        return np.clip((obs - obs_rms.mean) / self._std(obs_rms), -self.clip_obs, self.clip_obs)
+
+    def _unnormalize_obs(self, obs, obs_rms):
+        return obs * self._std(obs_rms) + obs_rms.mean
 
 
 def make_vec_env(scenario, copies: int, workers: int = 0, normalize: bool = True, monitor: str | None = None, seeds=None, **env_kwargs):

@@ -4,11 +4,15 @@ A mixture is written as a comma-separated list of parts, or as the name of a ben
 
 * ``"paper"``: one scenario; ``"random:4"``: ``random`` with ``n_followers=4``;
 * ``"paper,random:2,random:4,random:6,corridor,slalom,curves"``: seven parts;
-* ``"standard"``: the scenarios of the benchmark's ``standard`` suite (the same seven parts), so a model
-  trained on it has seen every kind of layout the benchmark measures (on other seeds).
+* ``"standard"``: the scenarios of the benchmark's ``standard`` suite (the same seven parts); a suite cell's
+  label (``"random N=2"``) is accepted as a part too, so a run's recorded mixture parses back. A model
+  trained on it has seen every kind of layout the benchmark measures: the ``random`` ones on other seeds,
+  while the fixed layouts (``paper``, ``corridor``, ``slalom``, ``curves``) ignore the seed, so under the
+  ideal condition their benchmark episodes are episodes the model was trained on.
 
 From Python a mixture can also be a list whose items are such strings or dicts of env keyword arguments
-(``{"scenario": "random", "scenario_options": {"n_followers": 5}}``). Every part must give observations of
+(``{"scenario": "random", "scenario_options": {"n_followers": 5}}``), built Scenarios or spec objects with
+``build(rng)`` (one alone is a one-part mixture). Every part must give observations of
 the same size (parameter sharing feeds every follower to one network); a mixture whose parts differ is
 rejected, naming both.
 
@@ -37,7 +41,15 @@ class Part:
         return self.kwargs["scenario"]
 
 
+def _suite_labels() -> dict:
+    """Suite cell labels (``"random N=2"``) -> their env kwargs, so a run's recorded label parses back."""
+    return {c.label: {"scenario": c.scenario, "scenario_options": dict(c.options)} for cells, _ in SUITES.values() for c in cells}
+
+
 def _parse_item(item) -> Part:
+    if not isinstance(item, (str, dict)):  # a built Scenario or a spec object with build(rng)
+        name = getattr(getattr(item, "scenario", item), "name", type(item).__name__)
+        return Part(str(name), {"scenario": item})
     if isinstance(item, dict):
         if "scenario" not in item:
             raise ValueError(f"a mixture part given as a dict needs a 'scenario' key, got {sorted(item)}")
@@ -48,7 +60,10 @@ def _parse_item(item) -> Part:
         label = name + "".join(f" {k}={v}" for k, v in sorted(opts.items()))
         return Part(label, kwargs)
     if not isinstance(item, str) or not item.strip():
-        raise ValueError(f"a mixture part must be a scenario name, 'name:N' or a dict, got {item!r}")
+        raise ValueError(f"a mixture part must be a scenario name, 'name:N', a dict or a Scenario, got {item!r}")
+    known = _suite_labels()
+    if item.strip() in known:
+        return Part(item.strip(), dict(known[item.strip()]))
     name, sep, n = item.strip().partition(":")
     if not sep:
         return Part(name, {"scenario": name})
@@ -66,11 +81,17 @@ def parse(mixture, **common) -> list[Part]:
 
     if isinstance(mixture, str) and mixture.strip() in SUITES:
         cells, _ = SUITES[mixture.strip()]
-        items = [{"scenario": c.scenario, "scenario_options": dict(c.options), **({"max_steps": c.max_steps} if c.max_steps else {})} for c in cells]
+        # a cell's own max_steps (the tiny suite's) unless the caller gives one
+        items = [{"scenario": c.scenario, "scenario_options": dict(c.options), **({"max_steps": c.max_steps} if c.max_steps and "max_steps" not in common else {})} for c in cells]
         labels = [c.label for c in cells]
         parts = [Part(lab, it) for lab, it in zip(labels, items)]
     else:
-        items = mixture.split(",") if isinstance(mixture, str) else list(mixture)
+        if isinstance(mixture, str):
+            items = mixture.split(",")
+        elif isinstance(mixture, (list, tuple)):
+            items = list(mixture)
+        else:  # one dict, Scenario or spec
+            items = [mixture]
         if not items:
             raise ValueError("a mixture needs at least one scenario")
         parts = [_parse_item(it) for it in items]

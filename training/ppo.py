@@ -24,11 +24,13 @@ import importlib.util
 import json
 import math
 import pickle
+import shutil
 import time
 from pathlib import Path
 
 import numpy as np
 
+from fleet_env._validate import UsageError
 from training import mixture
 from training.common import EVAL_SEEDS, POLICY_KWARGS, FlooredVecNormalize, FrozenStats, make_vec_env, save_run
 
@@ -51,8 +53,6 @@ def _same_episodes_eval():
 def select_best(out: Path) -> int | None:
     """Copy the checkpoint (model and its VecNormalize statistics) of the evaluation with the best mean
     return into ``out``; returns its step, or None when no evaluation was made."""
-    import shutil
-
     path = out / "eval" / "evaluations.npz"
     if not path.exists():
         return None
@@ -141,13 +141,30 @@ def train_ppo(
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import CheckpointCallback
 
-    if init_from is not None:
-        init_from = Path(init_from)
-        if not (init_from / "model.zip").exists():
-            raise ValueError(f"no trained model at {init_from} (expected {init_from / 'model.zip'})")
-    parts = mixture.parse(scenario, **env_kwargs)
-    copies = copies or max(4, 2 * len(parts))
+    try:  # every check before any work
+        if init_from is not None:
+            init_from = Path(init_from)
+            if not (init_from / "model.zip").exists():
+                raise ValueError(f"no trained model at {init_from} (expected {init_from / 'model.zip'})")
+        for name, value in (("timesteps", timesteps), ("n_steps", n_steps), ("batch_size", batch_size), ("n_epochs", n_epochs), ("eval_every", eval_every)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if init_std is not None and not init_std > 0:
+            raise ValueError(f"init_std must be positive, got {init_std!r}")
+        demos = None
+        if init_from is not None and bc_steps:
+            demos = init_from / "demos.npz"
+            if not demos.exists():
+                raise ValueError(f"a BC term needs the BC run's demonstrations, {demos} is missing (rerun fleet-env train bc)")
+        parts = mixture.parse(scenario, **env_kwargs)
+        copies = max(4, 2 * len(parts)) if copies is None else copies
+        if copies < len(parts):
+            raise ValueError(f"--copies {copies} is fewer than the mixture's {len(parts)} parts")
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     out = Path(out)
+    for old in ("eval", "checkpoints", "final"):  # an earlier run's evaluations must not be selected from
+        shutil.rmtree(out / old, ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)
     base = make_vec_env(scenario, copies, workers, normalize=False, monitor=str(out / "monitor.csv"), **env_kwargs)
     vec = FlooredVecNormalize(base, norm_obs=True, norm_reward=True, clip_obs=10.0)
@@ -163,12 +180,12 @@ def train_ppo(
             frozen.mean, frozen.var, frozen.count = rms.mean, rms.var, rms.count
             vec.obs_rms = frozen
         with torch.no_grad():
-            model.policy.log_std.fill_(math.log(init_std or 0.1))
+            model.policy.log_std.fill_(math.log(0.1 if init_std is None else init_std))
         model.set_random_seed(seed)
     else:
         model = PPO("MlpPolicy", vec, seed=seed, n_steps=n_steps, batch_size=batch_size, n_epochs=n_epochs,
                     learning_rate=learning_rate, gamma=0.99, gae_lambda=0.95, ent_coef=ent_coef,
-                    policy_kwargs=dict(POLICY_KWARGS, log_std_init=math.log(init_std or 1.0)), tensorboard_log=tb, device="cpu", verbose=0)
+                    policy_kwargs=dict(POLICY_KWARGS, log_std_init=math.log(1.0 if init_std is None else init_std)), tensorboard_log=tb, device="cpu", verbose=0)
     vec.seed(seed)
     eval_base = make_vec_env(scenario, len(parts), normalize=False, seeds=EVAL_SEEDS, **env_kwargs)
     eval_env = FlooredVecNormalize(eval_base, training=False, norm_reward=False, clip_obs=10.0)
@@ -180,10 +197,7 @@ def train_ppo(
                      best_model_save_path=None, deterministic=True, verbose=0),
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
     ]
-    if init_from is not None and bc_steps:
-        demos = init_from / "demos.npz"
-        if not demos.exists():
-            raise ValueError(f"a BC term needs the BC run's demonstrations, {demos} is missing (rerun fleet-env train bc)")
+    if demos is not None:
         data = np.load(demos)
         x = vec._normalize_obs(data["obs"], vec.obs_rms).astype(np.float32)
         callbacks.append(_bc_term(x, data["actions"], bc_steps, batch_size, bc_lr, seed))
@@ -199,7 +213,6 @@ def train_ppo(
         model.lr_schedule = _constant(learning_rate)
     model.learn(timesteps - warm, callback=callbacks, progress_bar=progress, reset_num_timesteps=init_from is None and not warm)
     elapsed = time.perf_counter() - t0
-    save_run(model, vec, out / "final", {})
     selected = select_best(out) if select else None
     config = {"algo": "ppo", "scenario": mixture.label(parts), "timesteps": timesteps, "copies": copies, "rows": vec.num_envs,
               "workers": workers, "seed": seed, "init_from": str(init_from) if init_from else None, "n_steps": n_steps,
@@ -208,6 +221,7 @@ def train_ppo(
               "bc_steps": bc_steps if init_from else 0, "bc_lr": bc_lr if init_from and bc_steps else None, "env_kwargs": env_kwargs,
               "seconds": elapsed, "transitions_per_second": timesteps / elapsed,
               "selected_checkpoint": selected}
+    save_run(model, vec, out / "final", config)  # the last weights
     if selected is None:
         save_run(model, vec, out, config)
     else:

@@ -2,7 +2,7 @@
 
 ``FleetVecEnv(n_copies=4, scenario="paper", workers=0, **env_kwargs)``: ``scenario`` is one scenario or a
 mixture (``"paper,random:2,random:6"``, ``"standard"``, see :mod:`training.mixture`); copy ``k`` plays part
-``k mod len(parts)``. Rows are the copies' followers in order: ``num_envs`` is the sum of their follower
+```k mod len(parts)`` (``n_copies`` must be at least the number of parts). Rows are the copies' followers in order: ``num_envs`` is the sum of their follower
 counts, and copy k's ``follower_i`` is row ``offsets[k] + i``.
 
 * Seeding: ``seed(s)`` (what ``PPO(..., seed=s)`` calls) makes copy k play its episode j on training seed
@@ -42,8 +42,7 @@ class _Copies:
         self.envs = [FleetParallelEnv(**kw) for kw in kwargs_per_copy]
         self.agents = [list(env.possible_agents) for env in self.envs]
         self.ids, self.n_total, self.seeds = list(ids), n_total, seeds
-        # never seeded: a random base (``reset`` with a base restarts the count from it)
-        self.base = [int(np.random.default_rng().integers(len(seeds)))] * len(self.envs)
+        self.base = [0] * len(self.envs)  # set by the first reset
         self.episode = [0] * len(self.envs)
 
     @staticmethod
@@ -112,6 +111,9 @@ class FleetVecEnv(VecEnv):
         if not isinstance(workers, int) or workers < 0 or workers == 1 or workers > n_copies:
             raise ValueError(f"workers must be 0 (in process) or 2..n_copies, got {workers!r}")
         self.parts = mixture.parse(scenario, **env_kwargs)
+        if n_copies < len(self.parts):
+            raise ValueError(f"n_copies = {n_copies} is fewer than the mixture's {len(self.parts)} parts "
+                             f"({mixture.label(self.parts)}): some would never be played")
         self.copy_kwargs = [self.parts[k % len(self.parts)].kwargs for k in range(n_copies)]
         probes = {p.label: FleetParallelEnv(**p.kwargs) for p in self.parts}
         self.copy_labels = [self.parts[k % len(self.parts)].label for k in range(n_copies)]
@@ -139,13 +141,19 @@ class FleetVecEnv(VecEnv):
         else:
             self._local = _Copies(self.copy_kwargs, list(range(n_copies)), n_copies, seeds)
         self._actions = None
+        self._started = False
+        self._unseeded_base = int(np.random.default_rng().integers(len(seeds)))  # if seed() is never called
         super().__init__(int(self.offsets[-1]), probe.observation_space(self.agents[0]), probe.action_space(self.agents[0]))
 
     # ------------------------------------------------------------------ copies <-> rows
     def _copy_bases(self) -> list | None:
-        """Each copy's base seed: the one ``seed(s)`` set (the same for all: episode_seed spreads them); None
-        when no seed was set (every copy goes on with its next training seed)."""
+        """Each copy's base seed: the one ``seed(s)`` set (the same for all: episode_seed spreads them), one
+        drawn at construction on a first reset without a seed, else None (every copy goes on with its
+        next seed)."""
         s = self._seeds[0] if self._seeds else None
+        if s is None and not self._started:
+            s = self._unseeded_base
+        self._started = True
         return None if s is None else [int(s)] * self.n_copies
 
     @staticmethod
