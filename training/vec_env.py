@@ -2,14 +2,16 @@
 
 ``FleetVecEnv(n_copies=4, scenario="paper", workers=0, **env_kwargs)``: ``scenario`` is one scenario or a
 mixture (``"paper,random:2,random:6"``, ``"standard"``, see :mod:`training.mixture`); copy ``k`` plays part
-```k mod len(parts)`` (``n_copies`` must be at least the number of parts). Rows are the copies' followers in order: ``num_envs`` is the sum of their follower
-counts, and copy k's ``follower_i`` is row ``offsets[k] + i``.
+``k mod len(parts)`` (``n_copies`` must be at least the number of parts). Rows are the copies' followers in
+order: ``num_envs`` is the sum of their follower counts, and copy k's ``follower_i`` is row
+``offsets[k] + i``.
 
 * Seeding: ``seed(s)`` (what ``PPO(..., seed=s)`` calls) makes copy k play its episode j on training seed
   ``training.mixture.episode_seed(s, k, K, j)``: distinct for every copy and episode, always in
   ``fleet_env.benchmark.TRAIN_SEEDS``, never an evaluation or benchmark seed. Without ``seed()`` the base is
-  drawn at random. ``seeds`` (default ``TRAIN_SEEDS``) is the range every seed falls in; evaluation during
-  training passes ``EVAL_SEEDS``. Fixed layouts (``paper``, ...) ignore the seed but their noise (conditions) does not.
+  drawn at random (once, in this process). ``seeds`` (default ``TRAIN_SEEDS``) is the range every seed
+  falls in; evaluation during training passes ``EVAL_SEEDS``. Fixed layouts (``paper``, ...) ignore the
+  seed; their noise (conditions) does not.
 * Auto-reset: on the last step of an episode the returned observation is the new episode's first one, and
   ``infos[row]["terminal_observation"]`` holds the last one; ``infos[row]["TimeLimit.truncated"]`` is True
   for every follower the env truncated (the horizon, or another vehicle's collision) and False for the
