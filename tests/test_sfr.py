@@ -126,3 +126,14 @@ def test_reconfiguration_argument_errors():
         fm.Reconfiguration(A, [[-5.0, np.nan], [-5.0, 3.0]], LINE)
     with pytest.raises(ValueError, match="A is 2x2"):
         fm.Reconfiguration(A, fm.line(3), fm.triangle(3))
+
+
+def test_eq18_is_necessary_only_and_certify_is_the_exact_test():
+    """With the Fig. 9 gains and d_T_min = 0.95 m, eq. (18) holds at the start while the exact trajectory
+    brings the targets to 0.894 m: eq. (18) cannot certify safety, certify does."""
+    A = fm.reconfiguration_matrix([-0.5, -1.0], {(0, 1): -0.5})
+    F_from, F_to = np.array([[-2.0, -1.0], [-2.0, 1.0]]), np.array([[-1.5, 0.0], [-2.5, 0.0]])
+    holds, lhs = fm.pair_condition(A, F_to - F_from, F_to, 0.95)
+    cert = fm.certify(A, F_from, F_to, d_min=0.95)
+    assert holds and lhs == pytest.approx(np.sqrt(3.25))
+    assert cert.min_distance == pytest.approx(0.894427191, abs=1e-6) and not cert.safe

@@ -110,7 +110,10 @@ def pair_coefficient(A, i: int = 0, j: int = 1) -> float:
 def pair_condition(A, E, F_to, d_min: float, i: int = 0, j: int = 1) -> tuple[bool, float]:
     """Eq. (18): |m_ij e_fi + e^n_fij| >= d_T_min, with e^n_fij = f_i^n - f_j^n.
 
-    Returns ``(holds, lhs)``. Derived in the paper for N = 2 (the pair's own subsystem).
+    Returns ``(holds, lhs)``. Derived in the paper for N = 2 (the pair's own subsystem). It is a
+    *necessary* condition only, not a safety test: with the Fig. 9 gains and d_T_min = 0.95 m it holds
+    (1.80 m) while the targets' true minimum distance along the exact trajectory is 0.894 m. The exact test
+    is :func:`fleet_env.formation.certify`.
     """
     m = pair_coefficient(A, i, j)
     E = np.asarray(E, dtype=float)
