@@ -186,6 +186,7 @@ def _reproduce(args) -> int:
     for path in paths:
         print(f"wrote {path}")
     print(f"wrote {Path(args.out) / 'claims.json'}")
+    print(f"wrote {Path(args.out) / 'measured.json'}")
     return 0 if all(c["pass"] for c in result) else 1
 
 

@@ -10,7 +10,8 @@ and writes, under DIR:
 * ``fig9_sfr.png``: the two-target SFR of Fig. 9 (gains a_1 = -0.5, a_2 = -1, a_12 = -0.5, d_T_min = 0.5 m)
   on the pair F^i = {(-2, -1), (-2, 1)} -> F^n = {(-1.5, 0), (-2.5, 0)}: the vertices swap sides while their
   distance shrinks from 2 m to 1 m, target 2 falling back, as in the paper's description;
-* ``claims.json``: each claim of the paper with its statement, the measured figure and pass/fail.
+* ``claims.json``: each claim of the paper with its statement, the measured figure and pass/fail;
+* ``measured.json``: the figures of the README's "Measured" paragraph (:func:`measured`).
 
 The command exits with status 1 when a claim fails. Needs matplotlib (the ``plot`` extra).
 """
@@ -94,6 +95,28 @@ def claims(series: dict) -> list[dict]:
     ]
     return [{"claim": name, "paper": text, "measured": measured, "unit": unit, "pass": bool(ok(measured))}
             for name, text, measured, unit, ok in out]
+
+
+def measured(series: dict) -> dict:
+    """The figures the README's "Measured" paragraph quotes, from one run (``measured.json``; a test checks
+    that the README still says them)."""
+    env = series["env"]
+    dist, _ = _distances(series["pose"], env.params)
+    err, t = series["error"], series["t"]
+    settle = []
+    for e in series["events"]:
+        F = series["formation"][e["start_step"]:]
+        target = env.scenario.formations[e["to"]]
+        gap = np.linalg.norm((F - target).reshape(len(F), -1), axis=1)
+        below = np.flatnonzero(gap <= 0.05 * gap[0]) if len(gap) and gap[0] > 0 else np.array([])
+        settle.append(float(below[0] * env.dt) if len(below) else math.nan)
+    return {
+        "contacts": int(np.sum(series["collision"])),
+        "min_vehicle_distance_m": float(dist.min()),
+        "max_tracking_error_after_10s_m": float(err[t > 10.0].max()) if (t > 10.0).any() else math.nan,
+        "mean_tracking_error_m": float(err[1:].mean()) if len(err) > 1 else math.nan,
+        "settling_times_s": settle,
+    }
 
 
 def _held_error(series: dict) -> float:
@@ -222,4 +245,5 @@ def reproduce(out: str | Path, max_steps: int | None = None) -> tuple[list[dict]
                    "measured": fm.pair_coefficient(FIG9_A), "unit": "", "pass": abs(fm.pair_coefficient(FIG9_A) - 1.0) < 1e-12})
     paths = figures(series, out)
     (out / "claims.json").write_text(json.dumps({"steps": int(len(series["t"]) - 1), "claims": result}, indent=2))
+    (out / "measured.json").write_text(json.dumps(measured(series), indent=2))
     return result, paths

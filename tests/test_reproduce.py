@@ -27,3 +27,30 @@ def test_reproduce_on_a_short_horizon(tmp_path, capsys):
         png = (tmp_path / name).read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
     assert "FAIL  both_shapes_reached_and_kept" in capsys.readouterr().out
+
+
+def test_the_readme_says_what_a_fresh_run_measures():
+    """The README's "Measured" paragraph and claims table quote one full expert run on paper: recompute it
+    and find every figure in the text, so a change of the expert cannot leave them stale."""
+    from pathlib import Path
+
+    from fleet_env.reproduce import claims, measured, run_paper
+
+    readme = Path(__file__).resolve().parents[1] / "README.md"
+    text = readme.read_text()
+    para = text[text.index("## Measured"):text.index("Speed (")]
+    series = run_paper()
+    m = measured(series)
+    flat = " ".join(para.split())
+    assert m["contacts"] == 0 and "no collision" in flat
+    for phrase in (f"closest vehicles {m['min_vehicle_distance_m']:.2f} m apart",
+                   f"at most\n{m['max_tracking_error_after_10s_m']:.2f} m",
+                   f"mean {m['mean_tracking_error_m']:.2f} m",
+                   f"settle (5 %) in {m['settling_times_s'][0]:.1f} s"):
+        assert " ".join(phrase.split()) in flat, phrase
+    assert len(set(round(x, 1) for x in m["settling_times_s"])) == 1  # "both ... settle in" one figure
+    by_name = {c["claim"]: c["measured"] for c in claims(series)}
+    table = text[text.index("| claim | measured |"):text.index("![Fig. 12]")]
+    assert f"| {by_name['distance_above_minimum']:.2f} m |" in table
+    assert f"largest per-step change {by_name['smooth_formation']:.3f} m" in table
+    assert f"{by_name['both_shapes_reached_and_kept']:.3f} m mean error while a shape is held" in table
