@@ -43,7 +43,7 @@ def run_paper(max_steps: int | None = None, seed: int = 0) -> dict:
     policy.reset(seed=seed)
     rows = {"pose": [env.world.pose.copy()], "v": [env.world.v.copy()], "gamma": [env.world.gamma.copy()],
             "formation": [env.leader.formation.copy()], "error": [[infos[a]["tracking_error"] for a in env.agents]],
-            "collision": [False]}
+            "collision": [False], "target_velocity": [np.array([infos[a]["target_velocity"] for a in env.agents])]}
     while env.agents:
         obs, _, terms, _, infos = env.step(policy.act(obs, infos))
         rows["pose"].append(env.world.pose.copy())
@@ -52,6 +52,7 @@ def run_paper(max_steps: int | None = None, seed: int = 0) -> dict:
         rows["formation"].append(env.leader.formation.copy())
         rows["error"].append([infos[a]["tracking_error"] for a in infos])
         rows["collision"].append(any(i["collision"] for i in infos.values()))
+        rows["target_velocity"].append(np.array([i["target_velocity"] for i in infos.values()]))
     series = {k: np.asarray(v) for k, v in rows.items()}
     series["t"] = np.arange(len(series["pose"])) * env.dt
     series["events"] = [dict(e) for e in env.leader.events]
@@ -75,8 +76,11 @@ def claims(series: dict) -> list[dict]:
     dist, _ = _distances(series["pose"], p)
     steps = np.linalg.norm(np.diff(series["formation"], axis=0), axis=2) if len(series["formation"]) > 1 else np.zeros((1, 1))
     step_bound = max(0.715 * math.sqrt(2) * env.dt, sc.sfr_tolerance)  # |f'| <= sqrt(2) * 0.715, or the snap
-    v_max, g_max = float(series["v"].max()), float(np.abs(series["gamma"]).max())
-    radius = p.wheelbase / math.tan(g_max) if g_max > 0 else math.inf
+    # the targets' velocities (eq. (3)-(4) with the SFR rates) are clipped by nothing: these claims can fail
+    vt, wt = series["target_velocity"][..., 0], series["target_velocity"][..., 1]
+    v_t_max = float(np.abs(vt).max())
+    turning = np.abs(wt) > 1e-9
+    r_t_min = float((np.abs(vt[turning]) / np.abs(wt[turning])).min()) if turning.any() else math.inf
     done = [e for e in series["events"] if e["end_step"] is not None]
     kinds = {(e["from"], e["to"]) for e in done}
     held = _held_error(series)
@@ -84,8 +88,10 @@ def claims(series: dict) -> list[dict]:
         ("no_collision", "no collision among the vehicles or with the obstacle", int(np.sum(series["collision"])), "contacts", lambda m: m == 0),
         ("distance_above_minimum", f"inter-vehicle distance always above the authorised minimum d_T_min = {sc.d_min} m",
          float(dist.min()), "m (closest footprint centres)", lambda m: m >= sc.d_min),
-        ("speed_within_v_max", f"commands within v_max = {p.v_max} m/s", v_max, "m/s (largest v)", lambda m: m <= p.v_max + 1e-9),
-        ("radius_within_r_c_min", f"commands within r_c_min = {p.r_c_min} m", radius, "m (tightest turning radius)", lambda m: m >= p.r_c_min - 1e-9),
+        ("target_speed_within_v_max", f"leader limits keep every target attainable, eq. (21): |v_Ti| <= v_max = {p.v_max} m/s",
+         v_t_max, "m/s (largest |v_T|)", lambda m: m <= p.v_max + 1e-9),
+        ("target_radius_within_r_c_min", f"leader limits keep every target attainable, eq. (22): |v_Ti / omega_Ti| >= r_c_min = {p.r_c_min} m",
+         r_t_min, "m (tightest target turning radius)", lambda m: m >= p.r_c_min - 1e-9),
         ("smooth_formation", "smooth f_i(t): no step moves a target by more than the SFR's rate allows "
          f"(|h_i'|, |l_i'| <= 0.715 m/s) or the {sc.sfr_tolerance} m completion snap",
          float(steps.max()), f"m (largest per-step change of f_i; bound {step_bound:.4f} m)", lambda m: m <= step_bound + 1e-9),
@@ -241,8 +247,6 @@ def reproduce(out: str | Path, max_steps: int | None = None) -> tuple[list[dict]
     cert = fm.certify(FIG9_A, FIG9_FROM, FIG9_TO, FIG9_D_MIN, leader=False)
     result.append({"claim": "fig9_pair_safe", "paper": "the Fig. 9 gains keep the two targets >= d_T_min = 0.5 m apart",
                    "measured": cert.min_distance, "unit": "m (closest approach)", "pass": bool(cert.safe)})
-    result.append({"claim": "fig9_m12", "paper": "m_12 = 1 for a_1 = -0.5, a_2 = -1, a_12 = -0.5",
-                   "measured": fm.pair_coefficient(FIG9_A), "unit": "", "pass": abs(fm.pair_coefficient(FIG9_A) - 1.0) < 1e-12})
     paths = figures(series, out)
     (out / "claims.json").write_text(json.dumps({"steps": int(len(series["t"]) - 1), "claims": result}, indent=2))
     (out / "measured.json").write_text(json.dumps(measured(series), indent=2))

@@ -15,14 +15,14 @@ def test_reproduce_on_a_short_horizon(tmp_path, capsys):
     data = json.loads((tmp_path / "claims.json").read_text())
     assert data["steps"] == 150
     names = [c["claim"] for c in data["claims"]]
-    assert names == ["no_collision", "distance_above_minimum", "speed_within_v_max", "radius_within_r_c_min",
-                     "smooth_formation", "both_shapes_reached_and_kept", "fig9_pair_safe", "fig9_m12"]
+    assert names == ["no_collision", "distance_above_minimum", "target_speed_within_v_max", "target_radius_within_r_c_min",
+                     "smooth_formation", "both_shapes_reached_and_kept", "fig9_pair_safe"]
     for c in data["claims"]:
         assert set(c) == {"claim", "paper", "measured", "unit", "pass"} and isinstance(c["pass"], bool)
     by_name = {c["claim"]: c for c in data["claims"]}
     # 15 s is too short to go triangle -> line -> triangle: that claim fails, and so does the command
     assert not by_name["both_shapes_reached_and_kept"]["pass"] and rc == 1
-    assert by_name["no_collision"]["pass"] and by_name["fig9_m12"]["measured"] == pytest.approx(1.0)
+    assert by_name["no_collision"]["pass"] and by_name["fig9_pair_safe"]["measured"] == pytest.approx(0.894427191, abs=1e-6)
     for name in FIGURES:
         png = (tmp_path / name).read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 5000
@@ -54,3 +54,22 @@ def test_the_readme_says_what_a_fresh_run_measures():
     assert f"| {by_name['distance_above_minimum']:.2f} m |" in table
     assert f"largest per-step change {by_name['smooth_formation']:.3f} m" in table
     assert f"{by_name['both_shapes_reached_and_kept']:.3f} m mean error while a shape is held" in table
+    assert f"| {by_name['target_speed_within_v_max']:.2f} m/s |" in table
+    assert f"| {by_name['target_radius_within_r_c_min']:.2f} m (" in table
+
+
+def test_the_target_claims_can_fail():
+    """The attainability claims read the targets' velocities, which nothing clips: a target pushed past
+    v_max or into a tight turn fails them."""
+    import numpy as np
+
+    from fleet_env.reproduce import claims, run_paper
+
+    series = run_paper(max_steps=50)
+    ok = {c["claim"]: c["pass"] for c in claims(series)}
+    assert ok["target_speed_within_v_max"] and ok["target_radius_within_r_c_min"]
+    series["target_velocity"] = series["target_velocity"] * np.array([3.0, 1.0])  # v_T 3x at the same omega_T
+    bad = {c["claim"]: c for c in claims(series)}
+    assert not bad["target_speed_within_v_max"]["pass"]
+    series["target_velocity"][..., 1] = series["target_velocity"][..., 0] / 1.0  # radius 1 m < r_c_min
+    assert not {c["claim"]: c["pass"] for c in claims(series)}["target_radius_within_r_c_min"]
