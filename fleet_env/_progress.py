@@ -1,4 +1,5 @@
-"""A minimal progress bar on stderr (no extra dependency): the CLI, the benchmark and training share it."""
+"""A minimal progress bar on stderr (no extra dependency) and the task runner that reports to it: the CLI,
+the benchmark and training share them."""
 
 from __future__ import annotations
 
@@ -26,3 +27,29 @@ class Progress:
     def close(self) -> None:
         if sys.stderr.isatty():
             sys.stderr.write("\n")
+
+
+def run_tasks(fn, tasks: list, workers: int = 1, label: str = "", progress: bool = True) -> list:
+    """``[fn(t) for t in tasks]``, in order, in this process (``workers`` <= 1) or in ``workers`` processes
+    (``fn`` and the tasks must pickle), with a progress bar labelled ``label`` unless ``progress`` is off."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    bar = Progress(len(tasks), label) if progress else None
+    out = []
+    if workers <= 1:
+        results = map(fn, tasks)
+        pool = None
+    else:
+        pool = ProcessPoolExecutor(workers)
+        results = pool.map(fn, tasks, chunksize=1)
+    try:
+        for r in results:
+            out.append(r)
+            if bar:
+                bar.update()
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    if bar:
+        bar.close()
+    return out

@@ -24,13 +24,12 @@ import csv
 import json
 import math
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from fleet_env._progress import Progress
+from fleet_env._progress import run_tasks
 
 BENCHMARK_SEED_BASE = 1_000_000
 TRAIN_SEEDS = range(0, 500_000)  # the seeds training episodes are played on
@@ -169,18 +168,7 @@ def benchmark(policies, suite: str = "standard", episodes: int = 3, workers: int
         raise ValueError("episodes and workers must be >= 1")
     cells, conditions = select_cells(suite, scenarios), SUITES[suite][1]
     tasks = [(p, cell, cond, k) for p in policies for cell in cells for cond in conditions for k in range(episodes)]
-    results = []
-    bar = Progress(len(tasks), "benchmark") if progress else None
-    if workers == 1:
-        for t in tasks:
-            results.append(_task(t))
-            bar and bar.update()
-    else:
-        with ProcessPoolExecutor(workers) as pool:
-            for r in pool.map(_task, tasks, chunksize=1):
-                results.append(r)
-                bar and bar.update()
-    bar and bar.close()
+    results = run_tasks(_task, tasks, workers, "benchmark", progress)
     return {"suite": suite, "episodes_per_cell": episodes, "seed_base": BENCHMARK_SEED_BASE, "episodes": results,
             "table": aggregate(results)}
 

@@ -204,6 +204,15 @@ def _show(frame, window, fps):
     return window
 
 
+def _train_options(parser, out: str) -> None:
+    """The options every ``train`` algorithm has."""
+    parser.add_argument("--scenario", default="standard", help="scenario or mixture: NAME, NAME:N (random with N followers), "
+                        "comma-separated parts (paper,random:2,random:4,random:6,corridor,slalom,curves) or a suite name (standard)")
+    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
+    parser.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
+    parser.add_argument("--out", default=out, help="run folder")
+
+
 class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Appends "(default: X)" to an option's help unless X is None (those say their default in words)."""
 
@@ -236,10 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     train = sub.add_parser("train", help="train learned followers (needs the train extra)")
     algos = train.add_subparsers(dest="algo", required=True)
     fmt = _DefaultsFormatter
-    mix_help = ("scenario or mixture: NAME, NAME:N (random with N followers), comma-separated parts "
-                "(paper,random:2,random:4,random:6,corridor,slalom,curves) or a suite name (standard)")
     ppo = algos.add_parser("ppo", help="PPO with parameter sharing", formatter_class=fmt)
-    ppo.add_argument("--scenario", default="standard", help=mix_help)
     ppo.add_argument("--timesteps", type=int, default=200_000, help="transitions (rows x steps)")
     ppo.add_argument("--copies", type=int, default=None, help="env copies (default: 2 per mixture part, at least 4)")
     ppo.add_argument("--workers", type=int, default=0, help="worker processes for the copies (0 = in process)")
@@ -256,11 +262,8 @@ def main(argv: list[str] | None = None) -> int:
     ppo.add_argument("--warmup-lr", type=float, default=3e-4, help="learning rate of the critic warm-up")
     ppo.add_argument("--bc-steps", type=int, default=0, help="with --init-from: BC regression steps on its demos.npz after every PPO update")
     ppo.add_argument("--bc-lr", type=float, default=1e-4, help="learning rate of the BC term")
-    ppo.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
-    ppo.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
-    ppo.add_argument("--out", default="models/ppo", help="run folder")
+    _train_options(ppo, "models/ppo")
     bc = algos.add_parser("bc", help="behaviour cloning from the expert (optional DAgger)", formatter_class=fmt)
-    bc.add_argument("--scenario", default="standard", help=mix_help)
     bc.add_argument("--episodes", type=int, default=10, help="expert episodes per seeded part (a fixed, noise-free layout is recorded once)")
     bc.add_argument("--epochs", type=int, default=30, help="training epochs per round")
     bc.add_argument("--dagger", type=int, default=0, help="DAgger rounds")
@@ -269,9 +272,7 @@ def main(argv: list[str] | None = None) -> int:
     bc.add_argument("--lr", type=float, default=1e-3, help="learning rate (cosine decay over each round)")
     bc.add_argument("--workers", type=int, default=1, help="processes recording episodes")
     bc.add_argument("--seed", type=int, default=0, help="seed of the network and of the training seeds")
-    bc.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
-    bc.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
-    bc.add_argument("--out", default="models/bc", help="run folder")
+    _train_options(bc, "models/bc")
     rep = sub.add_parser("reproduce", help="the paper's Sec. VI experiment: figures and checked claims")
     rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     rep.add_argument("--max-steps", type=int, default=None, help="cut the episode (default: the full scenario)")

@@ -19,12 +19,11 @@ network is trained again. Episodes run in ``workers`` processes; results do not 
 from __future__ import annotations
 
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-from fleet_env._progress import Progress
+from fleet_env._progress import Progress, run_tasks
 from fleet_env._validate import UsageError
 from training import mixture
 from training.common import POLICY_KWARGS, LearnedPolicy, make_vec_env, save_run
@@ -83,18 +82,7 @@ def record(parts: list, episodes: int, seed: int = 0, driver: str | Path | None 
     """Expert-labelled samples of the planned episodes; ``driver`` (a saved run folder) acts instead of
     the expert when given (DAgger round ``rnd``)."""
     tasks = [t + (None if driver is None else str(driver), rnd) for t in plan(parts, episodes, seed, first_episode)]
-    bar = Progress(len(tasks), "expert episodes" if driver is None else f"DAgger round {rnd}") if progress else None
-    out = []
-    if workers <= 1:
-        for t in tasks:
-            out.append(_episode(t))
-            bar and bar.update()
-    else:
-        with ProcessPoolExecutor(workers) as pool:
-            for r in pool.map(_episode, tasks, chunksize=1):
-                out.append(r)
-                bar and bar.update()
-    bar and bar.close()
+    out = run_tasks(_episode, tasks, workers, "expert episodes" if driver is None else f"DAgger round {rnd}", progress)
     return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
 
 

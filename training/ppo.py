@@ -29,25 +29,23 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 
 from fleet_env._validate import UsageError
 from training import mixture
 from training.common import EVAL_SEEDS, POLICY_KWARGS, FlooredVecNormalize, FrozenStats, make_vec_env, save_run
 
 
-def _same_episodes_eval():
-    from stable_baselines3.common.callbacks import EvalCallback
+class SameEpisodesEval(EvalCallback):
+    """EvalCallback that replays the same evaluation episodes every time (the eval env is re-seeded before
+    each evaluation), so that evaluations, and the checkpoint selection, compare like with like."""
 
-    class SameEpisodesEval(EvalCallback):
-        """EvalCallback that replays the same evaluation episodes every time (the eval env is re-seeded
-        before each evaluation), so that evaluations, and the checkpoint selection, compare like with like."""
-
-        def _on_step(self) -> bool:
-            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
-                self.eval_env.seed(0)
-            return super()._on_step()
-
-    return SameEpisodesEval
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            self.eval_env.seed(0)
+        return super()._on_step()
 
 
 def select_best(out: Path) -> int | None:
@@ -68,37 +66,37 @@ def select_best(out: Path) -> int | None:
     return None
 
 
-def _bc_term(obs_norm, actions, steps: int, batch: int, lr: float, seed: int):
-    """A callback that, after every PPO update, takes ``steps`` regression steps of the actor's mean action
-    towards the expert's labels (the BC run's demonstrations), with an optimiser of its own: the BC term
-    that keeps the fine-tuned policy near what BC learned while PPO improves it. Idle while the actor is
-    frozen (critic warm-up)."""
-    import torch
-    from stable_baselines3.common.callbacks import BaseCallback
+class BCTerm(BaseCallback):
+    """After every PPO update, ``steps`` regression steps of the actor's mean action towards the expert's
+    labels (the BC run's demonstrations, observations already scaled), with an optimiser of its own: the BC
+    term that keeps the fine-tuned policy near what BC learned while PPO improves it. Idle while the actor
+    is frozen (critic warm-up)."""
 
-    class BCTerm(BaseCallback):
-        def _init_callback(self) -> None:
-            if not hasattr(self, "opt"):
-                self.opt = torch.optim.Adam(_actor_params(self.model.policy)[:-1], lr=lr)
-                self.x, self.y = torch.as_tensor(obs_norm), torch.as_tensor(actions)
-                self.gen = torch.Generator().manual_seed(seed)
+    def __init__(self, obs_norm, actions, steps: int, batch: int, lr: float, seed: int):
+        super().__init__()
+        self.x, self.y = torch.as_tensor(obs_norm), torch.as_tensor(actions)
+        self.steps, self.batch, self.lr = steps, batch, lr
+        self.gen = torch.Generator().manual_seed(seed)
+        self.opt = None
 
-        def _on_rollout_start(self) -> None:
-            policy = self.model.policy
-            if not policy.action_net.weight.requires_grad or self.model.num_timesteps == 0:
-                return
-            for _ in range(steps):
-                idx = torch.randint(len(self.x), (batch,), generator=self.gen)
-                loss = torch.mean((policy.get_distribution(self.x[idx]).distribution.mean - self.y[idx]) ** 2)
-                self.opt.zero_grad()
-                loss.backward()
-                self.opt.step()
-            self.logger.record("train/bc_loss", float(loss.detach()))
+    def _init_callback(self) -> None:
+        if self.opt is None:
+            self.opt = torch.optim.Adam(_actor_params(self.model.policy)[:-1], lr=self.lr)
 
-        def _on_step(self) -> bool:
-            return True
+    def _on_rollout_start(self) -> None:
+        policy = self.model.policy
+        if not policy.action_net.weight.requires_grad or self.model.num_timesteps == 0:
+            return
+        for _ in range(self.steps):
+            idx = torch.randint(len(self.x), (self.batch,), generator=self.gen)
+            loss = torch.mean((policy.get_distribution(self.x[idx]).distribution.mean - self.y[idx]) ** 2)
+            self.opt.zero_grad()
+            loss.backward()
+            self.opt.step()
+        self.logger.record("train/bc_loss", float(loss.detach()))
 
-    return BCTerm()
+    def _on_step(self) -> bool:
+        return True
 
 
 def _constant(value: float):
@@ -137,10 +135,6 @@ def train_ppo(
 
     With ``select`` the run folder's ``model.zip`` / ``vecnormalize.pkl`` are the checkpoint with the best
     mean evaluation return (evaluation seeds only; :func:`select_best`); the last one is in ``final/``."""
-    import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.callbacks import CheckpointCallback
-
     try:  # every check before any work
         if init_from is not None:
             init_from = Path(init_from)
@@ -191,16 +185,15 @@ def train_ppo(
     eval_env = FlooredVecNormalize(eval_base, training=False, norm_reward=False, clip_obs=10.0)
     eval_env.seed(0)
     every = max(1, eval_every // vec.num_envs)
-    _SameEpisodesEval = _same_episodes_eval()
     callbacks = [
-        _SameEpisodesEval(eval_env, n_eval_episodes=eval_episodes * eval_env.num_envs, eval_freq=every, log_path=str(out / "eval"),
+        SameEpisodesEval(eval_env, n_eval_episodes=eval_episodes * eval_env.num_envs, eval_freq=every, log_path=str(out / "eval"),
                      best_model_save_path=None, deterministic=True, verbose=0),
         CheckpointCallback(save_freq=every, save_path=str(out / "checkpoints"), save_vecnormalize=True),
     ]
     if demos is not None:
         data = np.load(demos)
         x = vec._normalize_obs(data["obs"], vec.obs_rms).astype(np.float32)
-        callbacks.append(_bc_term(x, data["actions"], bc_steps, batch_size, bc_lr, seed))
+        callbacks.append(BCTerm(x, data["actions"], bc_steps, batch_size, bc_lr, seed))
     t0 = time.perf_counter()
     warm = min(critic_warmup, timesteps) if init_from is not None else 0
     if warm:
