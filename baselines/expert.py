@@ -83,7 +83,8 @@ class ExpertPolicy:
                 ell, ids = self._lidar_obstacles(agent, obs[i], f["speed"][i], f["steering"][i])
             ell = inflate(ell, margin)
             target = (f["e_x"][i], f["e_y"][i])
-            choice = self.selectors[agent].select(ell, ids, origin, target)
+            path = obs[i, self.layout["target_path"]].astype(float).reshape(-1, 2)
+            choice = self.selectors[agent].select(ell, ids, origin, target, path)
             vi, gi = float(v[i]), float(gamma[i])
             if choice is not None:
                 vi, gi = avoidance_command(choice[0], origin, vi, choice[1], self.lc, self.params)

@@ -66,28 +66,32 @@ class Channel:
     def __init__(self, cfg: ConditionsConfig, n: int, r_c_min: float):
         self.cfg, self.n, self.r_c_min = cfg, n, r_c_min
 
-    def reset(self, pose: np.ndarray, v: np.ndarray, omega: np.ndarray) -> None:
-        """At reset every follower holds the first broadcast, exact (the link starts synchronised)."""
-        packet = (pose.copy(), v.copy(), omega.copy())
+    def reset(self, pose: np.ndarray, v: np.ndarray, omega: np.ndarray, path: np.ndarray) -> None:
+        """At reset every follower holds the first broadcast, exact (the link starts synchronised).
+        ``path``: (N, K, 2) the targets' previewed positions (sent with them)."""
+        packet = (pose.copy(), v.copy(), omega.copy(), path.copy())
         self._history = deque([packet] * (self.cfg.latency_steps + 1), maxlen=self.cfg.latency_steps + 1)
-        self.pose, self.v, self.omega = (a.copy() for a in packet)
+        self.pose, self.v, self.omega, self.path = (a.copy() for a in packet)
         self.age = np.zeros(self.n, dtype=int)  # steps since each follower's broadcast was sent
 
-    def transmit(self, pose: np.ndarray, v: np.ndarray, omega: np.ndarray, rng: np.random.Generator) -> None:
-        """The leader sends this step's targets; each follower receives the one ``latency_steps`` old."""
+    def transmit(self, pose: np.ndarray, v: np.ndarray, omega: np.ndarray, path: np.ndarray, rng: np.random.Generator) -> None:
+        """The leader sends this step's targets (and their previewed path); each follower receives the one
+        ``latency_steps`` old. Position noise shifts a target and its path alike."""
         c = self.cfg
-        self._history.append((pose.copy(), v.copy(), omega.copy()))
-        sent_pose, sent_v, sent_omega = self._history[0]
+        self._history.append((pose.copy(), v.copy(), omega.copy(), path.copy()))
+        sent_pose, sent_v, sent_omega, sent_path = self._history[0]
         got = np.ones(self.n, dtype=bool) if c.packet_loss == 0.0 else rng.random(self.n) >= c.packet_loss
-        new_pose, new_v, new_omega = sent_pose.copy(), sent_v.copy(), sent_omega.copy()
+        new_pose, new_v, new_omega, new_path = sent_pose.copy(), sent_v.copy(), sent_omega.copy(), sent_path.copy()
         if c.broadcast_position_std > 0:
-            new_pose[:, :2] += rng.normal(0.0, c.broadcast_position_std, (self.n, 2))
+            shift = rng.normal(0.0, c.broadcast_position_std, (self.n, 2))
+            new_pose[:, :2] += shift
+            new_path += shift[:, None, :]
         if c.broadcast_heading_std > 0:
             new_pose[:, 2] += rng.normal(0.0, c.broadcast_heading_std, self.n)
         if c.broadcast_speed_std > 0:
             new_v += rng.normal(0.0, c.broadcast_speed_std, self.n)
             new_omega += rng.normal(0.0, c.broadcast_speed_std / self.r_c_min, self.n)
-        self.pose[got], self.v[got], self.omega[got] = new_pose[got], new_v[got], new_omega[got]
+        self.pose[got], self.v[got], self.omega[got], self.path[got] = new_pose[got], new_v[got], new_omega[got], new_path[got]
         self.age = np.where(got, c.latency_steps, self.age + 1)
 
     def localise(self, pose: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -81,14 +81,21 @@ class ObservationConfig:
         max_error: bound on |e_x|, |e_y| [m] (values are clipped to it).
         max_vehicle_distance: bound on the observed relative positions [m]; missing neighbours read as
             (max_vehicle_distance, 0) with zero velocity.
+        preview_times: the target's path ahead is observed at these times [s] ahead (increasing; () for
+            none): where the target will be, from the leader's recorded path (``Leader.preview``).
     """
 
     lidar: LidarConfig = field(default_factory=lambda: LidarConfig(n_beams=16, max_range=10.0))
     k_nearest: int = 2
     max_error: float = 20.0
     max_vehicle_distance: float = 20.0
+    preview_times: tuple[float, ...] = (1.5, 3.0, 4.5, 6.0)
 
     def __post_init__(self) -> None:
+        times = tuple(self.preview_times)
+        if not all(isinstance(t, (int, float)) and math.isfinite(t) and t > 0 for t in times) or list(times) != sorted(set(times)):
+            raise ValueError(f"observation.preview_times must be increasing positive times [s], got {self.preview_times!r}")
+        object.__setattr__(self, "preview_times", tuple(float(t) for t in times))
         if not isinstance(self.lidar, LidarConfig):
             raise ValueError("observation.lidar must be a LidarConfig or a dict of its fields")
         if not isinstance(self.k_nearest, int) or self.k_nearest < 0:

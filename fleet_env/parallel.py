@@ -143,18 +143,23 @@ class FleetParallelEnv(ParallelEnv):
         B, k = oc.lidar.n_beams, oc.k_nearest
         v2 = 2.0 * p.v_max
         w_max = 2.0 * p.v_max / p.r_c_min
-        low = [-oc.max_error, -oc.max_error, -1, -1, -v2, -w_max, 0.0, -p.gamma_max] + [0.0] * B
-        high = [oc.max_error, oc.max_error, 1, 1, v2, w_max, p.v_max, p.gamma_max] + [oc.lidar.max_range] * B
+        K = len(oc.preview_times)
+        reach = oc.max_error + v2 * (oc.preview_times[-1] if K else 0.0)  # the farthest preview point
+        low = [-oc.max_error, -oc.max_error, -1, -1, -v2, -w_max] + [-reach] * (2 * K) + [0.0, -p.gamma_max] + [0.0] * B
+        high = [oc.max_error, oc.max_error, 1, 1, v2, w_max] + [reach] * (2 * K) + [p.v_max, p.gamma_max] + [oc.lidar.max_range] * B
         D = oc.max_vehicle_distance
         low += [-D, -D, -v2, -v2] * k + [0.0]
         high += [D, D, v2, v2] * k + [1.0]
         self._obs_low = np.asarray(low, dtype=np.float32)
         self._obs_high = np.asarray(high, dtype=np.float32)
-        names = ["e_x", "e_y", "sin_e_theta", "cos_e_theta", "target_speed", "target_yaw_rate", "speed", "steering"]
+        names = ["e_x", "e_y", "sin_e_theta", "cos_e_theta", "target_speed", "target_yaw_rate"]
         layout = {name: slice(i, i + 1) for i, name in enumerate(names)}
-        layout["lidar"] = slice(8, 8 + B)
-        layout["neighbours"] = slice(8 + B, 8 + B + 4 * k)
-        layout["reconfiguring"] = slice(8 + B + 4 * k, 9 + B + 4 * k)
+        layout["target_path"] = slice(6, 6 + 2 * K)
+        j = 6 + 2 * K
+        layout["speed"], layout["steering"] = slice(j, j + 1), slice(j + 1, j + 2)
+        layout["lidar"] = slice(j + 2, j + 2 + B)
+        layout["neighbours"] = slice(j + 2 + B, j + 2 + B + 4 * k)
+        layout["reconfiguring"] = slice(j + 2 + B + 4 * k, j + 3 + B + 4 * k)
         self.observation_layout = layout
         self._obs_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
         self._act_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
@@ -194,7 +199,7 @@ class FleetParallelEnv(ParallelEnv):
         self.world = World(sc.scene, sc.vehicle, sc.dt)
         self.world.reset(sc.start_poses())
         ctrl = self.config.control
-        self.leader = Leader(sc, ctrl.gains, ctrl.limit_cycle)
+        self.leader = Leader(sc, ctrl.gains, ctrl.limit_cycle, deadline=self.max_steps)
         self._ellipse_rows = [(complex(cx, cy), A, B, om) for cx, cy, A, B, om in scene_ellipses(sc.scene).tolist()]
         self.step_count = 0
         self.agents = list(self.possible_agents)
@@ -203,8 +208,9 @@ class FleetParallelEnv(ParallelEnv):
         self._half_v_max = 0.5 * sc.vehicle.v_max
         self.targets = self.leader.targets(0.0)
         tg = self.targets
+        self._preview = self.leader.preview(0.0, self.config.observation.preview_times)
         self.channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
-        self.channel.reset(tg.pose, tg.v, tg.omega)
+        self.channel.reset(tg.pose, tg.v, tg.omega, self._preview)
         self._last_contacts = []
         obs, infos, _ = self._observe([False] * self.n_followers, first=True)
         return obs, infos
@@ -242,13 +248,14 @@ class FleetParallelEnv(ParallelEnv):
             raise RuntimeError("step() called on an ended episode (or before reset()); call reset() first")
         v_f, g_f = self._actions_to_commands(actions)
         world, leader = self.world, self.leader
-        v_L, g_L = leader.command(world.pose[0])
+        v_L, g_L = leader.command(world.pose[0], float(world.v[0]), float(world.gamma[0]))
         result = world.step([v_L] + v_f, [g_L] + g_f)  # leader first, then the followers
         v_L, g_L = float(world.v[0]), float(world.gamma[0])  # as applied (clipped, or 0 if held)
         leader.after_step(world.pose[0], v_L, g_L, self.dt)
         self.targets = tg = leader.targets(v_L)
+        self._preview = leader.preview(v_L, self.config.observation.preview_times)
         if not self.config.conditions.ideal_link:
-            self.channel.transmit(tg.pose, tg.v, tg.omega, self.np_random)
+            self.channel.transmit(tg.pose, tg.v, tg.omega, self._preview, self.np_random)
         self.step_count += 1
         self._last_contacts = result.contacts
         hit = [False] * (self.n_followers + 1)
@@ -284,6 +291,7 @@ class FleetParallelEnv(ParallelEnv):
         U = [complex(math.cos(th), math.sin(th)) for _, _, th in P]  # headings
         TH = [th for _, _, th in P]
         rng = self.np_random if oc.lidar.noise_std > 0 else None
+        path = self._preview
         lidar = self.lidar.scan_at(np.array(Z), np.array(U), p, world.geometry, rng, sensors=self._sensors)
         # plain Python numbers from here on
         ranges = lidar.tolist()
@@ -299,7 +307,8 @@ class FleetParallelEnv(ParallelEnv):
         else:  # what the follower sees: the last broadcast it received, from where it thinks it is
             src = tg if cond.ideal_link else self.channel
             me = self.channel.localise(pose[1:], self.np_random)
-            seen = (src.pose.tolist(), src.v.tolist(), src.omega.tolist(), me.tolist())
+            path = self._preview if cond.ideal_link else self.channel.path
+            seen = (src.pose.tolist(), src.v.tolist(), src.omega.tolist(), me.tolist(), path)
         reconf = 1.0 if self.leader.reconfiguring else 0.0
         hit = [bool(c) for c in collided]
         missing = [oc.max_vehicle_distance, 0.0, 0.0, 0.0] * max(0, k - n)
@@ -313,10 +322,16 @@ class FleetParallelEnv(ParallelEnv):
             cos_e = math.cos(e_th)
             if seen is None:
                 row = [err.real, err.imag, math.sin(e_th), cos_e, VT[i], WT[i]]
+                origin, frame = Z[j], rot
             else:
                 (xs, ys, ths), (xm, ym, thm) = seen[0][i], seen[3][i]
-                e_seen = complex(xs - xm, ys - ym) * complex(math.cos(thm), -math.sin(thm))
+                origin, frame = complex(xm, ym), complex(math.cos(thm), -math.sin(thm))
+                e_seen = (complex(xs, ys) - origin) * frame
                 row = [e_seen.real, e_seen.imag, math.sin(ths - thm), math.cos(ths - thm), seen[1][i], seen[2][i]]
+                path = seen[4]
+            for px, py in path[i].tolist():  # the target's path ahead, in the follower's (believed) frame
+                q = (complex(px, py) - origin) * frame
+                row += (q.real, q.imag)
             row += (V[j], G[j])
             row += ranges[i]
             # the k nearest other vehicles (leader included), nearest first; ties by index

@@ -31,15 +31,20 @@ T_S = 0.1  # [s]
 
 @dataclass(frozen=True)
 class ActuatorLimits:
-    """Optional actuator limits beyond the paper's kinematic model (SPEC 1). ``None`` = unlimited.
+    """Actuator limits beyond the paper's kinematic model (SPEC 1), applied by the world to every vehicle
+    whatever drives it. ``None`` = unlimited; ``ActuatorLimits(None, None)`` is the paper's pure model.
+
+    Defaults, for the paper's electric VIPALAB cars (they are not in the paper): 3 m/s^2 (about 0.3 g, so
+    0.3 m/s per 0.1 s step) and 1 rad/s of steering (57 deg/s at the wheels, 0.1 rad per step: lock to
+    lock, 60 deg, in about a second).
 
     Attributes:
-        max_accel: bound on |dv/dt| [m/s^2].
+        max_accel: bound on |dv/dt| [m/s^2] (speeding up and braking).
         max_steer_rate: bound on |dgamma/dt| [rad/s].
     """
 
-    max_accel: float | None = None
-    max_steer_rate: float | None = None
+    max_accel: float | None = 3.0
+    max_steer_rate: float | None = 1.0
 
     def __post_init__(self) -> None:
         for name in ("max_accel", "max_steer_rate"):
@@ -63,7 +68,7 @@ class VehicleParams:
         length, width: footprint box [m] (Table I).
         rear_overhang: distance from the rear axle back to the rear bumper [m]; the default centres the
             footprint on the wheelbase.
-        actuator: optional acceleration / steering-rate limits, off by default.
+        actuator: acceleration / steering-rate limits (:class:`ActuatorLimits`; on by default).
     """
 
     wheelbase: float = 1.63  # [m]
@@ -183,8 +188,8 @@ def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: 
     if not dt > 0.0:
         _positive("dt", dt)
     n = len(pose)
-    if n <= _FLOAT_PATH_MAX_N and not params.actuator.active:
-        return _step_floats(pose, v_cmd, gamma_cmd, params, dt)
+    if n <= _FLOAT_PATH_MAX_N:
+        return _step_floats(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params, dt)
     v, gamma = clip_commands(v_cmd, gamma_cmd, params)
     if params.actuator.active:
         v, gamma = apply_actuator_limits(v, gamma, v_prev, gamma_prev, params, dt)
@@ -213,15 +218,26 @@ def _float_list(values, n: int) -> list[float]:
     return np.broadcast_to(np.asarray(values, dtype=float), (n,)).tolist()
 
 
-def _step_floats(pose: np.ndarray, v_cmd, gamma_cmd, params: VehicleParams, dt: float):
-    """:func:`step` without actuator limits, vehicle by vehicle on floats (:func:`clip_commands`,
-    :func:`curvature` and :func:`arc_pose` take floats as well as arrays)."""
+def _step_floats(pose: np.ndarray, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: float):
+    """:func:`step` vehicle by vehicle on floats (:func:`clip_commands`, :func:`curvature` and
+    :func:`arc_pose` take floats as well as arrays; the actuator limits clip the same way)."""
     n = len(pose)
     v_cmd, gamma_cmd = _float_list(v_cmd, n), _float_list(gamma_cmd, n)
+    lim = params.actuator
+    dv = None if lim.max_accel is None else lim.max_accel * dt
+    dg = None if lim.max_steer_rate is None else lim.max_steer_rate * dt
+    v_prev = _float_list(v_prev, n) if dv is not None else v_cmd
+    gamma_prev = _float_list(gamma_prev, n) if dg is not None else gamma_cmd
     out, vs, gs = [], [], []
     l_b, ds_per_v = params.wheelbase, float(dt)
-    for (x, y, theta), vc, gc in zip(pose.tolist(), v_cmd, gamma_cmd):
+    for (x, y, theta), vc, gc, vp, gp in zip(pose.tolist(), v_cmd, gamma_cmd, v_prev, gamma_prev):
         v, gamma = clip_commands(vc, gc, params)
+        if dv is not None or dg is not None:
+            if dv is not None:
+                v = min(max(v, vp - dv), vp + dv)
+            if dg is not None:
+                gamma = min(max(gamma, gp - dg), gp + dg)
+            v, gamma = clip_commands(v, gamma, params)
         out.append(arc_pose(x, y, theta, curvature(gamma, l_b), v * ds_per_v))
         vs.append(v)
         gs.append(gamma)

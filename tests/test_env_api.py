@@ -120,8 +120,13 @@ def test_layout_covers_the_observation():
 def test_action_mapping_and_infos():
     env = fleet_env.parallel_env("paper")
     env.reset(seed=0)
-    _, rewards, _, _, infos = env.step({"follower_0": np.array([1.0, -1.0]), "follower_1": np.array([-1.0, 0.5])})
+    act = {"follower_0": np.array([1.0, -1.0]), "follower_1": np.array([-1.0, 0.5])}
     p = env.params
+    _, rewards, _, _, infos = env.step(act)  # from rest, within the actuator's rates
+    np.testing.assert_allclose(infos["follower_0"]["command"], [0.3, -0.1])
+    np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.1])
+    for _ in range(9):
+        _, rewards, _, _, infos = env.step(act)
     np.testing.assert_allclose(infos["follower_0"]["command"], [p.v_max, -p.gamma_max])
     np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.5 * p.gamma_max])
     info = infos["follower_0"]

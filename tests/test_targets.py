@@ -30,7 +30,7 @@ def test_prefill_is_a_straight_line_behind_the_start():
 
 def test_buffer_is_exact_on_a_circle_and_matches_the_vehicle_model():
     """The head follows the leader's own integration; any point on the arc is exact."""
-    P = vm.VehicleParams()
+    P = vm.VehicleParams(actuator=vm.ActuatorLimits(None, None))  # eq. (1) as printed
     gamma = 0.35
     kappa = math.tan(gamma) / P.wheelbase
     buf = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=5.0, keep=100.0)
@@ -87,11 +87,14 @@ def test_virtual_targets_agree_with_the_vectorised_equations():
     _drive(buf, lambda t: 0.25 if t < 3.0 else -0.1, 2.0, 0.0, 6.0)
     F = np.array([[-5.0, -3.0], [-5.0, 3.0], [-10.0, 0.0]])
     rate = np.array([[0.1, -0.2], [0.0, 0.3], [-0.2, 0.0]])
-    for fr in (None, rate):
-        tg = fm.virtual_targets(buf, 1.7, F, fr)
+    accel = np.array([[0.01, 0.05], [0.0, -0.02], [0.03, 0.0]])
+    for fr, fa in ((None, None), (rate, None), (rate, accel)):
+        tg = fm.virtual_targets(buf, 1.7, F, fr, fa)
         leader, kappa = buf.pose_at(F[:, 0])
-        np.testing.assert_allclose(tg.pose, fm.target_poses(leader, F), atol=1e-12)
-        v, omega = fm.target_velocities(1.7, kappa, F, fr)
+        v, omega, beta = fm.target_velocities(1.7, kappa, F, fr, fa)
+        np.testing.assert_allclose(tg.pose, fm.target_poses(leader, F, beta), atol=1e-12)
+        if fr is None:
+            np.testing.assert_array_equal(beta, 0.0)
         np.testing.assert_allclose(tg.v, v, atol=1e-12)
         np.testing.assert_allclose(tg.omega, omega, atol=1e-12)
         np.testing.assert_array_equal(tg.kappa, kappa)
@@ -127,8 +130,8 @@ def test_target_velocities_match_finite_differences(kind, reconfiguring):
     """eq. (3)-(4) (and their reconfiguration form) against central differences of eq. (2) poses.
 
     The leader drives at v_L along piecewise arcs; the formation is either constant or moved by the SFR
-    (exact in time). The target's velocity along theta_T must be v_T, its lateral velocity l_i', its yaw
-    rate omega_T.
+    (exact in time). The target's velocity along theta_T must be v_T, none across it, its yaw rate
+    omega_T (eq. (4) plus beta' of the lateral motion).
     """
     v_L = 1.8
     kappa_of = _kappa_path(kind)
@@ -138,9 +141,9 @@ def test_target_velocities_match_finite_differences(kind, reconfiguring):
 
     def formation(t):
         if not reconfiguring:
-            return F_from, np.zeros_like(F_from)
+            return F_from, np.zeros_like(F_from), np.zeros_like(F_from)
         E = fm.propagate(A, F_to - F_from, t)
-        return F_to - E, fm.formation_rate(A, E)
+        return F_to - E, fm.formation_rate(A, E), -A @ (A @ E)  # f, f' = -A E, f'' = -A E' = -A^2 E
 
     # targets at t = 12 s +/- eps (leader time; the SFR clock is t_c +/- eps), from buffers recorded to then
     t_c, eps = 4.0, 0.05
@@ -148,20 +151,20 @@ def test_target_velocities_match_finite_differences(kind, reconfiguring):
     for tau in (-eps, eps):
         b = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=30.0, keep=60.0)
         _drive(b, kappa_of, v_L, 0.0, 12.0 + tau, dt=dt_fine)
-        F, _ = formation(t_c + tau)
-        poses.append(fm.virtual_targets(b, v_L, F).pose)
+        poses.append(fm.virtual_targets(b, v_L, *formation(t_c + tau)).pose)
     b = fm.TrajectoryBuffer((0.0, 0.0, 0.0), prefill=30.0, keep=60.0)
     _drive(b, kappa_of, v_L, 0.0, 12.0, dt=dt_fine)
-    F, Fdot = formation(t_c)
-    tg = fm.virtual_targets(b, v_L, F, Fdot)
+    F, Fdot, Fddot = formation(t_c)
+    tg = fm.virtual_targets(b, v_L, F, Fdot, Fddot)
     fd_xy = (poses[1][:, :2] - poses[0][:, :2]) / (2 * eps)
     fd_th = vm.wrap_angle(poses[1][:, 2] - poses[0][:, 2]) / (2 * eps)
     th = tg.pose[:, 2]
     tangent = np.stack([np.cos(th), np.sin(th)], 1)
     normal = np.stack([-np.sin(th), np.cos(th)], 1)
     tol = 2e-3
+    # the target moves along its heading (theta_T turns by beta = atan2(l', u) while l changes) at v_T
     np.testing.assert_allclose(np.sum(fd_xy * tangent, 1), tg.v, atol=tol)
-    np.testing.assert_allclose(np.sum(fd_xy * normal, 1), Fdot[:, 1], atol=tol)
+    np.testing.assert_allclose(np.sum(fd_xy * normal, 1), 0.0, atol=tol)
     np.testing.assert_allclose(fd_th, tg.omega, atol=tol)
     np.testing.assert_allclose(tg.velocity, fd_xy, atol=tol)
     if reconfiguring:

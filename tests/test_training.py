@@ -18,7 +18,8 @@ from training.common import POLICY_KWARGS, LearnedPolicy, make_vec_env, save_run
 @pytest.fixture(scope="module")
 def bc_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bc")
-    config = train_bc("paper,random:2", episodes=2, epochs=25, out=out, max_steps=600, seed=0, progress=False)
+    # one DAgger round: from plain BC the follower drifts off after an overshoot it never saw the expert correct
+    config = train_bc("paper,random:2", episodes=2, epochs=25, out=out, max_steps=600, seed=0, progress=False, dagger=1, dagger_episodes=2)
     return out, config
 
 
@@ -36,11 +37,12 @@ def _tracking(policy, steps=400, seed=3):
 def test_bc_records_a_fixed_layout_once_and_fits_the_expert_actions(bc_run):
     out, config = bc_run
     data = np.load(out / "demos.npz")
+    first = data["round"] == 0
     # paper is a fixed, noise-free layout: one episode; random:2 two episodes on distinct training seeds
-    assert sorted(set(zip(data["part"].tolist(), data["episode"].tolist()))) == [(0, 0), (1, 1), (1, 3)]
-    assert config["samples"] == len(data["obs"]) == 3 * 600 * 2
+    assert sorted(set(zip(data["part"][first].tolist(), data["episode"][first].tolist()))) == [(0, 0), (1, 1), (1, 3)]
+    assert first.sum() == 3 * 600 * 2 and config["samples"] == len(data["obs"]) > first.sum()
     assert data["obs"].shape[1] == fleet_env.parallel_env("paper").observation_space("follower_0").shape[0]
-    assert data["actions"].shape == (3600, 2) and np.abs(data["actions"]).max() <= 1.0
+    assert data["actions"].shape == (len(data["obs"]), 2) and np.abs(data["actions"]).max() <= 1.0
     assert config["loss_last"] < config["loss_first"] / 10  # an order of magnitude
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from fleet_env import vehicle as vm
 
-P = vm.VehicleParams()
+P = vm.VehicleParams(actuator=vm.ActuatorLimits(None, None))  # eq. (1) as printed: no actuator limits
 
 
 def test_defaults_are_the_vipalab_numbers():
@@ -17,6 +17,7 @@ def test_defaults_are_the_vipalab_numbers():
     assert P.enclosing_radius == pytest.approx(0.5 * math.hypot(1.96, 1.30))
     assert P.kappa_max == pytest.approx(1 / 2.83)
     assert not P.actuator.active
+    assert vm.VehicleParams().actuator == vm.ActuatorLimits(3.0, 1.0)
 
 
 def test_straight_line_closed_form():
@@ -91,11 +92,17 @@ def test_zero_speed_does_not_move():
     np.testing.assert_allclose(new, pose)
 
 
-def test_actuator_limits_off_by_default_and_bound_the_rates():
+def test_actuator_limits_on_by_default_and_bound_the_rates():
     limited = vm.VehicleParams(actuator=vm.ActuatorLimits(max_accel=1.0, max_steer_rate=0.5))
     pose = np.zeros((1, 3))
     _, v, g = vm.step(pose, [0.0], [0.0], [2.5], [0.5], P, 0.1)
     assert (v[0], g[0]) == (2.5, 0.5)  # the paper's model: commands apply at once
+    _, v, g = vm.step(pose, [0.0], [0.0], [2.5], [0.5], vm.VehicleParams(), 0.1)
+    assert v[0] == pytest.approx(0.3) and g[0] == pytest.approx(0.1)  # defaults: 3 m/s^2, 1 rad/s
+    for n in (1, 12):  # the float path (n <= 8) and the array path clip alike
+        _, v, g = vm.step(np.zeros((n, 3)), [1.0] * n, [0.1] * n, [2.5] * n, [0.5] * n, limited, 0.1)
+        np.testing.assert_allclose(v, 1.1)
+        np.testing.assert_allclose(g, 0.15)
     _, v, g = vm.step(pose, [1.0], [0.1], [2.5], [0.5], limited, 0.1)
     assert v[0] == pytest.approx(1.1) and g[0] == pytest.approx(0.15)
     _, v, g = vm.step(pose, [1.0], [0.1], [0.0], [-0.5], limited, 0.1)

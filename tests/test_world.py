@@ -9,7 +9,7 @@ import pytest
 from fleet_env import vehicle as vm
 from fleet_env.world import Box, Circle, Polygon, Scene, Segment, World
 
-P = vm.VehicleParams()
+P = vm.VehicleParams(actuator=vm.ActuatorLimits(None, None))  # eq. (1) as printed: no actuator limits
 
 
 def _overlapping(world):

@@ -13,9 +13,13 @@ gamma = atan(l_b omega / v).
 Direction rule: in the frame centred on the obstacle whose x-axis points at the target, m = +1 (clockwise)
 when the vehicle is at y >= 0, else -1; m is kept while the same obstacle is avoided.
 
-Hierarchical action selection (:class:`AvoidanceSelector`): avoidance is active while an obstacle within
-sensing range intersects the segment vehicle -> target, and ends once the vehicle has passed it (x > 0 in
-the obstacle -> target frame) and the segment is clear; otherwise the target-reaching law acts.
+Hierarchical action selection (:class:`AvoidanceSelector`), anticipatory (SPEC 6, "verified since"): an
+obstacle within sensing range hinders the vehicle when it intersects the polyline vehicle -> target ->
+the target's path ahead (the previewed points; without them, the segment vehicle -> target of the paper's
+rule). Avoidance starts when one does, and is released once the obstacle has stopped hindering for
+``release_steps`` consecutive steps (hysteresis: no toggling), whether or not the vehicle is "past" it, so
+a follower never keeps orbiting an obstacle its target has left behind; otherwise the target-reaching
+law acts.
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ class LimitCycleConfig:
         margin: safety margin added to the vehicle's enclosing radius R_v when inflating ellipses [m].
         sensing_range: obstacles whose inflated ellipse's bounding circle is farther than this are ignored [m].
         v_min: least speed while avoiding [m/s] (the heading control needs motion).
+        release_steps: avoidance ends after this many consecutive steps without the obstacle hindering.
     """
 
     mu: float = 1.0
@@ -46,10 +51,13 @@ class LimitCycleConfig:
     margin: float = 0.3
     sensing_range: float = 10.0
     v_min: float = 0.5
+    release_steps: int = 5
 
     def __post_init__(self) -> None:
         for name in ("mu", "K_p", "sensing_range", "v_min"):
             positive(f"limit_cycle.{name}", getattr(self, name))
+        if not isinstance(self.release_steps, int) or self.release_steps < 1:
+            raise ValueError(f"limit_cycle.release_steps must be an integer >= 1, got {self.release_steps!r}")
         non_negative("limit_cycle.margin", self.margin)
 
 
@@ -165,23 +173,31 @@ def _radial_gap(cx, cy, A, B, om, px, py):
     return np.maximum(r - boundary, 0.0)
 
 
-class AvoidanceSelector:
-    """Hierarchical action selection with memory for one vehicle (SPEC 6).
+def polyline_hits(ellipses, points) -> np.ndarray:
+    """Which ellipses (M, 5) any segment of the polyline ``points`` (P, 2) intersects: (M,) bool."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    out = segment_hits(ellipses, pts[0], pts[1]) if len(pts) > 1 else segment_hits(ellipses, pts[0], pts[0])
+    for a, b in zip(pts[1:-1], pts[2:]):
+        out |= segment_hits(ellipses, a, b)
+    return out
 
-    ``select(ellipses, ids, pose, target_xy)`` returns the ellipse to avoid and the direction m, or
-    ``None`` when the target-reaching law should act. ``ids`` identify obstacles across steps (oracle: the
-    obstacle index; lidar: matched by the caller).
+
+class AvoidanceSelector:
+    """Hierarchical action selection with memory for one vehicle (SPEC 6; module docstring).
+
+    ``select(ellipses, ids, pose, target_xy, path=None)`` returns the ellipse to avoid and the direction
+    m, or ``None`` when the target-reaching law should act. ``ids`` identify obstacles across steps
+    (oracle: the obstacle index; lidar: matched by the caller); ``path`` (K, 2): the target's path ahead.
     """
 
     def __init__(self, cfg: LimitCycleConfig):
         self.cfg = cfg
-        self.active: int | None = None
-        self.m = 0
+        self.reset()
 
     def reset(self) -> None:
-        self.active, self.m = None, 0
+        self.active, self.m, self.clear_steps = None, 0, 0
 
-    def select(self, ellipses: np.ndarray, ids, pose, target_xy):
+    def select(self, ellipses: np.ndarray, ids, pose, target_xy, path=None):
         xy = (float(pose[0]), float(pose[1]))
         if len(ellipses) == 0:
             self.reset()
@@ -193,16 +209,19 @@ class AvoidanceSelector:
             return None
         near = np.array(near)
         ids = list(ids)
-        blocking = segment_hits(ellipses, xy, target_xy) & near
+        line = [xy, (float(target_xy[0]), float(target_xy[1]))]
+        if path is not None:
+            line += [(float(px), float(py)) for px, py in np.asarray(path, dtype=float).reshape(-1, 2)]
+        hinders = polyline_hits(ellipses, line) & near
         if self.active is not None and self.active in ids:
             k = ids.index(self.active)
-            if blocking[k] or not passed(ellipses[k], xy, target_xy):
-                if blocking[k] or rho_of(ellipses[k], *xy) < 1.5:
-                    return ellipses[k], self.m
+            self.clear_steps = 0 if hinders[k] else self.clear_steps + 1
+            if self.clear_steps < self.cfg.release_steps:
+                return ellipses[k], self.m
         self.reset()
-        if not blocking.any():
+        if not hinders.any():
             return None
-        cand = np.flatnonzero(blocking)
+        cand = np.flatnonzero(hinders)
         k = int(cand[np.argmin(ellipse_distance(ellipses[cand], xy))])
         self.active = ids[k]
         self.m = direction(ellipses[k], xy, target_xy)

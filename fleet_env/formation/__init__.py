@@ -16,6 +16,7 @@ from fleet_env.formation.sfr import (
     pair_condition,
     propagate,
     reconfiguration_matrix,
+    time_to_reach,
     validate_matrix,
 )
 from fleet_env.formation.shapes import (
@@ -70,6 +71,7 @@ __all__ = [
     "reconfiguration_matrix",
     "target_poses",
     "target_velocities",
+    "time_to_reach",
     "triangle",
     "validate_matrix",
     "virtual_targets",

@@ -84,6 +84,25 @@ def propagate(A, E, t: float) -> np.ndarray:
     return expm(np.asarray(A, dtype=float) * t) @ np.asarray(E, dtype=float)
 
 
+def time_to_reach(A, E0, threshold: float, dt: float = 0.1, t_max: float = 3600.0) -> float:
+    """First time t (a multiple of ``dt``) at which the exact solution of eq. (7) has |E(t)| <= ``threshold``
+    [m] (inf if not within ``t_max``). |E| decreases strictly (eq. (10)), so this is the reconfiguration's
+    duration on its own clock; far shorter than the bound ln(|E0| / threshold) / min_i |a_i|."""
+    A, E0 = np.asarray(A, dtype=float), np.asarray(E0, dtype=float)
+    return _time_to_reach(A.tobytes(), len(A), E0.tobytes(), float(threshold), float(dt), float(t_max))
+
+
+@functools.lru_cache(maxsize=512)
+def _time_to_reach(a_bytes: bytes, n: int, e_bytes: bytes, threshold: float, dt: float, t_max: float) -> float:
+    phi = _transition(a_bytes, n, dt)
+    E = np.frombuffer(e_bytes, dtype=float).reshape(n, -1)
+    for k in range(int(t_max / dt) + 1):
+        if float(np.sum(E * E)) <= threshold * threshold:
+            return k * dt
+        E = phi @ E
+    return math.inf
+
+
 def formation_rate(A, E) -> np.ndarray:
     """Formation rate f' = -E' = -A E (eq. (19)-(20)), (N, 2) rows (h_i', l_i') [m/s]."""
     return -np.asarray(A, dtype=float) @ np.asarray(E, dtype=float)
@@ -122,14 +141,36 @@ def pair_condition(A, E, F_to, d_min: float, i: int = 0, j: int = 1) -> tuple[bo
     return lhs >= d_min, lhs
 
 
+_TAYLOR_TERMS = 24  # expm(A sigma dt) as a power series in sigma: exact to ~1e-16 while sigma |A dt| <= 2
+
+
+@functools.lru_cache(maxsize=512)
+def _series(a_bytes: bytes, n: int, dt: float) -> tuple[np.ndarray, float]:
+    """(A dt)^k / k! for k < _TAYLOR_TERMS, (K, n, n), so that expm(A sigma dt) = sum_k sigma^k (A dt)^k / k!
+    without a matrix exponential per step, and |A dt|_1 (the series serves while sigma |A dt|_1 <= 2)."""
+    M = np.frombuffer(a_bytes, dtype=float).reshape(n, n) * dt
+    terms = [np.eye(n)]
+    for k in range(1, _TAYLOR_TERMS):
+        terms.append(terms[-1] @ M / k)
+    out = np.stack(terms)
+    out.setflags(write=False)
+    return out, float(np.abs(M).sum(axis=0).max())
+
+
 class Reconfiguration:
     """A running SFR: moves the formation from its current value to ``F_to`` with E' = A E.
 
-    ``step(dt)`` propagates exactly with expm(A dt) (cached per dt) and returns the new formation;
-    ``rate`` is f' = -A E; ``done`` once |E| <= ``tol`` [m] (the formation is then snapped to F_to).
+    ``step(dt)`` propagates exactly and returns the new formation; ``done`` once |E| <= ``tol`` [m] (the formation is then snapped to F_to).
+
+    Time scale: ``speed`` = sigma >= 0 (set by the caller before each step) runs eq. (7) on a slowed
+    clock, E' = sigma A E, propagated exactly with expm(A sigma dt) (a cached power series in sigma). The formation then moves along
+    exactly the same path in formation coordinates (the certificate of :func:`fleet_env.formation.certify`
+    holds unchanged), only more slowly. The leader uses it to start a reconfiguration smoothly (sigma
+    ramps up from 0, so the targets' velocities do not step) and to keep every target moving forward.
+    ``rate`` is then f' = -sigma A E and ``acceleration`` f'' = -sigma^2 A^2 E - sigma' A E.
     """
 
-    def __init__(self, A, F_from, F_to, tol: float = 1e-3):
+    def __init__(self, A, F_from, F_to, tol: float = 1e-3, speed: float = 1.0):
         self.A = validate_matrix(A)
         F_from = as_formation(F_from, "F_from")
         self.F_to = as_formation(F_to, "F_to", n=len(F_from))
@@ -138,19 +179,38 @@ class Reconfiguration:
         if not (math.isfinite(tol) and tol > 0):
             raise ValueError(f"tol must be positive, got {tol!r}")
         self.tol = float(tol)
+        self.speed, self.speed_rate = max(float(speed), 0.0), 0.0
         self._set_error(formation_error(self.F_to, F_from))
-        self.time = 0.0
-        self._phi: dict[float, np.ndarray] = {}
+        self.time = 0.0  # on the SFR's own clock (sum of sigma dt)
+        self.elapsed = 0.0  # wall-clock time since the start [s]
 
     @property
     def formation(self) -> np.ndarray:
         return self.F_to - self.E
 
     @property
-    def rate(self) -> np.ndarray:
+    def unscaled_rate(self) -> np.ndarray:
+        """f' = -A E at sigma = 1 (eq. (19)-(20))."""
         if self._rate is None:  # once per step (the leader's limits and the targets both read it)
             self._rate = np.zeros_like(self.E) if self.done else formation_rate(self.A, self.E)
         return self._rate
+
+    @property
+    def rate(self) -> np.ndarray:
+        """f' = -sigma A E [m/s], rows (h_i', l_i')."""
+        return self.speed * self.unscaled_rate
+
+    @property
+    def acceleration(self) -> np.ndarray:
+        """f'' = -sigma^2 A^2 E - sigma' A E [m/s^2] (the derivative of :attr:`rate`)."""
+        if self.done:
+            return np.zeros_like(self.E)
+        AE = -self.unscaled_rate  # A E
+        return -(self.speed**2) * (self.A @ AE) - self.speed_rate * AE
+
+    def set_speed(self, sigma: float, rate: float = 0.0) -> None:
+        """Set sigma >= 0 for the next step and its rate of change sigma' [1/s]."""
+        self.speed, self.speed_rate = max(float(sigma), 0.0), float(rate)
 
     @property
     def error_norm(self) -> float:
@@ -168,12 +228,17 @@ class Reconfiguration:
         return self.error_norm <= self.tol
 
     def step(self, dt: float) -> np.ndarray:
-        if not self.done:
-            phi = self._phi.get(dt)
-            if phi is None:
-                phi = self._phi[dt] = _transition(self.A.tobytes(), len(self.A), float(dt))
+        self.elapsed += dt
+        if not self.done and self.speed > 0.0:
+            series, norm = _series(self.A.tobytes(), len(self.A), float(dt))
+            if self.speed * norm > 2.0:  # beyond the series' reach: scipy (not cached per sigma)
+                phi = expm(self.A * (dt * self.speed))
+            elif self.speed == 1.0:
+                phi = _transition(self.A.tobytes(), len(self.A), float(dt))
+            else:
+                phi = np.tensordot(self.speed ** np.arange(len(series)), series, 1)
             self._set_error(phi @ self.E)
-            self.time += dt
+            self.time += dt * self.speed
             if self.done:
                 self._set_error(np.zeros_like(self.E))
         return self.formation

@@ -9,18 +9,20 @@ import numpy as np
 
 from fleet_env._xp import namespace
 from fleet_env.formation.trajectory import TrajectoryBuffer
+from fleet_env.vehicle import wrap_angle
 
 
 class Targets(NamedTuple):
     """Set-points of the N followers' virtual targets (world frame).
 
     Attributes:
-        pose: (N, 3) target poses (x_T, y_T, theta_T), eq. (2).
+        pose: (N, 3) target poses (x_T, y_T, theta_T), eq. (2); while the formation changes, theta_T is the
+            direction the target moves in (the path's heading plus beta of :func:`lateral_motion`).
         v: (N,) target speed along theta_T [m/s], eq. (3) (with reconfiguration rates).
-        omega: (N,) target yaw rate [rad/s], eq. (4).
+        omega: (N,) target yaw rate [rad/s], eq. (4) (plus beta').
         kappa: (N,) leader path curvature at s_L + h_i [1/m].
-        velocity: (N, 2) full world-frame velocity of each target [m/s]: ``v`` along theta_T plus the
-            lateral rate ``l_i'`` along the left normal.
+        velocity: (N, 2) full world-frame velocity of each target [m/s]: ``v`` along theta_T (the
+            along-path motion and the lateral rate ``l_i'`` together).
     """
 
     pose: np.ndarray
@@ -44,49 +46,87 @@ def target_speed(along, kappa, l):
     return along - l * omega, omega
 
 
-def target_poses(leader_pose, formation) -> np.ndarray:
+def lateral_motion(u, l_dot, u_dot, l_ddot):
+    """SPEC 2's reconfiguration extension with the lateral rate: a target that moves at ``u`` =
+    (v_L + h_i')(1 - l_i kappa) along the path and ``l_dot`` = l_i' across it heads at beta =
+    atan2(l_i', u) from the path, at speed |(u, l_i')|, and beta turns at
+    beta' = (u l_i'' - l_i' u') / (u^2 + l_i'^2). Returns ``(speed, beta, beta_dot)`` (floats or arrays);
+    with l_i' = 0 this is (u, 0, 0), eq. (3)-(4) unchanged."""
+    xp = namespace(u, l_dot)
+    n2 = u * u + l_dot * l_dot
+    beta = xp.arctan2(l_dot, u)
+    beta_dot = xp.safe_div(u * l_ddot - l_dot * u_dot, n2)
+    return xp.sqrt(n2), beta, beta_dot
+
+
+def _motion(along, kappa, l, l_dot, h_ddot, l_ddot, dkappa_ds=0.0):
+    """(v_T, omega_T, beta) of one target or many: eq. (3)-(4) with :func:`lateral_motion`, where
+    u' = h_i''(1 - l_i kappa) - along (l_i' kappa + l_i along dkappa/ds) (the leader's own acceleration is
+    not known here; it enters through the next step's values)."""
+    u, omega_path = target_speed(along, kappa, l)
+    u_dot = h_ddot * (1.0 - l * kappa) - along * (l_dot * kappa + l * along * dkappa_ds)
+    v, beta, beta_dot = lateral_motion(u, l_dot, u_dot, l_ddot)
+    return v, omega_path + beta_dot, beta
+
+
+def target_poses(leader_pose, formation, beta=None) -> np.ndarray:
     """Eq. (2) vectorised: target poses (N, 3) from the leader's poses at s_L + h_i, (N, 3), and the
-    formation (N, 2)."""
+    formation (N, 2); ``beta`` (N,) turns each heading by the direction of its lateral motion
+    (:func:`lateral_motion`; None = 0, eq. (2) as printed)."""
     leader_pose = np.asarray(leader_pose, dtype=float)
     l = np.asarray(formation, dtype=float)[:, 1]
     pose = np.empty_like(leader_pose)
     pose[:, 0], pose[:, 1], pose[:, 2] = target_pose(leader_pose[:, 0], leader_pose[:, 1], leader_pose[:, 2], l)
+    if beta is not None:
+        pose[:, 2] = wrap_angle(pose[:, 2] + np.asarray(beta, dtype=float))
     return pose
 
 
-def target_velocities(v_leader: float, kappa, formation, formation_rate=None):
-    """Eq. (3)-(4) extended to a changing formation, vectorised: returns ``(v_T, omega_T)``, each (N,).
+def target_velocities(v_leader: float, kappa, formation, formation_rate=None, formation_accel=None):
+    """Eq. (3)-(4) extended to a changing formation, vectorised: returns ``(v_T, omega_T, beta)``, each (N,).
 
     With constant f_i: v_Ti = v_L (1 - l_i kappa), omega_Ti = v_L kappa (eq. (3)-(4), kappa the curvature
     at s_L + h_i, so omega_L(h_i) = v_L kappa). While a reconfiguration changes f_i the target slides along
-    the path at v_L + h_i': v_Ti = (v_L + h_i')(1 - l_i kappa), omega_Ti = (v_L + h_i') kappa.
+    the path at v_L + h_i' and across it at l_i': see :func:`lateral_motion` (``formation_accel`` = f''
+    feeds beta'; None = 0).
     """
     F = np.asarray(formation, dtype=float)
-    kappa = np.asarray(kappa, dtype=float)
-    along = v_leader if formation_rate is None else v_leader + np.asarray(formation_rate, dtype=float)[:, 0]
-    v, omega = target_speed(along, kappa, F[:, 1])
-    return v, np.broadcast_to(omega, v.shape).copy()
+    kappa = np.broadcast_to(np.asarray(kappa, dtype=float), F[:, 0].shape)
+    rate = np.zeros_like(F) if formation_rate is None else np.asarray(formation_rate, dtype=float)
+    accel = np.zeros_like(F) if formation_accel is None else np.asarray(formation_accel, dtype=float)
+    return _motion(v_leader + rate[:, 0], kappa, F[:, 1], rate[:, 1], accel[:, 0], accel[:, 1])
 
 
-def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, formation_rate=None) -> Targets:
+def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, formation_rate=None, formation_accel=None) -> Targets:
     """All targets for the leader's recorded trajectory, its speed ``v_leader`` [m/s], the formation
-    (N, 2) and its rate f' (N, 2) (``None`` = constant formation; either may be given as lists of rows):
-    eq. (2)-(4).
+    (N, 2), its rate f' (N, 2) and the rate's derivative f'' (``None`` = 0; either may be given as lists of
+    rows): eq. (2)-(4), the heading and yaw rate including the lateral motion (:func:`lateral_motion`).
 
-    One target at a time on Python floats (N is a handful; the same eq. (2)-(4) functions as the
-    vectorised :func:`target_poses` / :func:`target_velocities`).
+    One target at a time on Python floats (N is a handful; the same functions as the vectorised
+    :func:`target_poses` / :func:`target_velocities`).
     """
     F = formation if isinstance(formation, list) else np.asarray(formation, dtype=float).tolist()
-    if formation_rate is None:
-        rates = [(0.0, 0.0)] * len(F)
-    else:
-        rates = formation_rate if isinstance(formation_rate, list) else np.asarray(formation_rate, dtype=float).tolist()
+    zero = [(0.0, 0.0)] * len(F)
+    rates = zero if formation_rate is None else _rows(formation_rate)
+    accels = zero if formation_accel is None else _rows(formation_accel)
     rows = []
-    for (h, l), (h_dot, l_dot) in zip(F, rates):
+    for (h, l), (h_dot, l_dot), (h_dd, l_dd) in zip(F, rates, accels):
         x_L, y_L, th_L, kappa = buffer.pose_at_offset(h)
-        x, y, th = target_pose(x_L, y_L, th_L, l)
-        v, omega = target_speed(v_leader + h_dot, kappa, l)
-        c, s = math.cos(th), math.sin(th)
-        rows.append((x, y, th, v, omega, kappa, v * c - l_dot * s, v * s + l_dot * c))
+        x, y, _ = target_pose(x_L, y_L, th_L, l)
+        slope = 0.0
+        if l_dot != 0.0:  # beta' needs the path's curvature change just ahead of the target
+            ahead = min(_SLOPE_STEP, -h)
+            if ahead > 1e-6:
+                slope = (buffer.pose_at_offset(h + ahead)[3] - kappa) / ahead
+        v, omega, beta = _motion(v_leader + h_dot, kappa, l, l_dot, h_dd, l_dd, slope)
+        th = wrap_angle(th_L + beta)
+        rows.append((x, y, th, v, omega, kappa, v * math.cos(th), v * math.sin(th)))
     out = np.array(rows).reshape(len(F), 8)
     return Targets(pose=out[:, 0:3], v=out[:, 3], omega=out[:, 4], kappa=out[:, 5], velocity=out[:, 6:8])
+
+
+_SLOPE_STEP = 0.5  # [m] dkappa/ds is the curvature's change over this stretch of the path ahead
+
+
+def _rows(a) -> list:
+    return a if isinstance(a, list) else np.asarray(a, dtype=float).tolist()

@@ -67,6 +67,9 @@ class Scenario:
         max_rate: formation-rate bound used when a matrix is designed [m/s].
         sfr_tolerance: a reconfiguration is complete when |E| <= this [m]; the targets then snap onto the
             new formation (a jump of at most this much).
+        leader_turn_radius: the leader's least turning radius [m] outside obstacle avoidance, when it must
+            be wider than eq. (30)'s r_c_min + l_m to keep the targets apart on turns (see
+            :mod:`fleet_env.formation.curved`); None: eq. (30).
     """
 
     name: str
@@ -89,11 +92,14 @@ class Scenario:
     min_leader_speed: float = 0.3
     max_rate: float = 0.715
     sfr_tolerance: float = 0.05
+    leader_turn_radius: float | None = None
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("d_min", "dt", "leader_speed", "waypoint_threshold", "lookahead", "min_leader_speed", "max_rate", "sfr_tolerance"):
             positive(f"scenario.{name}", getattr(self, name))
+        if self.leader_turn_radius is not None:
+            positive("scenario.leader_turn_radius", self.leader_turn_radius)
         n = len(self.follower_starts)
         if n < 1:
             raise ValueError("a scenario needs at least one follower (follower_starts is empty)")

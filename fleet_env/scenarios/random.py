@@ -2,6 +2,10 @@
 obstacles on the route (the leader asks for a line to pass them), obstacle fields beside it, corridors
 (planned narrow stretches with road boundaries).
 
+Targets keep d_T_min on turns: every draw is checked on the leader paths of :mod:`fleet_env.formation.curved`
+(through its formations and reconfigurations) and repaired by a wider leader turning radius (up to twice
+eq. (30)'s) or rejected (:func:`turn_radius`).
+
 Feasible by construction for the expert: field obstacles stay clear of the route by the nominal formation's
 lateral reach plus R_v and a margin; everything closer to the route lies in a narrow zone that the leader
 passes in line formation; every reconfiguration matrix is designed and certified (:func:`fleet_env.formation.design`).
@@ -20,6 +24,7 @@ from typing import ClassVar
 import numpy as np
 
 from fleet_env import formation as fm
+from fleet_env.formation.curved import curved_clearance, scenario_formations
 from fleet_env.scenarios.base import NarrowZone, Scenario, Waypoint, check_formation
 from fleet_env.vehicle import VehicleParams
 from fleet_env.world import Box, Circle, Polygon, Scene, Segment
@@ -33,6 +38,8 @@ _LATERALS = (2.5, 3.0)  # [m] sideways (capped so that l_m <= 6 m)
 _D_MIN = 3.5  # [m] d_T_min between rear axles: two footprints (R_v = 1.18 m) plus room for tracking errors
 _MAX_RATE = 0.6  # [m/s] bound on |h_i'|, |l_i'| for the designed matrices
 _TABLE = Path(__file__).with_name("random_matrices.json")
+_MAX_TURN = math.pi / 3  # [rad] the route's corners turn by at most this much
+_RADIUS_FACTORS = (1.0, 1.5, 2.0)  # repairs: the leader turns this much wider than eq. (30) at most
 
 
 def formation_key(shape: str, n: int, spacing: float, lateral: float, side: str) -> str:
@@ -47,6 +54,30 @@ def formation_params(shape: str, n: int, spacing: float, lateral: float, side: s
     if shape == "echelon":
         kwargs["side"] = side
     return fm.make(shape, n, **kwargs), fm.line(n, spacing)
+
+
+@functools.lru_cache(maxsize=512)
+def turn_radius(key: str) -> float | None:
+    """The leader's least turning radius [m] for a draw: eq. (30)'s r_c_min + l_m if every pair of targets
+    (and each target and the leader) stays >= d_min on the turns of :mod:`fleet_env.formation.curved`
+    (corners of up to ``_MAX_TURN``) through every formation and reconfiguration, else the first of
+    ``_RADIUS_FACTORS`` times it that does (the repair); None if none does (the draw is rejected)."""
+    shape, n, spacing, lateral, side = key.split("|")
+    F, narrow = formation_params(shape, int(n), float(spacing), float(lateral), side)
+    forms, mats = {"nominal": F}, {}
+    if shape != "line":
+        pair = _matrices(key)
+        if pair is None:
+            return None
+        forms["narrow"] = narrow
+        mats = {("nominal", "narrow"): pair[0], ("narrow", "nominal"): pair[1]}
+    vehicle = VehicleParams()
+    base = fm.leader_limits(list(forms.values()), vehicle.v_max, vehicle.r_c_min).r_c_min
+    family = scenario_formations(forms, mats)
+    for factor in _RADIUS_FACTORS:
+        if curved_clearance(family, 1.0 / (factor * base), _MAX_TURN).distance >= _D_MIN:
+            return factor * base
+    return None
 
 
 def design_pair(F, narrow):
@@ -126,12 +157,14 @@ class RandomSpec:
                 check_formation(F, shape, vehicle, d_min, 0.3)
             except ValueError:
                 continue
-            if shape == "line":
-                return shape, F, narrow, {}
-            pair = _matrices(formation_key(shape, n, spacing, lateral, side))
-            if pair is None:  # no safe reconfiguration for this draw: draw again
+            key = formation_key(shape, n, spacing, lateral, side)
+            radius = turn_radius(key)  # also None when no safe reconfiguration exists
+            if radius is None:  # the targets cannot be kept apart on the route's turns: draw again
                 continue
-            return shape, F, narrow, {("nominal", "narrow"): pair[0], ("narrow", "nominal"): pair[1]}
+            if shape == "line":
+                return shape, F, narrow, {}, radius
+            pair = _matrices(key)
+            return shape, F, narrow, {("nominal", "narrow"): pair[0], ("narrow", "nominal"): pair[1]}, radius
         raise RuntimeError("could not draw a feasible formation")  # pragma: no cover
 
     @staticmethod
@@ -143,7 +176,7 @@ class RandomSpec:
             end = pts[-1] + length * np.array([math.cos(heading), math.sin(heading)])
             legs.append((pts[-1].copy(), end.copy(), heading, length))
             pts.append(end)
-            turn = 0.0 if rng.random() < 0.25 else float(rng.uniform(-math.pi / 3, math.pi / 3))
+            turn = 0.0 if rng.random() < 0.25 else float(rng.uniform(-_MAX_TURN, _MAX_TURN))
             heading += turn
         # each waypoint's heading is its leg's: the leader arrives straight and turns after it, in one
         # direction (a bisector heading makes it swerve out and back before the waypoint)
@@ -155,7 +188,7 @@ class RandomSpec:
             raise ValueError("the random scenario needs a numpy Generator (reset(seed=...))")
         vehicle = VehicleParams()
         d_min = _D_MIN
-        shape, F, narrow, mats = self._formation(rng, vehicle, d_min)
+        shape, F, narrow, mats, turn_r = self._formation(rng, vehicle, d_min)
         n_legs = int(rng.integers(self.n_waypoints[0], self.n_waypoints[1] + 1))
         route, legs = self._route(rng, n_legs)
         reach = float(np.max(np.abs(F[:, 1])))
@@ -246,6 +279,7 @@ class RandomSpec:
             d_min=d_min,
             leader_speed=self.leader_speed,
             max_rate=_MAX_RATE,
+            leader_turn_radius=turn_r,
             extra={"shape": shape},
         )
 
