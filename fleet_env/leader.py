@@ -63,8 +63,9 @@ class TimeScale:
     sigma = 1: every rate component stays within a share of the bound the matrix was designed for, while
     eq. (7)'s slow tail runs faster) through a critically damped second-order filter of bandwidth
     ``SCALE_BANDWIDTH``, from sigma = sigma' = 0: it starts without a step in the targets' velocities or
-    accelerations and never changes abruptly. A hard bound then keeps every target moving forward:
-    sigma <= v_L / max_i(-h_i') (v_L + sigma h_i' >= 0).
+    accelerations and never changes abruptly. Hard bounds then keep every rate within the design bound,
+    sigma <= max_rate / max |f'|, and every target moving forward: sigma <= v_L / max_i(-h_i')
+    (v_L + sigma h_i' >= 0).
     """
 
     def __init__(self, max_rate: float):
@@ -78,9 +79,12 @@ class TimeScale:
         w = SCALE_BANDWIDTH
         self.rate += (w * w * (goal - self.sigma) - 2.0 * w * self.rate) * dt
         self.sigma = max(0.0, self.sigma + self.rate * dt)
+        hard = math.inf if fastest == 0.0 else self.max_rate / fastest  # the design bound itself
         back = float(np.max(-unscaled_rate[:, 0]))
-        if back > 0.0 and self.sigma * back > v_leader:
-            self.sigma, self.rate = max(v_leader, 0.0) / back, min(self.rate, 0.0)
+        if back > 0.0:
+            hard = min(hard, max(v_leader, 0.0) / back)
+        if self.sigma > hard:
+            self.sigma, self.rate = hard, min(self.rate, 0.0)
         return self.sigma, self.rate
 
 

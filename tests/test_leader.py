@@ -1,0 +1,136 @@
+"""The leader and its targets (SPEC 2-4, 7): targets keep d_T_min on every route, never move backwards, every
+reconfiguration finishes; the SFR's time scale; bounded-curvature certification of formations."""
+
+import math
+
+import numpy as np
+import pytest
+
+from fleet_env import formation as fm
+from fleet_env import vehicle as vm
+from fleet_env.config import EnvConfig
+from fleet_env.formation.curved import curved_clearance, scenario_formations
+from fleet_env.leader import RATE_FRACTION, Leader, TimeScale, schedule
+from fleet_env.scenarios.paper import PaperSpec
+from fleet_env.scenarios.random import RandomSpec, turn_radius
+
+CTRL = EnvConfig().control
+
+
+def leader_alone(sc):
+    """The leader driving its route with no followers (the world's kinematics, its actuator limits):
+    the closest approach of any two targets or a target and the leader, the least target speed, and
+    the leader."""
+    L = Leader(sc, CTRL.gains, CTRL.limit_cycle, deadline=sc.horizon)
+    pose, v, g = np.array([sc.leader_start]), np.zeros(1), np.zeros(1)
+    closest, slowest = math.inf, math.inf
+    iu, ju = np.triu_indices(sc.n_followers + 1, 1)
+    for _ in range(sc.horizon):
+        vc, gc = L.command(pose[0], float(v[0]), float(g[0]))
+        pose, v, g = vm.step(pose, v, g, [vc], [gc], sc.vehicle, sc.dt)
+        L.after_step(pose[0], float(v[0]), float(g[0]), sc.dt)
+        tg = L.targets(float(v[0]))
+        pts = np.vstack([tg.pose[:, :2], pose[:, :2]])
+        closest = min(closest, float(np.min(np.hypot(*(pts[iu] - pts[ju]).T))))
+        slowest = min(slowest, float(tg.v.min()))
+        if L.done:
+            break
+    return closest, slowest, L
+
+
+def test_500_random_layouts_keep_targets_apart_forward_and_finish_every_reconfiguration():
+    """Seeds 0-499, 1-6 followers in turn: along turns and through reconfigurations no two targets (nor a
+    target and the leader) come closer than the layout's d_min, no target ever moves backwards, every
+    reconfiguration that starts ends, and the leader completes its route within the horizon."""
+    failures = []
+    for seed in range(500):
+        sc = RandomSpec(n_followers=1 + seed % 6).build(np.random.default_rng(seed))
+        closest, slowest, L = leader_alone(sc)
+        unfinished = [e for e in L.events if e["end_step"] is None]
+        if closest < sc.d_min or slowest < 0.0 or unfinished or not L.done:
+            failures.append((seed, round(closest, 2), round(slowest, 3), len(unfinished), L.done))
+    assert not failures
+
+
+def test_paper_targets_forward_apart_and_both_reconfigurations_end():
+    sc = PaperSpec().build()
+    closest, slowest, L = leader_alone(sc)
+    assert closest >= sc.d_min and slowest >= 0.0 and L.done
+    assert [(e["from"], e["to"]) for e in L.events] == [("triangle", "line"), ("line", "triangle")]
+    assert all(e["end_step"] is not None for e in L.events)
+
+
+def test_the_time_scale_starts_at_rest_stays_smooth_and_within_the_rate_bound():
+    """From sigma = sigma' = 0 the formation rate rises without a step, changes by little per step, stays
+    within the design bound max_rate, and the whole change ends (|E| <= tol) sooner than eq. (7) alone."""
+    sc = PaperSpec().build()
+    A, F_from, F_to = fm.PAPER_A, sc.formations["triangle"], sc.formations["line"]
+    sfr, scale = fm.Reconfiguration(A, F_from, F_to, tol=sc.sfr_tolerance, speed=0.0), TimeScale(sc.max_rate)
+    rates = []
+    while not sfr.done:
+        sfr.set_speed(*scale.step(sc.dt, sfr.unscaled_rate, 1.0))
+        rates.append(sfr.rate.copy())
+        sfr.step(sc.dt)
+    rates = np.array(rates)
+    assert np.abs(rates[0]).max() < 0.01  # no step at the start: under 1.5 % of the peak
+    assert np.abs(rates).max() <= sc.max_rate + 1e-12
+    assert 0.6 * RATE_FRACTION * sc.max_rate < np.abs(rates).max() <= 1.05 * RATE_FRACTION * sc.max_rate  # the soft share
+    assert np.abs(np.diff(rates, axis=0)).max() < 0.01  # [m/s] per 0.1 s step
+    duration, settle = schedule(A, F_from, F_to, sc.sfr_tolerance, sc.max_rate, sc.dt)
+    assert sfr.elapsed == pytest.approx(duration)
+    assert duration < fm.time_to_reach(A, F_to - F_from, sc.sfr_tolerance, sc.dt)
+
+
+def test_a_slow_leader_holds_targets_forward():
+    """sigma <= v_L / max(-h'): at v_L = 0.1 m/s no target's along-path speed v_L + sigma h_i' is negative."""
+    sc = PaperSpec().build()
+    sfr, scale = fm.Reconfiguration(fm.PAPER_A, sc.formations["triangle"], sc.formations["line"], speed=0.0), TimeScale(sc.max_rate)
+    for _ in range(300):
+        sfr.set_speed(*scale.step(sc.dt, sfr.unscaled_rate, 0.1))
+        assert np.min(0.1 + sfr.rate[:, 0]) >= -1e-12
+        sfr.step(sc.dt)
+    assert np.min(sfr.rate[:, 0]) < -0.05  # the bound does bind: a target slides back in the leader's frame
+
+
+def test_time_to_reach_matches_the_closed_form_decay():
+    """A diagonal A: |E(t)| = |E0| e^(a t) exactly, so the first multiple of dt below the threshold is known."""
+    A = np.diag([-0.2, -0.2])
+    E0 = np.array([[0.0, 3.0], [4.0, 0.0]])  # |E0| = 5
+    t = fm.time_to_reach(A, E0, 0.05, 0.1)
+    exact = math.log(5 / 0.05) / 0.2
+    assert exact <= t < exact + 0.1 + 1e-9
+
+
+def test_curved_clearance_on_a_straight_path_is_the_formation_distance():
+    F = fm.PAPER_TRIANGLE
+    c = curved_clearance(F[None], 1e-9)
+    expected = min(fm.min_pair(F)[0], float(np.min(np.hypot(F[:, 0], F[:, 1]))))
+    assert c.distance == pytest.approx(expected, abs=1e-6)
+
+
+def test_curved_clearance_of_one_target_is_the_chord_of_the_tightest_arc():
+    """One target 5 m straight behind the leader: the closest it comes is on a constant arc at kappa_max
+    through both, whose chord is (2 / kappa) sin(5 kappa / 2)."""
+    kappa = 1 / 2.83
+    c = curved_clearance(np.array([[[-5.0, 0.0]]]), kappa, max_turn=math.pi / 3)
+    assert c.distance == pytest.approx(2 / kappa * math.sin(5 * kappa / 2), abs=1e-9)
+    assert c.pair == (0, -1)
+
+
+def test_the_certificate_predicts_the_measured_echelon_failure_and_the_repair():
+    """The issue's failing layout (echelon of 6, seed 50075) measured 2.09 m between targets 4 and 5 on a
+    turn at eq. (30)'s radius; the certificate finds the same 2.09 m and that pair, and the draw is
+    repaired by a wider leader radius (or rejected)."""
+    F, narrow = fm.echelon(6, spacing=5.0, lateral=1.0), fm.line(6, 5.0)
+    base = fm.leader_limits([F, narrow], 2.5, 2.83).r_c_min
+    c = curved_clearance(scenario_formations({"nominal": F}, {}), 1 / base)
+    assert c.distance == pytest.approx(2.09, abs=0.01) and c.pair == (4, 5)
+    r = turn_radius("echelon|6|5|2.5|left")
+    assert r is None or r > base
+
+
+def test_paper_formations_clear_d_min_on_every_turn():
+    sc = PaperSpec().build()
+    lim = fm.leader_limits(list(sc.formations.values()), sc.vehicle.v_max, sc.vehicle.r_c_min)
+    c = curved_clearance(scenario_formations(sc.formations, sc.matrices), lim.kappa_max)
+    assert c.distance >= sc.d_min
