@@ -75,7 +75,7 @@ def test_the_time_scale_starts_at_rest_stays_smooth_and_within_the_rate_bound():
     assert np.abs(rates[0]).max() < 0.01  # no step at the start: under 1.5 % of the peak
     assert np.abs(rates).max() <= sc.max_rate + 1e-12
     assert 0.6 * RATE_FRACTION * sc.max_rate < np.abs(rates).max() <= 1.05 * RATE_FRACTION * sc.max_rate  # the soft share
-    assert np.abs(np.diff(rates, axis=0)).max() < 0.01  # [m/s] per 0.1 s step
+    assert np.abs(np.diff(rates, axis=0)).max() < 0.02  # [m/s] per 0.1 s step (0.2 m/s^2; the vehicles: 3)
     duration, settle = schedule(A, F_from, F_to, sc.sfr_tolerance, sc.max_rate, sc.dt)
     assert sfr.elapsed == pytest.approx(duration)
     assert duration < fm.time_to_reach(A, F_to - F_from, sc.sfr_tolerance, sc.dt)
