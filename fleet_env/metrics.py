@@ -39,6 +39,7 @@ class EpisodeRecorder:
     def reset(self, infos: dict | None = None) -> None:
         self.rows: dict[str, dict[str, list]] = {}
         self.formations: list[np.ndarray] = []
+        self.reconfiguring: list[bool] = []  # per recorded step
         self.progress = 0.0
         self.steps = 0
         if infos:
@@ -56,6 +57,7 @@ class EpisodeRecorder:
         if infos:
             fleet = next(iter(infos.values()))["fleet"]
             self.formations.append(fleet["formation"])
+            self.reconfiguring.append(bool(fleet["reconfiguring"]))
             self.progress = float(fleet["route_progress"])
 
     def summary(self) -> dict:

@@ -39,24 +39,29 @@ def test_paper_expert_is_collision_free_and_keeps_its_distance(paper_oracle):
     assert fleet["route_completion"] > 0.98
 
 
-def test_paper_expert_commands_within_limits(paper_oracle):
+def test_paper_expert_commands_are_smooth(paper_oracle):
+    """The expert's own commands (its actions, before the world's actuator limits act on them) change by at
+    most 0.1 rad of steering and 0.3 m/s of speed per 0.1 s step, after the first command from rest
+    (0.5 m/s for the paper's 1 m start gap; the world ramps it)."""
     env, rec, actions = paper_oracle
-    assert np.all(np.abs(actions) <= 1.0)
     p = env.params
-    for row in rec.rows.values():
-        cmd = np.asarray(row["cmd"])
-        assert np.all((cmd[:, 0] >= 0) & (cmd[:, 0] <= p.v_max))
-        assert np.all(np.abs(cmd[:, 1]) <= p.gamma_max + 1e-12)
+    cmd = actions.reshape(-1, env.n_followers, 2)
+    v, gamma = (cmd[..., 0] + 1.0) / 2.0 * p.v_max, cmd[..., 1] * p.gamma_max
+    assert np.abs(np.diff(gamma, axis=0)).max() <= 0.1
+    assert np.abs(np.diff(v, axis=0)).max() <= 0.3
 
 
 def test_paper_expert_tracking_after_settling(paper_oracle):
-    """Measured (seed 0): after the first 10 s the error stays below 0.76 m (its peaks come when a
-    reconfiguration starts moving the targets sideways), mean 0.15 m; bounds asserted: 1.0 m and 0.25 m."""
+    """Measured (seed 0): after the first 10 s the error stays below 0.06 m, 0.02 m while reconfiguring
+    (the targets' velocities carry the full formation rate, and the SFR starts smoothly); bounds asserted:
+    0.5 m while reconfiguring (issue 11), 0.2 m overall, mean 0.05 m."""
     env, rec, _ = paper_oracle
+    reconf = np.asarray(rec.reconfiguring)[100:]
     for row in rec.rows.values():
         err = np.asarray(row["err"])[100:]
-        assert err.max() < 1.0
-        assert err.mean() < 0.25
+        assert err[reconf].max() <= 0.5 and reconf.sum() > 300
+        assert err.max() < 0.2
+        assert err.mean() < 0.05
 
 
 def test_paper_reconfigures_both_ways(paper_oracle):
@@ -110,3 +115,39 @@ def test_expert_on_random_scenarios_is_collision_free():
         results.append(fleet["collision_free"])
         assert fleet["route_completion"] > 0.9 or not fleet["collision_free"]
     assert np.mean(results) >= 0.95, results
+
+
+def _lane_box(y):
+    """The paper's layout with its box moved onto a follower's lane and no narrow formation to ask for."""
+    import dataclasses
+
+    from fleet_env.world import Box, Scene
+
+    base = fleet_env.scenarios.make_spec("paper").build(None)
+    return dataclasses.replace(base, scene=Scene(obstacles=(Box((45.0, y), (2.0, 2.0)),)), narrow=None, zones=())
+
+
+@pytest.mark.parametrize("perception", ["oracle", "lidar"])
+def test_a_box_on_a_followers_own_lane_is_avoided_in_time(perception):
+    """The follower tracks well (its target ~0.1 m ahead), so the paper's segment test would fire only with
+    the target inside the inflated ellipse; the previewed path fires it seconds ahead: no contact, and the
+    follower is back on its target afterwards."""
+    env = fleet_env.parallel_env(_lane_box(-3.0), max_steps=900)
+    rec, _ = _episode(env, ExpertPolicy(env, perception), seed=0)
+    fleet = rec.summary()["fleet"]
+    assert fleet["collision_free"]
+    err = np.asarray(rec.rows["follower_0"]["err"])
+    assert err.max() > 1.0  # it did swerve off its target
+    assert err[-100:].max() < 0.3  # and came back
+
+
+@pytest.mark.parametrize("seed, n", [(400004, 5), (400014, 3), (50075, 6)])
+def test_no_orbit_and_no_contact_on_the_reported_layouts(seed, n):
+    """Seeds where a follower used to orbit an obstacle its target had left (errors of 11-12 m, then a
+    contact) or where targets came within 2.09 m of each other: now collision-free, and after 20 s no
+    follower is more than 3 m from its target."""
+    env = fleet_env.parallel_env("random", scenario_options={"n_followers": n})
+    rec, _ = _episode(env, ExpertPolicy(env, "oracle"), seed=seed)
+    assert rec.summary()["fleet"]["collision_free"]
+    for row in rec.rows.values():
+        assert np.asarray(row["err"])[200:].max() < 3.0
