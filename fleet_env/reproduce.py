@@ -43,9 +43,13 @@ def run_paper(max_steps: int | None = None, seed: int = 0) -> dict:
     policy.reset(seed=seed)
     rows = {"pose": [env.world.pose.copy()], "v": [env.world.v.copy()], "gamma": [env.world.gamma.copy()],
             "formation": [env.leader.formation.copy()], "error": [[infos[a]["tracking_error"] for a in env.agents]],
-            "collision": [False], "target_velocity": [np.array([infos[a]["target_velocity"] for a in env.agents])]}
+            "collision": [False], "target_velocity": [np.array([infos[a]["target_velocity"] for a in env.agents])],
+            "reconfiguring": [env.leader.reconfiguring], "command": []}
     while env.agents:
-        obs, _, terms, _, infos = env.step(policy.act(obs, infos))
+        actions = policy.act(obs, infos)
+        rows["command"].append(np.array(env._actions_to_commands(actions)).T)  # the expert's (v, gamma), before the world
+        obs, _, terms, _, infos = env.step(actions)
+        rows["reconfiguring"].append(env.leader.reconfiguring)
         rows["pose"].append(env.world.pose.copy())
         rows["v"].append(env.world.v.copy())
         rows["gamma"].append(env.world.gamma.copy())
@@ -84,6 +88,11 @@ def claims(series: dict) -> list[dict]:
     done = [e for e in series["events"] if e["end_step"] is not None]
     kinds = {(e["from"], e["to"]) for e in done}
     held = _held_error(series)
+    reconf_err = _reconfiguring_error(series)
+    lim = p.actuator
+    change = _command_change(series)  # the largest per-step change of the expert's commands / the actuator's
+    v_L, r_L = _leader_motion(series)
+    leader_lim = fm.leader_limits(list(sc.formations.values()), p.v_max, p.r_c_min)
     out = [
         ("no_collision", "no collision among the vehicles or with the obstacle", int(np.sum(series["collision"])), "contacts", lambda m: m == 0),
         ("distance_above_minimum", f"inter-vehicle distance always above the authorised minimum d_T_min = {sc.d_min} m",
@@ -98,6 +107,14 @@ def claims(series: dict) -> list[dict]:
         ("both_shapes_reached_and_kept", "formation reached and kept in both shapes (triangle -> line -> triangle)",
          held, "m (mean tracking error while a shape is held, after settling)",
          lambda m: {("triangle", "line"), ("line", "triangle")} <= kinds and m < 0.25),
+        ("converges_while_reconfiguring", "the followers keep converging to their targets during the reconfigurations",
+         reconf_err, "m (largest tracking error while the SFR runs, after the first 10 s; bound 0.5 m)", lambda m: m <= 0.5),
+        ("commands_smooth", f"smooth commands: per-step changes of the expert's own v and gamma (before the world's actuator "
+         f"limits) within those limits ({lim.max_accel} m/s^2, {lim.max_steer_rate} rad/s), after the first command from rest",
+         change, "(largest per-step change / the limit's per-step change, worst of v and gamma)", lambda m: m <= 1.0),
+        ("leader_within_eq29_30", f"the leader's motion within its limits: speed <= v_L_max = {leader_lim.v_max:.3f} m/s (eq. (29), "
+         f"corrected) and turning radius >= r_cL_min = {leader_lim.r_c_min:.2f} m (eq. (30)), measured from its recorded poses",
+         max(v_L / leader_lim.v_max, leader_lim.r_c_min / r_L), "(largest of speed / v_L_max and r_cL_min / radius)", lambda m: m <= 1.0 + 1e-6),
     ]
     return [{"claim": name, "paper": text, "measured": measured, "unit": unit, "pass": bool(ok(measured))}
             for name, text, measured, unit, ok in out]
@@ -116,13 +133,52 @@ def measured(series: dict) -> dict:
         gap = np.linalg.norm((F - target).reshape(len(F), -1), axis=1)
         below = np.flatnonzero(gap <= 0.05 * gap[0]) if len(gap) and gap[0] > 0 else np.array([])
         settle.append(float(below[0] * env.dt) if len(below) else math.nan)
+    cmd = np.asarray(series["command"])
+    d = np.abs(np.diff(cmd, axis=0)) if len(cmd) > 1 else np.zeros((1, 1, 2))
     return {
         "contacts": int(np.sum(series["collision"])),
         "min_vehicle_distance_m": float(dist.min()),
         "max_tracking_error_after_10s_m": float(err[t > 10.0].max()) if (t > 10.0).any() else math.nan,
+        "max_tracking_error_reconfiguring_m": _reconfiguring_error(series),
+        "max_speed_change_per_step_m_s": float(d[..., 0].max()),
+        "max_steering_change_per_step_rad": float(d[..., 1].max()),
         "mean_tracking_error_m": float(err[1:].mean()) if len(err) > 1 else math.nan,
         "settling_times_s": settle,
     }
+
+
+def _reconfiguring_error(series: dict) -> float:
+    """Largest tracking error over the steps where a reconfiguration runs, from 10 s on."""
+    keep = np.asarray(series["reconfiguring"]) & (series["t"] >= 10.0)
+    return float(series["error"][keep].max()) if keep.any() else math.nan
+
+
+def _command_change(series: dict) -> float:
+    """The largest per-step change of the expert's commands (after its first) relative to the actuator's
+    per-step bound, worst of speed and steering (nan if the limits are off)."""
+    env = series["env"]
+    lim, dt = env.params.actuator, env.dt
+    cmd = np.asarray(series["command"])  # (T, N, 2)
+    if lim.max_accel is None or lim.max_steer_rate is None or len(cmd) < 2:
+        return math.nan
+    d = np.abs(np.diff(cmd, axis=0))
+    return float(max(d[..., 0].max() / (lim.max_accel * dt), d[..., 1].max() / (lim.max_steer_rate * dt)))
+
+
+def _leader_motion(series: dict) -> tuple[float, float]:
+    """The leader's largest speed [m/s] and tightest turning radius [m], from its recorded poses (each step
+    an exact arc: chord c and heading change phi give the radius c / (2 sin(phi / 2)))."""
+    from fleet_env.vehicle import wrap_angle
+
+    pose = series["pose"][:, 0]
+    dt = series["env"].dt
+    chord = np.hypot(*np.diff(pose[:, :2], axis=0).T)
+    phi = np.abs(wrap_angle(np.diff(pose[:, 2])))
+    turning = (phi > 1e-9) & (chord > 1e-9)
+    radius = chord[turning] / (2.0 * np.sin(phi[turning] / 2.0))
+    arc = np.where(turning, 0.0, chord)
+    arc[turning] = radius * phi[turning]
+    return float(arc.max() / dt), float(radius.min()) if turning.any() else math.inf
 
 
 def _held_error(series: dict) -> float:
