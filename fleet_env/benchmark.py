@@ -3,8 +3,11 @@
 ``fleet-env benchmark --policy NAME [--policy NAME ...] [--suite standard] [--episodes N] [--workers K] [--out DIR]``
 
 Suites (:data:`SUITES`): ``standard`` = {paper, random with 2 / 4 / 6 followers, corridor, slalom, curves}
-x {ideal, latency 0.3 s, 20 % packet loss, localisation noise 0.1 m}; ``tiny`` (for tests) = paper and
-random N = 2, ideal, 60 steps.
+x {ideal, latency 0.3 s, 20 % packet loss, localisation noise 0.1 m}; ``stress`` (the expert's own test,
+ideal link) = random layouts with boxes on the followers' own lanes (with and without a narrow formation),
+a dense obstacle field (60 draws, 1 m from the outer lanes), every waypoint a turn at the leader's radius
+bound, and 6 followers with lane boxes and turns; ``tiny`` (for tests) = paper and random N = 2, ideal,
+60 steps.
 
 Seeds: episode ``k`` of every cell is reset with ``BENCHMARK_SEED_BASE + k``. Training must draw its seeds
 from :data:`TRAIN_SEEDS` (0-499,999) and evaluate during training on :data:`EVAL_SEEDS` (500,000-999,999),
@@ -55,6 +58,9 @@ class Cell:
     max_steps: int | None = None
 
 
+#: every waypoint turns (by up to 60 deg, the layouts' certified bound) after short legs
+_TURNS = {"n_waypoints": (5, 7), "straight_probability": 0.0, "leg_lengths": (25.0, 30.0)}
+
 SUITES = {
     "standard": (
         [
@@ -67,6 +73,16 @@ SUITES = {
             Cell("curves", "curves"),
         ],
         list(CONDITIONS),
+    ),
+    "stress": (
+        [
+            Cell("lane boxes", "random", {"n_followers": 3, "lane_obstacles": 2}),
+            Cell("lane boxes, no narrow", "random", {"n_followers": 3, "lane_obstacles": 2, "narrow": False}),
+            Cell("dense field", "random", {"n_followers": 4, "field_obstacles": 60, "field_clearance": 1.0}),
+            Cell("tight turns", "random", _TURNS | {"n_followers": 4}),
+            Cell("N=6 lanes + turns", "random", _TURNS | {"n_followers": 6, "lane_obstacles": 2}),
+        ],
+        ["ideal"],
     ),
     "tiny": ([Cell("paper", "paper", max_steps=60), Cell("random N=2", "random", {"n_followers": 2}, max_steps=60)], ["ideal"]),
 }

@@ -16,7 +16,8 @@ def test_reproduce_on_a_short_horizon(tmp_path, capsys):
     assert data["steps"] == 150
     names = [c["claim"] for c in data["claims"]]
     assert names == ["no_collision", "distance_above_minimum", "target_speed_within_v_max", "target_radius_within_r_c_min",
-                     "smooth_formation", "both_shapes_reached_and_kept", "fig9_pair_safe"]
+                     "smooth_formation", "both_shapes_reached_and_kept", "converges_while_reconfiguring", "commands_smooth",
+                     "leader_within_eq29_30", "fig9_pair_safe"]
     for c in data["claims"]:
         assert set(c) == {"claim", "paper", "measured", "unit", "pass"} and isinstance(c["pass"], bool)
     by_name = {c["claim"]: c for c in data["claims"]}
@@ -73,3 +74,25 @@ def test_the_target_claims_can_fail():
     assert not bad["target_speed_within_v_max"]["pass"]
     series["target_velocity"][..., 1] = series["target_velocity"][..., 0] / 1.0  # radius 1 m < r_c_min
     assert not {c["claim"]: c["pass"] for c in claims(series)}["target_radius_within_r_c_min"]
+
+
+def test_the_command_reconfiguration_and_leader_claims_can_fail():
+    """They read the expert's own commands (before the world's actuator limits), the tracking error while
+    the SFR runs and the leader's recorded poses: a command jump, an error during a reconfiguration and a
+    leader moved too fast each fail their claim."""
+    import numpy as np
+
+    from fleet_env.reproduce import claims, run_paper
+
+    series = run_paper(max_steps=400)  # the first reconfiguration starts at ~9 s (and can end by 40 s)
+    ok = {c["claim"]: c["pass"] for c in claims(series)}
+    assert ok["commands_smooth"] and ok["converges_while_reconfiguring"] and ok["leader_within_eq29_30"]
+    jumped = dict(series, command=series["command"].copy())
+    jumped["command"][120, 0, 1] += 0.2  # [rad] one steering command off by twice the per-step limit
+    assert not {c["claim"]: c["pass"] for c in claims(jumped)}["commands_smooth"]
+    off = dict(series, error=series["error"].copy())
+    off["error"][np.flatnonzero(series["reconfiguring"])[-1], 0] = 0.8  # [m] while reconfiguring
+    assert not {c["claim"]: c["pass"] for c in claims(off)}["converges_while_reconfiguring"]
+    fast = dict(series, pose=series["pose"].copy())
+    fast["pose"][:, 0, :2] *= 1.5  # the leader covers 1.5x the distance in the same time
+    assert not {c["claim"]: c["pass"] for c in claims(fast)}["leader_within_eq29_30"]

@@ -16,10 +16,11 @@ when the vehicle is at y >= 0, else -1; m is kept while the same obstacle is avo
 Hierarchical action selection (:class:`AvoidanceSelector`), anticipatory (SPEC 6, "verified since"): an
 obstacle within sensing range hinders the vehicle when it intersects the polyline vehicle -> target ->
 the target's path ahead (the previewed points; without them, the segment vehicle -> target of the paper's
-rule). Avoidance starts when one does, and is released once the obstacle has stopped hindering for
-``release_steps`` consecutive steps (hysteresis: no toggling), whether or not the vehicle is "past" it, so
-a follower never keeps orbiting an obstacle its target has left behind; otherwise the target-reaching
-law acts.
+rule). Avoidance starts when one does, and is released once the polyline has cleared the ellipse shrunk
+to 85 % for ``release_steps`` consecutive steps (hysteresis in space and time: no toggling; the vehicle
+riding the cycle sits on the full ellipse itself), whether or not the vehicle is "past" it, so a follower
+never keeps orbiting an obstacle its target has left behind; otherwise the target-reaching law acts. The
+direction m is the paper's rule applied on the path ahead (:func:`path_direction`).
 """
 
 from __future__ import annotations
@@ -173,6 +174,23 @@ def _radial_gap(cx, cy, A, B, om, px, py):
     return np.maximum(r - boundary, 0.0)
 
 
+_RELEASE_SCALE = 0.85  # the ellipse (semi-axes) the release test uses: hysteresis in space
+
+
+def path_direction(ellipse, points) -> int:
+    """The direction rule on the path ahead: m as if the vehicle stood at the path's point closest to the
+    obstacle's centre, with the path's end as the target. The vehicle then goes round on the side the path
+    passes the obstacle (the paper's rule, vehicle -> target, is undecided when a follower tracking well
+    meets an obstacle on its own lane: vehicle, target and obstacle are nearly aligned)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    c = np.asarray(ellipse[:2], dtype=float)
+    a, b = pts[:-1], pts[1:]
+    d = b - a
+    t = np.clip(np.einsum("ij,ij->i", c - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0.0, 1.0)
+    q = a + t[:, None] * d
+    return direction(ellipse, q[int(np.argmin(np.hypot(*(q - c).T)))], pts[-1])
+
+
 def polyline_hits(ellipses, points) -> np.ndarray:
     """Which ellipses (M, 5) any segment of the polyline ``points`` (P, 2) intersects: (M,) bool."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -213,9 +231,18 @@ class AvoidanceSelector:
         if path is not None:
             line += [(float(px), float(py)) for px, py in np.asarray(path, dtype=float).reshape(-1, 2)]
         hinders = polyline_hits(ellipses, line) & near
+        if len(line) > 2:  # with the path ahead: an obstacle the vehicle is past (towards the path's end) is behind it
+            hinders &= np.array([not passed(e, xy, line[-1]) for e in ellipses], dtype=bool)
         if self.active is not None and self.active in ids:
             k = ids.index(self.active)
-            self.clear_steps = 0 if hinders[k] else self.clear_steps + 1
+            # released against the ellipse shrunk by _RELEASE_SCALE: a vehicle riding the cycle (rho ~ 1) is
+            # itself on the full ellipse, so every line from it would "hit" it and it would orbit for ever
+            inner = ellipses[k].copy()
+            inner[2:4] *= _RELEASE_SCALE
+            still = bool(polyline_hits(inner[None], line)[0])
+            if still and len(line) > 2:  # past the obstacle: a target still crossing it is waited for, not circled
+                still = not passed(ellipses[k], xy, line[-1])
+            self.clear_steps = 0 if still else self.clear_steps + 1
             if self.clear_steps < self.cfg.release_steps:
                 return ellipses[k], self.m
         self.reset()
@@ -224,5 +251,5 @@ class AvoidanceSelector:
         cand = np.flatnonzero(hinders)
         k = int(cand[np.argmin(ellipse_distance(ellipses[cand], xy))])
         self.active = ids[k]
-        self.m = direction(ellipses[k], xy, target_xy)
+        self.m = path_direction(ellipses[k], line) if path is not None and len(line) > 2 else direction(ellipses[k], xy, target_xy)
         return ellipses[k], self.m

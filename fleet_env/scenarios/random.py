@@ -119,6 +119,13 @@ class RandomSpec:
         corridor_probability: chance of a corridor (two road boundaries) on one leg.
         leader_speed: the leader's cruise cap [m/s].
         horizon: episode length [steps]; None = from the route length and the leader's speed.
+        field_clearance: margin [m] between a field obstacle and the outermost target's lane (beyond R_v).
+        lane_obstacles: boxes placed on followers' own lanes (where an outer target will pass, a little
+            inside it so that the follower swerves outwards), one per long enough leg at most.
+        narrow: use the narrow formation (a line) where the nominal one cannot pass; False: the followers
+            must avoid what lies on their lanes themselves.
+        straight_probability: chance that a waypoint does not turn (else a turn of up to 60 deg).
+        leg_lengths: (min, max) length [m] of the legs after the first.
     """
 
     seeded: ClassVar[bool] = True  # does build() draw from the generator?
@@ -131,8 +138,22 @@ class RandomSpec:
     corridor_probability: float = 0.3
     leader_speed: float = 1.0
     horizon: int | None = None
+    field_clearance: float = 3.0
+    lane_obstacles: int = 0
+    narrow: bool = True
+    straight_probability: float = 0.25
+    leg_lengths: tuple[float, float] = (30.0, 40.0)
 
     def __post_init__(self) -> None:
+        for name in ("field_obstacles", "route_obstacles", "lane_obstacles"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
+                raise ValueError(f"scenario_options.{name} must be an integer >= 0, got {getattr(self, name)!r}")
+        if not 0.0 <= self.straight_probability <= 1.0:
+            raise ValueError(f"straight_probability must lie in [0, 1], got {self.straight_probability!r}")
+        if not (0.0 < self.leg_lengths[0] <= self.leg_lengths[1]):
+            raise ValueError(f"leg_lengths must be (min, max) with 0 < min <= max, got {self.leg_lengths!r}")
+        if not self.field_clearance >= 0.0:
+            raise ValueError(f"field_clearance must be >= 0, got {self.field_clearance!r}")
         if not isinstance(self.n_followers, int) or not 1 <= self.n_followers <= 6:
             raise ValueError(f"n_followers must be an integer from 1 to 6, got {self.n_followers!r}")
         bad = [s for s in self.shapes if s not in _SHAPES]
@@ -167,16 +188,15 @@ class RandomSpec:
             return shape, F, narrow, {("nominal", "narrow"): pair[0], ("narrow", "nominal"): pair[1]}, radius
         raise RuntimeError("could not draw a feasible formation")  # pragma: no cover
 
-    @staticmethod
-    def _route(rng, n_legs: int):
+    def _route(self, rng, n_legs: int):
         pts, heading = [np.zeros(2)], 0.0
         legs = []
         for k in range(n_legs):
-            length = float(rng.uniform(30.0, 40.0)) if k else float(rng.uniform(55.0, 65.0))
+            length = float(rng.uniform(*self.leg_lengths)) if k else float(rng.uniform(55.0, 65.0))
             end = pts[-1] + length * np.array([math.cos(heading), math.sin(heading)])
             legs.append((pts[-1].copy(), end.copy(), heading, length))
             pts.append(end)
-            turn = 0.0 if rng.random() < 0.25 else float(rng.uniform(-_MAX_TURN, _MAX_TURN))
+            turn = 0.0 if rng.random() < self.straight_probability else float(rng.uniform(-_MAX_TURN, _MAX_TURN))
             heading += turn
         # each waypoint's heading is its leg's: the leader arrives straight and turns after it, in one
         # direction (a bisector heading makes it swerve out and back before the waypoint)
@@ -199,7 +219,8 @@ class RandomSpec:
         rear = float(-min(np.min(F[:, 0]), np.min(narrow[:, 0])))  # depth of the deeper formation [m]
         last_zone_end = -math.inf
         # obstacles on the route, in the middle of long legs
-        if shape != "line":
+        use_narrow = shape != "line" and self.narrow  # a line is its own narrow formation
+        if use_narrow:
             for k, (a, b, h, length) in enumerate(legs):
                 if len(used_legs) >= self.route_obstacles or length < 30.0:
                     continue
@@ -215,7 +236,7 @@ class RandomSpec:
                 last_zone_end = s_mid + 5.0
         # a corridor on a free leg: the narrow formation fits, the nominal does not
         corridor_rects = []
-        if shape != "line" and rng.random() < self.corridor_probability:
+        if use_narrow and rng.random() < self.corridor_probability:
             free = [k for k, leg in enumerate(legs) if k not in used_legs and k > 0 and leg[3] >= 30.0]
             if free:
                 k = free[int(rng.integers(len(free)))]
@@ -241,7 +262,7 @@ class RandomSpec:
             kind = int(rng.integers(3))
             size = float(rng.uniform(0.8, 3.0))
             radius = size / math.sqrt(2) if kind != 1 else size / 2
-            clear = reach + R_v + 3.0 + radius
+            clear = reach + R_v + self.field_clearance + radius
             if np.min(np.linalg.norm(samples - c, axis=1)) < clear or np.linalg.norm(c) < 15.0 + rear:
                 continue
             if any(_near_rect(c, p0, p1, w + radius) for p0, p1, w in corridor_rects):
@@ -259,7 +280,10 @@ class RandomSpec:
                     obstacles.append(Polygon(pts))
                 except ValueError:
                     pass
-        formations = {"nominal": F} if shape == "line" else {"nominal": F, "narrow": narrow}
+        obstacles += self._lane_obstacles(rng, F, legs, cum, rear, used_legs, obstacles)
+        if not use_narrow:  # the nominal formation drives everything
+            mats = {}
+        formations = {"nominal": F, "narrow": narrow} if use_narrow else {"nominal": F}
         starts = tuple((float(h - 1.0), float(l), 0.0) for h, l in F)
         v_eff = min(self.leader_speed, fm.leader_limits(list(formations.values()), vehicle.v_max, vehicle.r_c_min).v_max)
         horizon = self.horizon or int(1.25 * float(cum[-1]) / v_eff / 0.1) + 300
@@ -271,7 +295,7 @@ class RandomSpec:
             follower_starts=starts,
             formations=formations,
             nominal="nominal",
-            narrow=None if shape == "line" else "narrow",
+            narrow="narrow" if use_narrow else None,
             matrices={key: np.asarray(A) for key, A in mats.items()},
             route=route,
             zones=tuple(zones),
@@ -282,6 +306,32 @@ class RandomSpec:
             leader_turn_radius=turn_r,
             extra={"shape": shape},
         )
+
+
+    def _lane_obstacles(self, rng, F, legs, cum, rear, used_legs, placed) -> list:
+        """Boxes on the outermost followers' lanes, mid-leg on legs without a route obstacle, 0.3-0.6 m
+        inside the lane (so that the follower keeps the outer side), clear of the other obstacles."""
+        out = []
+        if self.lane_obstacles == 0 or len(F) == 0:
+            return out
+        outer = int(np.argmax(np.abs(F[:, 1])))
+        l = float(F[outer, 1])
+        if abs(l) < 1e-9:  # a line: every lane is the leader's
+            return out
+        for k, (a, b, h, length) in enumerate(legs):
+            if len(out) >= self.lane_obstacles or k in used_legs or length < 25.0:
+                continue
+            s_mid = cum[k] + length * float(rng.uniform(0.45, 0.6))
+            if s_mid < 45.0 or s_mid + rear + 20.0 > cum[-1]:
+                continue
+            t = (s_mid - cum[k]) / length
+            inside = math.copysign(float(rng.uniform(0.3, 0.6)), -l)
+            c = a + t * (b - a) + (l + inside) * np.array([-math.sin(h), math.cos(h)])
+            if any(np.linalg.norm(c - np.asarray(_centre(o))) < 6.0 for o in placed + out):
+                continue
+            size = float(rng.uniform(1.0, 1.6))
+            out.append(Box((float(c[0]), float(c[1])), (size, size), float(rng.uniform(0, math.pi))))
+        return out
 
 
 def _centre(ob):
