@@ -5,6 +5,9 @@
 space. Everything is computed in each follower's own frame from its observation:
 
 * target reaching from (e_x, e_y, e_theta, v_T, omega_T);
+* anticipatory avoidance: an obstacle counts once it cuts the polyline follower -> target -> the target's
+  previewed path (the observation's ``target_path``), with the selector's release hysteresis
+  (:class:`fleet_env.control.limit_cycle.AvoidanceSelector`);
 * obstacles: ``"oracle"`` reads the true enclosing ellipses from ``infos[agent]["privileged"]``;
   ``"lidar"`` uses only the observation: it clusters the scan, drops the points on the observed
   neighbours, and fits ellipses (SPEC 6's substitute). Its avoidance memory is carried between steps by

@@ -2,7 +2,7 @@
 
 * ``fleet_env.parallel_env(scenario="paper", render_mode=None, **overrides)``: PettingZoo ParallelEnv;
 * ``fleet_env.env(...)``: the same as an AEC env;
-* ``gymnasium.make("fleet_env/Follower-v1")``: single-agent view (follower_0 learns, the others are the expert).
+* ``gymnasium.make("fleet_env/Follower-v2")``: single-agent view (follower_0 learns, the others are the expert).
 
 Modules: :mod:`fleet_env.vehicle` (kinematics, eq. (1)), :mod:`fleet_env.world` (pymunk world),
 :mod:`fleet_env.sensors` (lidar), :mod:`fleet_env.formation` (targets, SFR, leader limits),
@@ -33,8 +33,8 @@ def env(scenario="paper", render_mode: str | None = None, **overrides):
 def _register() -> None:
     import gymnasium
 
-    if "fleet_env/Follower-v1" not in gymnasium.registry:
-        gymnasium.register(id="fleet_env/Follower-v1", entry_point="fleet_env.gym_env:FollowerEnv")
+    if "fleet_env/Follower-v2" not in gymnasium.registry:
+        gymnasium.register(id="fleet_env/Follower-v2", entry_point="fleet_env.gym_env:FollowerEnv")
 
 
 _register()

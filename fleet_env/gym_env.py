@@ -1,4 +1,4 @@
-"""``fleet_env/Follower-v1``: the single-agent view of the fleet.
+"""``fleet_env/Follower-v2``: the single-agent view of the fleet.
 
 ``follower_0`` is the learner; every other follower is driven by the expert (oracle perception). The
 observation and action spaces are follower_0's; the reward is its reward; the episode ends when the
@@ -6,7 +6,8 @@ ParallelEnv's does: terminated when follower_0 is in the contact that ends it, t
 vehicle's contact or the horizon ends it. Keyword arguments go to :func:`fleet_env.parallel_env`
 (``scenario``, ``scenario_options``, ``reward``, ...).
 
-Version history: v1 with the env's v1 reward and per-agent termination; v0 the initial release.
+Version history: v2 with the env's v2 (target path in the observation, actuator limits, the reworked
+leader and targets); v1 with the env's v1 reward and per-agent termination; v0 the initial release.
 """
 
 from __future__ import annotations

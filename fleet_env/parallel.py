@@ -16,6 +16,10 @@ T_s = 0.1 s) and should track its virtual target (eq. (2)-(4)) without touching 
 | 0 | speed | v = (a0 + 1) / 2 * v_max, in [0, v_max] (forward only) |
 | 1 | steering | gamma = a1 * gamma_max |
 
+The world then applies every vehicle's actuator limits (``VehicleParams.actuator``, default 3 m/s^2 and
+1 rad/s: at most 0.3 m/s and 0.1 rad of change per step from what it applied last step), whatever drives
+it; ``infos[agent]["command"]`` is what was applied.
+
 ## Observation space
 
 float32 Box with finite bounds; ``env.observation_layout`` maps each name to its slice. Vehicle-frame
@@ -29,9 +33,10 @@ quantities are in the follower's frame (x forward, y left), positions of vehicle
 | 3 | cos_e_theta | cos(theta_T - theta) | +/- 1 |
 | 4 | target_speed | v_T [m/s] (eq. (3)) | +/- 2 v_max |
 | 5 | target_yaw_rate | omega_T [rad/s] (eq. (4)) | +/- 2 v_max / r_c_min |
-| 6 | speed | own v applied last step [m/s] | [0, v_max] |
-| 7 | steering | own gamma applied last step [rad] | +/- gamma_max |
-| 8 .. 8+B-1 | lidar | ranges of B beams from -pi (behind) counter-clockwise [m] | [0, max_range] |
+| 6 .. 6+2K-1 | target_path | the target's position (x, y) [m] at each of the K ``preview_times`` ahead (default 1.5, 3, 4.5, 6 s; ``Leader.preview``) | +/- (max_error + 2 v_max t_K) |
+| next | speed | own v applied last step [m/s] | [0, v_max] |
+| next | steering | own gamma applied last step [rad] | +/- gamma_max |
+| next B | lidar | ranges of B beams from -pi (behind) counter-clockwise [m] | [0, max_range] |
 | next 4k | neighbours | k nearest other vehicles (leader included), nearest first: (dx, dy, dvx, dvy) | +/- max_vehicle_distance, +/- 2 v_max |
 | last | reconfiguring | 1 while the SFR changes the formation, else 0 | [0, 1] |
 
@@ -65,7 +70,7 @@ Defaults: w_tracking 1, tracking_clip 5 m, w_heading 0.2, w_smoothness 0.1, coll
 ## Conditions
 
 ``conditions`` (:class:`fleet_env.conditions.ConditionsConfig`, all off by default): the target entries of
-the observation (indices 0-5) come from the last broadcast the follower received (``latency_steps`` old, lost
+the observation (e_x .. target_path) come from the last broadcast the follower received (``latency_steps`` old, lost
 with probability ``packet_loss``, optionally noisy) and are expressed from its own, optionally noisy, pose.
 Rewards, infos and metrics always use the true targets and poses.
 
@@ -88,6 +93,11 @@ the valid ones.
 
 ## Version history
 
+* v2: the observation gains ``target_path`` (the target's previewed positions, indices 6-13 by default;
+  everything after it moves by 8); actuator limits on every vehicle by default (3 m/s^2, 1 rad/s); the
+  leader and the targets reworked (issue 11): the SFR on a smooth time scale, targets that never move
+  backwards, target headings with the lateral rate, layouts certified on turns. Dynamics and observations
+  change, so v1 models do not carry over.
 * v1: rewards >= 0 on every step without a contact (bounded tracking term with heading and smoothness
   shaped inside it; returns change meaning); a collision terminates only the followers in the contact and
   truncates the others.
@@ -114,7 +124,7 @@ from fleet_env.world import World
 
 
 class FleetParallelEnv(ParallelEnv):
-    metadata = {"name": "fleet_v1", "render_modes": ["human", "rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata = {"name": "fleet_v2", "render_modes": ["human", "rgb_array"], "render_fps": 10, "is_parallelizable": True}
 
     def __init__(self, scenario="paper", render_mode: str | None = None, **overrides):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

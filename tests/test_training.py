@@ -1,4 +1,4 @@
-"""Training: BC fits the expert, a short run beats an untrained policy, save/load round trip, Follower-v1
+"""Training: BC fits the expert, a short run beats an untrained policy, save/load round trip, Follower-v2
 with plain SB3 PPO, trained models in the benchmark."""
 
 import gymnasium
@@ -142,7 +142,7 @@ def test_a_critic_warmup_leaves_the_actor_unchanged(bc_run, tmp_path):
 
 
 def test_follower_v1_trains_with_plain_sb3_ppo():
-    env = gymnasium.make("fleet_env/Follower-v1", max_steps=50)
+    env = gymnasium.make("fleet_env/Follower-v2", max_steps=50)
     model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(128)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
