@@ -6,7 +6,7 @@ Suites (:data:`SUITES`): ``standard`` = {paper, random with 2 / 4 / 6 followers,
 x {ideal, latency 0.3 s, 20 % packet loss, localisation noise 0.1 m}; ``stress`` (the expert's own test,
 ideal link) = random layouts with boxes on the followers' own lanes (with and without a narrow formation),
 a dense obstacle field (60 draws, 1 m from the outer lanes), every waypoint a turn at the leader's radius
-bound, and 6 followers with lane boxes and turns; ``tiny`` (for tests) = paper and random N = 2, ideal,
+bound, and 6 followers with lane boxes; ``tiny`` (for tests) = paper and random N = 2, ideal,
 60 steps.
 
 Seeds: episode ``k`` of every cell is reset with ``BENCHMARK_SEED_BASE + k``. Training must draw its seeds
@@ -60,6 +60,8 @@ class Cell:
 
 #: every waypoint turns (by up to 60 deg, the layouts' certified bound) after short legs
 _TURNS = {"n_waypoints": (5, 7), "straight_probability": 0.0, "leg_lengths": (25.0, 30.0)}
+#: boxes on the followers' lanes instead of the leader's route, formations with lanes beside the leader's
+_LANES = {"lane_obstacles": 2, "route_obstacles": 0, "n_waypoints": (3, 5), "shapes": ("triangle", "echelon", "diamond")}
 
 SUITES = {
     "standard": (
@@ -76,11 +78,11 @@ SUITES = {
     ),
     "stress": (
         [
-            Cell("lane boxes", "random", {"n_followers": 3, "lane_obstacles": 2}),
-            Cell("lane boxes, no narrow", "random", {"n_followers": 3, "lane_obstacles": 2, "narrow": False}),
+            Cell("lane boxes", "random", _LANES | {"n_followers": 3}),
+            Cell("lane boxes, no narrow", "random", _LANES | {"n_followers": 3, "narrow": False}),
             Cell("dense field", "random", {"n_followers": 4, "field_obstacles": 60, "field_clearance": 1.0}),
             Cell("tight turns", "random", _TURNS | {"n_followers": 4}),
-            Cell("N=6 lanes + turns", "random", _TURNS | {"n_followers": 6, "lane_obstacles": 2}),
+            Cell("N=6 lane boxes", "random", _LANES | {"n_followers": 6}),
         ],
         ["ideal"],
     ),

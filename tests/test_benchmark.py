@@ -74,3 +74,40 @@ def test_bad_arguments(capsys):
     assert "unknown policy 'pid'" in capsys.readouterr().err
     with pytest.raises(ValueError, match="unknown suite"):
         bm.benchmark(["expert"], "huge")
+
+
+def test_the_stress_suite_builds_what_it_says():
+    """Lane boxes sit on an outer follower's lane (inside it by 0.3-0.6 m, beyond R_v of the leader's path),
+    with or without the narrow formation; the dense field has many more obstacles; the turn cells turn at
+    every waypoint."""
+    import math
+
+    import numpy as np
+
+    import fleet_env
+    from fleet_env.leader import Route
+    from fleet_env.world import Box
+
+    cells = {c.label: c for c in bm.SUITES["stress"][0]}
+    assert len(cells) == 5 and bm.SUITES["stress"][1] == ["ideal"]
+    for label in ("lane boxes", "lane boxes, no narrow"):
+        env = fleet_env.parallel_env(cells[label].scenario, scenario_options=cells[label].options)
+        env.reset(seed=bm.BENCHMARK_SEED_BASE)
+        sc = env.scenario
+        assert (sc.narrow is None) == label.endswith("no narrow")
+        reach = float(np.abs(sc.formations[sc.nominal][:, 1]).max())
+        pts, _ = Route(sc.leader_start[:2], sc.route).sample(0.1)
+        lane = [ob for ob in sc.scene.obstacles if isinstance(ob, Box)
+                and reach - 0.7 < np.min(np.hypot(*(pts - np.asarray(ob.center)).T)) < reach - 0.2]
+        assert lane, label
+    dense, plain = (fleet_env.parallel_env("random", scenario_options=o) for o in (cells["dense field"].options, {"n_followers": 4}))
+    counts = []
+    for e in (dense, plain):
+        e.reset(seed=bm.BENCHMARK_SEED_BASE)
+        counts.append(len(e.scenario.scene.obstacles))
+    assert counts[0] > 2 * counts[1]
+    env = fleet_env.parallel_env("random", scenario_options=cells["tight turns"].options)
+    env.reset(seed=bm.BENCHMARK_SEED_BASE)
+    headings = [w.theta for w in env.scenario.route]
+    assert len(headings) >= 5 and all(abs(b - a) > 1e-6 for a, b in zip(headings, headings[1:]))
+    assert all(abs(math.remainder(b - a, 2 * math.pi)) <= math.pi / 3 + 1e-9 for a, b in zip(headings, headings[1:]))
