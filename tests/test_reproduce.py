@@ -47,7 +47,9 @@ def test_the_readme_says_what_a_fresh_run_measures():
     for phrase in (f"closest vehicles {m['min_vehicle_distance_m']:.2f} m apart",
                    f"at most\n{m['max_tracking_error_after_10s_m']:.2f} m",
                    f"mean {m['mean_tracking_error_m']:.2f} m",
-                   f"settle (5 %) in {m['settling_times_s'][0]:.1f} s"):
+                   f"settle (5 %) in {m['settling_times_s'][0]:.1f} s",
+                   f"({m['max_tracking_error_reconfiguring_m']:.2f} m while a reconfiguration runs",
+                   f"at most {m['max_speed_change_per_step_m_s']:.3f} m/s and {m['max_steering_change_per_step_rad']:.3f} rad per step"):
         assert " ".join(phrase.split()) in flat, phrase
     assert len(set(round(x, 1) for x in m["settling_times_s"])) == 1  # "both ... settle in" one figure
     by_name = {c["claim"]: c["measured"] for c in claims(series)}
@@ -57,6 +59,9 @@ def test_the_readme_says_what_a_fresh_run_measures():
     assert f"{by_name['both_shapes_reached_and_kept']:.3f} m mean error while a shape is held" in table
     assert f"| {by_name['target_speed_within_v_max']:.2f} m/s |" in table
     assert f"| {by_name['target_radius_within_r_c_min']:.2f} m (" in table
+    assert f"| {by_name['converges_while_reconfiguring']:.3f} m largest error while the SFR runs" in table
+    assert f"| {by_name['commands_smooth']:.2f} of the limit at most" in table
+    assert f"| {by_name['leader_within_eq29_30']:.2f} (" in table
 
 
 def test_the_target_claims_can_fail():
