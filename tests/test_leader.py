@@ -10,7 +10,7 @@ from fleet_env import formation as fm
 from fleet_env import vehicle as vm
 from fleet_env.config import EnvConfig
 from fleet_env.formation.curved import curved_clearance, scenario_formations
-from fleet_env.leader import RATE_FRACTION, Leader, TimeScale, schedule
+from fleet_env.leader import CRAWL, RATE_FRACTION, Leader, TimeScale, schedule
 from fleet_env.scenarios.paper import PaperSpec
 from fleet_env.scenarios.random import RandomSpec, turn_radius
 
@@ -53,8 +53,22 @@ def test_500_random_layouts_keep_targets_apart_forward_and_finish_every_reconfig
 
 
 def test_paper_targets_forward_apart_and_both_reconfigurations_end():
+    """... and the leader's wait for the narrow formation is a bounded slowdown, never a stop: from the
+    moment it first cruises until its final approach it keeps at least CRAWL."""
     sc = PaperSpec().build()
     closest, slowest, L = leader_alone(sc)
+    speeds = []
+    L2 = Leader(sc, CTRL.gains, CTRL.limit_cycle, deadline=sc.horizon)
+    pose, v, g = np.array([sc.leader_start]), np.zeros(1), np.zeros(1)
+    while not L2.done:
+        vc, gc = L2.command(pose[0], float(v[0]), float(g[0]))
+        pose, v, g = vm.step(pose, v, g, [vc], [gc], sc.vehicle, sc.dt)
+        L2.after_step(pose[0], float(v[0]), float(g[0]), sc.dt)
+        speeds.append((float(v[0]), L2.route.length - L2.progress))
+    speeds = np.array(speeds)
+    cruising = np.flatnonzero(speeds[:, 0] >= 0.99)[0]
+    middle = speeds[cruising:][speeds[cruising:, 1] > 10.0, 0]
+    assert middle.min() >= CRAWL - 1e-9 and len(middle) > 800
     assert closest >= sc.d_min and slowest >= 0.0 and L.done
     assert [(e["from"], e["to"]) for e in L.events] == [("triangle", "line"), ("line", "triangle")]
     assert all(e["end_step"] is not None for e in L.events)
