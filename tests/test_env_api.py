@@ -284,11 +284,27 @@ def test_unknown_agent_for_spaces():
         ({"scenario_options": {"n_followers": 3}}, "exactly 2 followers"),
         ({"reward": {"w_tracking": -1.0}}, "reward.w_tracking"),
         ({"max_steps": 0}, "max_steps"),
+        ({"observation": {"preview_times": [3.0, 1.0]}}, "observation.preview_times"),
+        ({"control": {"limit_cycle": {"release_steps": 0}}}, "limit_cycle.release_steps"),
     ],
 )
 def test_bad_config_is_a_clear_error(kwargs, match):
     with pytest.raises(ValueError, match=match):
         fleet_env.parallel_env("paper", **kwargs)
+
+
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        ({"lane_obstacles": -1}, "scenario_options.lane_obstacles"),
+        ({"narrow": "no"}, "scenario_options.narrow"),
+        ({"leg_lengths": (30.0, 20.0)}, "leg_lengths"),
+        ({"straight_probability": 1.5}, "straight_probability"),
+    ],
+)
+def test_bad_random_options_are_clear_errors(options, match):
+    with pytest.raises(ValueError, match=match):
+        fleet_env.parallel_env("random", scenario_options=options)
 
 
 def test_unknown_scenario_and_render_mode():

@@ -152,6 +152,8 @@ class RandomSpec:
             raise ValueError(f"straight_probability must lie in [0, 1], got {self.straight_probability!r}")
         if not (0.0 < self.leg_lengths[0] <= self.leg_lengths[1]):
             raise ValueError(f"leg_lengths must be (min, max) with 0 < min <= max, got {self.leg_lengths!r}")
+        if not isinstance(self.narrow, bool):
+            raise ValueError(f"scenario_options.narrow must be True or False, got {self.narrow!r}")
         if not self.field_clearance >= 0.0:
             raise ValueError(f"field_clearance must be >= 0, got {self.field_clearance!r}")
         if not isinstance(self.n_followers, int) or not 1 <= self.n_followers <= 6:
