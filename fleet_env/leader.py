@@ -279,8 +279,9 @@ class Leader:
         for z in self.zones:
             if z.s_start - self.sc.lookahead <= self.progress <= z.s_end:
                 gap = z.s_start - _WAIT_MARGIN - self.progress
-                if self.sfr is None:  # the change has not started (a restore still runs, or cannot start)
-                    return max(CRAWL, gap / self._duration.get((self.formation_name, self.sc.narrow), 1.0))
+                if self.sfr is None or self.sfr_target != self.sc.narrow:  # not started, or a restore still runs
+                    start = self.sfr_target or self.formation_name
+                    return max(CRAWL, gap / self._duration.get((start, self.sc.narrow), 1.0))
                 t_left = self._settle[(self._from, self.sc.narrow)] - self.sfr.elapsed
                 return max(CRAWL, gap / t_left) if t_left > 1e-3 else math.inf
         return math.inf

@@ -19,7 +19,9 @@ Use::
 | return | sum of rewards |
 | fleet: reconfigurations | list of {from, to, start_s, end_s, settling_time_s} (settling: 5 % of the initial formation error) |
 | fleet: route_completion | leader's progress along its route, 0..1 |
-| fleet: steps, collision_free | |
+| fleet: steps | steps recorded |
+| fleet: leader_contact | the episode ended before its horizon with no follower in a contact: on the leader's |
+| fleet: collision_free | no follower contact and no leader contact |
 """
 
 from __future__ import annotations
@@ -96,13 +98,19 @@ class EpisodeRecorder:
                 "end_s": None if end is None else end * dt,
                 "settling_time_s": settle,
             })
+        # an episode that ended before its horizon with no follower in a contact ended on the leader's
+        leader_contact = bool(
+            not self.env.agents and self.steps < getattr(self.env, "max_steps", math.inf)
+            and all(f["collisions"] == 0 for f in followers.values())
+        )
         fleet = {
             "steps": self.steps,
             "mean_tracking_error": float(np.mean([f["mean_tracking_error"] for f in followers.values()])) if followers else math.nan,
             "max_tracking_error": float(np.max([f["max_tracking_error"] for f in followers.values()])) if followers else math.nan,
             "min_vehicle_distance": float(np.min([f["min_vehicle_distance"] for f in followers.values()])) if followers else math.nan,
             "collisions": int(np.sum([f["collisions"] for f in followers.values()])),
-            "collision_free": all(f["collisions"] == 0 for f in followers.values()),
+            "collision_free": all(f["collisions"] == 0 for f in followers.values()) and not leader_contact,
+            "leader_contact": leader_contact,
             "smoothness": float(np.mean([f["smoothness"] for f in followers.values()])) if followers else math.nan,
             "saturation": float(np.mean([f["saturation"] for f in followers.values()])) if followers else math.nan,
             "reconfigurations": recs,

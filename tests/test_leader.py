@@ -19,8 +19,8 @@ CTRL = EnvConfig().control
 
 def leader_alone(sc):
     """The leader driving its route with no followers (the world's kinematics, its actuator limits):
-    the closest approach of any two targets or a target and the leader, the least target speed, and
-    the leader."""
+    the closest approach of any two targets or a target and the leader, the least along-path target speed
+    u = (v_L + h')(1 - l kappa), and the leader."""
     L = Leader(sc, CTRL.gains, CTRL.limit_cycle, deadline=sc.horizon)
     pose, v, g = np.array([sc.leader_start]), np.zeros(1), np.zeros(1)
     closest, slowest = math.inf, math.inf
@@ -32,7 +32,10 @@ def leader_alone(sc):
         tg = L.targets(float(v[0]))
         pts = np.vstack([tg.pose[:, :2], pose[:, :2]])
         closest = min(closest, float(np.min(np.hypot(*(pts[iu] - pts[ju]).T))))
-        slowest = min(slowest, float(tg.v.min()))
+        # the target's speed along the path, u = (v_L + h')(1 - l kappa) (v_T = |(u, l')| is >= 0 anyway)
+        h_rate = np.zeros(sc.n_followers) if L._rate_rows is None else np.asarray(L._rate_rows)[:, 0]
+        u = (float(v[0]) + h_rate) * (1.0 - L.formation[:, 1] * tg.kappa)
+        slowest = min(slowest, float(u.min()))
         if L.done:
             break
     return closest, slowest, L

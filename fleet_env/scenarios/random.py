@@ -243,11 +243,13 @@ class RandomSpec:
             if free:
                 k = free[int(rng.integers(len(free)))]
                 a, b, h, length = legs[k]
-                s0, s1 = cum[k] + 12.0, cum[k] + length - 6.0
-                if s0 - last_zone_end >= _ZONE_GAP + rear and s1 + rear + 20.0 <= cum[-1]:
+                # the leader is still turning onto the leg for about turn radius x turn angle metres
+                entry = 12.0 + (turn_r or 0.0) * abs(math.remainder(h - legs[k - 1][2], 2 * math.pi))
+                s0, s1 = cum[k] + entry, cum[k] + length - 6.0
+                if s0 - last_zone_end >= _ZONE_GAP + rear and s1 + rear + 20.0 <= cum[-1] and s1 - s0 >= 10.0:
                     half = 3.5
                     u, nrm = np.array([math.cos(h), math.sin(h)]), np.array([-math.sin(h), math.cos(h)])
-                    p0, p1 = a + 12.0 * u, a + (length - 6.0) * u
+                    p0, p1 = a + entry * u, a + (length - 6.0) * u
                     for side in (1.0, -1.0):
                         boundaries.append(Segment(tuple(p0 + side * half * nrm), tuple(p1 + side * half * nrm), 0.1))
                     zones.append(NarrowZone(float(s0), float(s1), "corridor"))
