@@ -92,8 +92,8 @@ class ObservationConfig:
     preview_times: tuple[float, ...] = (1.5, 3.0, 4.5, 6.0)
 
     def __post_init__(self) -> None:
-        times = tuple(self.preview_times)
-        if not all(isinstance(t, (int, float)) and math.isfinite(t) and t > 0 for t in times) or list(times) != sorted(set(times)):
+        times = tuple(self.preview_times) if isinstance(self.preview_times, (tuple, list)) else None
+        if times is None or not all(isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t) and t > 0 for t in times) or list(times) != sorted(set(times)):
             raise ValueError(f"observation.preview_times must be increasing positive times [s], got {self.preview_times!r}")
         object.__setattr__(self, "preview_times", tuple(float(t) for t in times))
         if not isinstance(self.lidar, LidarConfig):

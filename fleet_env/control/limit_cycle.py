@@ -57,7 +57,7 @@ class LimitCycleConfig:
     def __post_init__(self) -> None:
         for name in ("mu", "K_p", "sensing_range", "v_min"):
             positive(f"limit_cycle.{name}", getattr(self, name))
-        if not isinstance(self.release_steps, int) or self.release_steps < 1:
+        if not isinstance(self.release_steps, int) or isinstance(self.release_steps, bool) or self.release_steps < 1:
             raise ValueError(f"limit_cycle.release_steps must be an integer >= 1, got {self.release_steps!r}")
         non_negative("limit_cycle.margin", self.margin)
 

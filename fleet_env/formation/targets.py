@@ -82,19 +82,20 @@ def target_poses(leader_pose, formation, beta=None) -> np.ndarray:
     return pose
 
 
-def target_velocities(v_leader: float, kappa, formation, formation_rate=None, formation_accel=None):
+def target_velocities(v_leader: float, kappa, formation, formation_rate=None, formation_accel=None, dkappa_ds=0.0):
     """Eq. (3)-(4) extended to a changing formation, vectorised: returns ``(v_T, omega_T, beta)``, each (N,).
 
     With constant f_i: v_Ti = v_L (1 - l_i kappa), omega_Ti = v_L kappa (eq. (3)-(4), kappa the curvature
     at s_L + h_i, so omega_L(h_i) = v_L kappa). While a reconfiguration changes f_i the target slides along
     the path at v_L + h_i' and across it at l_i': see :func:`lateral_motion` (``formation_accel`` = f''
-    feeds beta'; None = 0).
+    and ``dkappa_ds`` (N,), the path's curvature change at each target [1/m^2], feed beta'; 0 when not
+    given, while :func:`virtual_targets` takes dkappa/ds from the buffer).
     """
     F = np.asarray(formation, dtype=float)
     kappa = np.broadcast_to(np.asarray(kappa, dtype=float), F[:, 0].shape)
     rate = np.zeros_like(F) if formation_rate is None else np.asarray(formation_rate, dtype=float)
     accel = np.zeros_like(F) if formation_accel is None else np.asarray(formation_accel, dtype=float)
-    return _motion(v_leader + rate[:, 0], kappa, F[:, 1], rate[:, 1], accel[:, 0], accel[:, 1])
+    return _motion(v_leader + rate[:, 0], kappa, F[:, 1], rate[:, 1], accel[:, 0], accel[:, 1], np.asarray(dkappa_ds, dtype=float))
 
 
 def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, formation_rate=None, formation_accel=None) -> Targets:

@@ -99,7 +99,10 @@ class Scenario:
         for name in ("d_min", "dt", "leader_speed", "waypoint_threshold", "lookahead", "min_leader_speed", "max_rate", "sfr_tolerance"):
             positive(f"scenario.{name}", getattr(self, name))
         if self.leader_turn_radius is not None:
+            if not isinstance(self.leader_turn_radius, (int, float)) or isinstance(self.leader_turn_radius, bool):
+                raise ValueError(f"scenario.leader_turn_radius must be a number [m] or None, got {self.leader_turn_radius!r}")
             positive("scenario.leader_turn_radius", self.leader_turn_radius)
+            object.__setattr__(self, "leader_turn_radius", float(self.leader_turn_radius))
         n = len(self.follower_starts)
         if n < 1:
             raise ValueError("a scenario needs at least one follower (follower_starts is empty)")

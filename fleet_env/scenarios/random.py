@@ -146,16 +146,18 @@ class RandomSpec:
 
     def __post_init__(self) -> None:
         for name in ("field_obstacles", "route_obstacles", "lane_obstacles"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 0:
-                raise ValueError(f"scenario_options.{name} must be an integer >= 0, got {getattr(self, name)!r}")
-        if not 0.0 <= self.straight_probability <= 1.0:
-            raise ValueError(f"straight_probability must lie in [0, 1], got {self.straight_probability!r}")
-        if not (0.0 < self.leg_lengths[0] <= self.leg_lengths[1]):
-            raise ValueError(f"leg_lengths must be (min, max) with 0 < min <= max, got {self.leg_lengths!r}")
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"scenario_options.{name} must be an integer >= 0, got {value!r}")
+        if not (_real(self.straight_probability) and 0.0 <= self.straight_probability <= 1.0):
+            raise ValueError(f"scenario_options.straight_probability must lie in [0, 1], got {self.straight_probability!r}")
+        legs = self.leg_lengths
+        if not (isinstance(legs, (tuple, list)) and len(legs) == 2 and all(_real(x) and math.isfinite(x) for x in legs) and 0.0 < legs[0] <= legs[1]):
+            raise ValueError(f"scenario_options.leg_lengths must be (min, max) [m] with 0 < min <= max, got {legs!r}")
         if not isinstance(self.narrow, bool):
             raise ValueError(f"scenario_options.narrow must be True or False, got {self.narrow!r}")
-        if not self.field_clearance >= 0.0:
-            raise ValueError(f"field_clearance must be >= 0, got {self.field_clearance!r}")
+        if not (_real(self.field_clearance) and math.isfinite(self.field_clearance) and self.field_clearance >= 0.0):
+            raise ValueError(f"scenario_options.field_clearance must be a finite number >= 0, got {self.field_clearance!r}")
         if not isinstance(self.n_followers, int) or not 1 <= self.n_followers <= 6:
             raise ValueError(f"n_followers must be an integer from 1 to 6, got {self.n_followers!r}")
         bad = [s for s in self.shapes if s not in _SHAPES]
@@ -336,6 +338,10 @@ class RandomSpec:
             size = float(rng.uniform(1.0, 1.6))
             out.append(Box((float(c[0]), float(c[1])), (size, size), float(rng.uniform(0, math.pi))))
         return out
+
+
+def _real(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 def _centre(ob):
