@@ -220,7 +220,6 @@ class Leader:
         self.step_count = 0
         self.done = False
         self._bound_key, self._bound = None, math.inf
-        self._want = self.wanted_formation()  # updated after every step while no SFR runs
 
     def _set_formation(self, F: np.ndarray) -> None:
         """The formation (N, 2) and, for the per-step float arithmetic, its rows, rate and acceleration
@@ -362,7 +361,7 @@ class Leader:
                 self.sfr, self.sfr_target = None, None
             self._set_formation(F)
         if self.sfr is None:
-            want = self._want = self.wanted_formation()
+            want = self.wanted_formation()
             if want != self.formation_name:
                 A = self.sc.matrices[(self.formation_name, want)]
                 self.sfr = fm.Reconfiguration(A, self.formation, self.sc.formations[want], tol=self.sc.sfr_tolerance, speed=0.0)
