@@ -2,6 +2,8 @@
 
 * ``fleet_env.parallel_env(scenario="paper", render_mode=None, **overrides)``: PettingZoo ParallelEnv;
 * ``fleet_env.env(...)``: the same as an AEC env;
+* ``fleet_env.vector_env(num_envs, scenario="paper", **overrides)``: many copies stepped together on arrays
+  (:mod:`fleet_env.vector`);
 * ``gymnasium.make("fleet_env/Follower-v2")``: single-agent view (follower_0 learns, the others are the expert).
 
 Modules: :mod:`fleet_env.vehicle` (kinematics, eq. (1)), :mod:`fleet_env.world` (pymunk world),
@@ -30,6 +32,14 @@ def env(scenario="paper", render_mode: str | None = None, **overrides):
     return parallel_to_aec(parallel_env(scenario=scenario, render_mode=render_mode, **overrides))
 
 
+def vector_env(num_envs: int, scenario="paper", **overrides):
+    """``num_envs`` copies of :func:`parallel_env` stepped together on arrays (copies, followers, ...); see
+    :mod:`fleet_env.vector` for seeding, auto-reset and infos."""
+    from fleet_env.vector import FleetVectorEnv
+
+    return FleetVectorEnv(num_envs, scenario, **overrides)
+
+
 def _register() -> None:
     import gymnasium
 
@@ -39,4 +49,4 @@ def _register() -> None:
 
 _register()
 
-__all__ = ["__version__", "env", "parallel_env"]
+__all__ = ["__version__", "env", "parallel_env", "vector_env"]

@@ -75,7 +75,7 @@ class Renderer:
             for o, dd, rr in zip(origins, dirs, ranges):
                 for d, r in zip(dd, rr):
                     pg.draw.line(surf, RAY, *self._to_px([o, o + r * d], centre), 1)
-        for tp in env.targets.pose:
+        for tp in env.target_pose:
             (tx, ty), = self._to_px([tp[:2]], centre)
             pg.draw.circle(surf, TARGET, (tx, ty), 4, 2)
             hx, hy = tx + 10 * np.cos(tp[2]), ty - 10 * np.sin(tp[2])

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fleet_env.actions import to_commands
 from fleet_env import formation as fm
 
 FIG9_FROM = np.array([[-2.0, -1.0], [-2.0, 1.0]])
@@ -47,7 +48,7 @@ def run_paper(max_steps: int | None = None, seed: int = 0) -> dict:
             "reconfiguring": [env.leader.reconfiguring], "command": []}
     while env.agents:
         actions = policy.act(obs, infos)
-        rows["command"].append(np.array(env._actions_to_commands(actions)).T)  # the expert's (v, gamma), before the world
+        rows["command"].append(np.stack(to_commands(np.stack([actions[a] for a in env.agents]), env.params), axis=-1))  # the expert's (v, gamma), before the world
         obs, _, terms, _, infos = env.step(actions)
         rows["reconfiguring"].append(env.leader.reconfiguring)
         rows["pose"].append(env.world.pose.copy())

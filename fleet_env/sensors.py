@@ -1,4 +1,5 @@
-"""2-D lidar: vectorised ray casting over all vehicles and beams (numpy, no pymunk call per ray).
+"""Sensors: a small interface (:class:`Sensor`) and the 2-D lidar, ray casting over copies x vehicles x beams
+in one numpy pass (no pymunk call per ray).
 
 Each vehicle carries a range sensor at its footprint centre. Beam ``k`` of ``n_beams`` points at
 ``theta + bearing_k`` with bearings spread evenly over the field of view (a full circle does not repeat its
@@ -15,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Protocol, Sequence
 
 import numpy as np
 
@@ -58,169 +59,200 @@ class LidarConfig:
         return np.linspace(-self.fov / 2.0, self.fov / 2.0, self.n_beams)
 
 
-def _first_hits(lay: "_Layout", origins, rot, beams, normals, circles, max_range):
-    """Nearest hit (S, K) [m] for S sensors at complex ``origins`` (S,) whose frames turn world vectors by
-    ``rot`` = exp(-i theta) (S,), casting K beams along the sensor-frame unit vectors d: ``beams`` (2, K)
-    rows d_x, d_y, ``normals`` (2, K) rows -d_y, d_x. Obstacles: the T segments whose start and end points
-    are ``lay.ends`` (2T,) complex (the sensors' own bodies excluded by ``lay.own``) and the circles (C, 3)
-    rows x, y, r. ``max_range`` where nothing is hit. The work arrays are ``lay``'s.
+class Sensor(Protocol):
+    """What the engine asks of a sensor carried by the followers (one observation term each).
 
-    In a sensor's frame the beams are the same K constant directions, so every (primitive, sensor, beam)
+    ``bind(n_copies, params, n_vehicles, sensors)`` once, ``set_scene(copy, geometry)`` whenever a copy is
+    reset, then ``measure(z, u, copies, rngs)`` every step: readings (k, S, size) for the k copies
+    ``copies`` (index array) from the vehicles ``sensors``, with vehicles given as complex rear-axle
+    positions ``z`` (k, V) and headings ``u`` = exp(i theta) (k, V); ``rngs`` the copies' generators (noise).
+    ``low`` / ``high`` (size,) are the reading's bounds.
+    """
+
+    name: str
+    size: int
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def bind(self, n_copies: int, params: vm.VehicleParams, n_vehicles: int, sensors: Sequence[int]) -> None: ...
+
+    def set_scene(self, copy: int, geometry: StaticGeometry) -> None: ...
+
+    def measure(self, z: np.ndarray, u: np.ndarray, copies: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray: ...
+
+
+def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
+    """Nearest hit (k, S, B) [m] in k copies for S sensors at complex ``origins`` (k, S) whose frames turn
+    world vectors by ``rot`` = exp(-i theta) (k, S), casting B beams along the sensor-frame unit vectors d:
+    ``beams`` (2, B) rows d_x, d_y, ``normals`` (2, B) rows -d_y, d_x. Obstacles: T segments per copy with
+    starts ``ends[:, :T]`` and ends ``ends[:, T:]`` (k, 2T) complex, ``own`` (k, T, S) NaN where a segment
+    must not be seen (the sensor's own body, padding), else 0; circles (k, C, 3) rows x, y, r (NaN rows:
+    padding). ``max_range`` where nothing is hit.
+
+    In a sensor's frame the beams are the same B constant directions, so every (primitive, sensor, beam)
     term is a (primitive, sensor) vector dotted with d or its normal n: one matrix product. Ray t d meets
     the segment from p to r (its ends in that frame) where t = cross(p, r) / cross(d, r - p); it crosses
     the segment's line between the ends when p . n and r . n differ in sign (cross(p, d) = -p . n), and a
     hit needs t >= 0. Ray t d meets the circle of centre c and radius r at t = b - sqrt(b^2 - |c|^2 +
     r^2), b = c . d, for a sensor outside it (|c| >= r). Hits beyond ``max_range`` need no test: the final
-    minimum with it drops them. The (primitive, sensor, beam) layout puts the reduction over primitives
-    on the leading axis (several times cheaper than over the last).
+    minimum with it drops them. The (copy, primitive, sensor, beam) layout reduces over primitives on an
+    outer axis (several times cheaper than over the last).
     """
-    S, K = len(origins), beams.shape[1]
+    k, S, B = origins.shape[0], origins.shape[1], beams.shape[1]
+    T = ends.shape[1] // 2
     with np.errstate(divide="ignore", invalid="ignore"):
-        np.multiply(lay.ends[:, None] - origins, rot, out=lay.pq)  # segment ends in each sensor's frame
-        np.matmul(lay.pq_xy, normals, out=lay.dots)  # p . n and r . n for every beam
-        np.multiply(np.conjugate(lay.p, out=lay.work), lay.r, out=lay.work)
-        np.add(lay.work.imag, lay.own, out=lay.cross)  # cross(p, r); NaN for the own body: no hit
-        t = lay.cross_ / (lay.r_n - lay.p_n)
-        hit = (lay.p_n * lay.r_n <= 0.0) & (t >= 0.0)
-        best = np.minimum.reduce(np.where(hit, t, np.inf), axis=0)
-        if len(circles):
-            m = ((circles[:, 0] + 1j * circles[:, 1])[:, None] - origins) * rot  # (C, S) centres, sensor frames
-            b = (m.view(float).reshape(-1, 2) @ beams).reshape(len(circles), S, K)  # c . d
-            out = (m * m.conjugate()).real - circles[:, 2:3] ** 2  # |c|^2 - r^2 >= 0: the sensor is outside
-            disc = b * b - out[:, :, None]
+        pq = (ends[:, :, None] - origins[:, None, :]) * rot[:, None, :]  # (k, 2T, S) ends in each sensor's frame
+        dots = (pq.view(float).reshape(-1, 2) @ normals).reshape(k, 2 * T, S, B)  # p . n and r . n
+        p_n, r_n = dots[:, :T], dots[:, T:]
+        cross = (np.conjugate(pq[:, :T]) * pq[:, T:]).imag + own  # cross(p, r); NaN: never a hit
+        t = cross[..., None] / (r_n - p_n)
+        hit = (p_n * r_n <= 0.0) & (t >= 0.0)
+        best = np.minimum.reduce(np.where(hit, t, np.inf), axis=1) if T else np.full((k, S, B), np.inf)
+        if circles.shape[1]:
+            m = ((circles[:, :, 0] + 1j * circles[:, :, 1])[:, :, None] - origins[:, None, :]) * rot[:, None, :]  # (k, C, S)
+            C = circles.shape[1]
+            b = (m.view(float).reshape(-1, 2) @ beams).reshape(k, C, S, B)  # c . d
+            out = (m * m.conjugate()).real - circles[:, :, 2:3] ** 2  # |c|^2 - r^2 >= 0: the sensor is outside
+            disc = b * b - out[..., None]
             t = b - np.sqrt(np.maximum(disc, 0.0))
-            hit = (disc >= 0.0) & (out[:, :, None] >= 0.0) & (t >= 0.0)
-            np.minimum(best, np.minimum.reduce(np.where(hit, t, np.inf), axis=0), out=best)
+            hit = (disc >= 0.0) & (out[..., None] >= 0.0) & (t >= 0.0)
+            np.minimum(best, np.minimum.reduce(np.where(hit, t, np.inf), axis=1), out=best)
     return np.minimum(best, float(max_range), out=best)
 
 
-class _Layout(NamedTuple):
-    """What :meth:`Lidar.scan_at` keeps per (vehicle model, scene, N, sensors): the segment buffers and the
-    work arrays of :func:`_first_hits` (so one Lidar serves one env at a time; it is not thread-safe)."""
-
-    key: tuple
-    refs: tuple  # the keyed objects, so their ids stay valid
-    sensors: object  # the sensors argument it was built for (identity fast path)
-    select: object  # slice (contiguous sensors) or index array
-    corners: np.ndarray  # (2, 1, 4) complex footprint corners, vehicle frame: each edge's start, then end
-    ends: np.ndarray  # (2T,) complex: T = M + 4N segment starts (scene, then vehicles), then their ends
-    vehicle_ends: np.ndarray  # (2, N, 4) view of the vehicles' starts and ends in ``ends`` (filled per scan)
-    own: np.ndarray  # (T, S) NaN where a segment is the sensor's own body, else 0
-    pq: np.ndarray  # (2T, S) complex: the ends in each sensor's frame
-    p: np.ndarray  # (T, S) view: starts
-    r: np.ndarray  # (T, S) view: ends
-    pq_xy: np.ndarray  # (2T S, 2) float view of ``pq``
-    dots: np.ndarray  # (2T S, K) float: ends . beam normals
-    p_n: np.ndarray  # (T, S, K) view: p . n
-    r_n: np.ndarray  # (T, S, K) view: r . n
-    work: np.ndarray  # (T, S) complex scratch
-    cross: np.ndarray  # (T, S) float: cross(p, r) (+ own)
-    cross_: np.ndarray  # (T, S, 1) view of ``cross``
-
-
 class Lidar:
-    """Range sensor model shared by every vehicle of a world."""
+    """Range sensor model shared by every vehicle of a world, for one copy (:meth:`scan`) or many
+    (:meth:`bind`, :meth:`set_scene`, :meth:`measure`: the :class:`Sensor` interface)."""
+
+    name = "lidar"
 
     def __init__(self, config: LidarConfig | None = None):
         self.config = config if config is not None else LidarConfig()
         self._bearings = self.config.bearings()
         c, s = np.cos(self._bearings), np.sin(self._bearings)
-        self._beams = np.array([c, s])  # (2, K) beam directions d in the sensor frame
-        self._normals = np.array([-s, c])  # (2, K) their left normals
-        self._cache: _Layout | None = None
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        state["_cache"] = None  # its arrays are views of one another, which pickling would turn into copies
-        return state
+        self._beams = np.array([c, s])  # (2, B) beam directions d in the sensor frame
+        self._normals = np.array([-s, c])  # (2, B) their left normals
+        self.size = len(self._bearings)
+        self._bound = None
 
     @property
     def bearings(self) -> np.ndarray:
         return self._bearings
 
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(self.size), np.full(self.size, self.config.max_range)
+
     def rays(self, pose, params: vm.VehicleParams) -> tuple[np.ndarray, np.ndarray]:
         """World-frame origins (N, 2) and unit beam directions (N, n_beams, 2) for (N, 3) poses."""
         pose = np.asarray(pose, dtype=float)
-        return vm.footprint_centres(pose, params), self._directions(pose[:, 2])
+        ang = pose[:, 2:3] + self._bearings[None, :]
+        return vm.footprint_centres(pose, params), np.stack([np.cos(ang), np.sin(ang)], axis=-1)
 
-    def _directions(self, theta) -> np.ndarray:
-        ang = theta[:, None] + self._bearings[None, :]
-        return np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    # ------------------------------------------------------------------ many copies
+    def bind(self, n_copies: int, params: vm.VehicleParams, n_vehicles: int, sensors: Sequence[int]) -> None:
+        """Prepare for ``n_copies`` worlds of ``n_vehicles`` vehicles each, the vehicles ``sensors`` sensing."""
+        idx = np.asarray(list(sensors), dtype=int).reshape(-1)
+        if len(idx) and (idx.min() < 0 or idx.max() >= n_vehicles):
+            raise ValueError(f"lidar sensors must be vehicle indices in [0, {n_vehicles}), got {idx.tolist()}")
+        local = params.footprint_local()
+        local = local[:, 0] + 1j * local[:, 1]
+        self._bound = _Bound(n_copies, params, n_vehicles, idx, np.stack([local, np.roll(local, -1)])[:, None, :])
 
-    def scan(self, pose, params: vm.VehicleParams, geometry: StaticGeometry, rng: np.random.Generator | None = None, sensors=None):
-        """Ranges (S, n_beams) [m] from the vehicles ``sensors`` (indices; default all) at (N, 3) ``pose``.
+    def set_scene(self, copy: int, geometry: StaticGeometry) -> None:
+        """Copy ``copy``'s static geometry (after a reset)."""
+        self._bound.set_scene(copy, geometry)
 
-        Every vehicle's footprint is an obstacle to the others' beams. Noise needs ``rng`` when enabled.
-        """
-        pose = np.asarray(pose, dtype=float)
-        return self.scan_at(pose[:, 0] + 1j * pose[:, 1], np.exp(1j * pose[:, 2]), params, geometry, rng, sensors)
-
-    def scan_at(self, z, u, params: vm.VehicleParams, geometry: StaticGeometry, rng: np.random.Generator | None = None, sensors=None):
-        """:meth:`scan` for vehicles given as complex numbers: rear-axle positions ``z`` = x + iy (N,) and
-        headings ``u`` = exp(i theta) (N,) (the env computes them once per step for all its geometry)."""
-        lay = self._layout(params, geometry, len(z), sensors)
-        # the vehicles' footprint edges (start and end corners) after the scene's segments, in place
-        veh = lay.vehicle_ends
-        np.add(np.multiply(u[:, None], lay.corners, out=veh), z[:, None], out=veh)
-        us = u[lay.select]
-        origins = z[lay.select] + params.center_offset * us  # footprint centres of the sensing vehicles
+    def measure(self, z, u, copies, rngs) -> np.ndarray:
+        """Ranges (k, S, n_beams) [m] in the copies ``copies`` (see :class:`Sensor`). Every vehicle's
+        footprint is an obstacle to the others' beams; noise draws from each copy's generator in turn."""
+        bd = self._bound
+        k, V = z.shape
+        if V != bd.n_vehicles:
+            raise ValueError(f"the lidar was bound to {bd.n_vehicles} vehicles, got {V}")
+        ends, own = bd.buffers(copies)
+        # the vehicles' footprint edges (start and end corners) after each copy's scene segments, in place
+        veh = bd.vehicle_view(ends)
+        np.add(np.multiply(u[:, None, :, None], bd.corners[None], out=veh), z[:, None, :, None], out=veh)
+        us = u[:, bd.sensors]
+        origins = z[:, bd.sensors] + bd.params.center_offset * us  # footprint centres of the sensing vehicles
         c = self.config
-        ranges = _first_hits(lay, origins, us.conjugate(), self._beams, self._normals, geometry.circles, c.max_range)
+        ranges = _first_hits(ends, own, origins, us.conjugate(), self._beams, self._normals, bd.circles if copies is None else bd.circles[copies], c.max_range)
         if c.noise_std > 0.0:
-            if rng is None:
-                raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")
-            ranges = np.clip(ranges + rng.normal(0.0, c.noise_std, ranges.shape), 0.0, c.max_range)
+            for j, copy in enumerate(range(bd.n_copies) if copies is None else np.asarray(copies).reshape(-1).tolist()):
+                rng = rngs[copy] if rngs is not None else None
+                if rng is None:
+                    raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")
+                ranges[j] = np.clip(ranges[j] + rng.normal(0.0, c.noise_std, ranges[j].shape), 0.0, c.max_range)
         return ranges
 
-    def _layout(self, params: vm.VehicleParams, geometry: StaticGeometry, n: int, sensors) -> _Layout:
-        """The cached :class:`_Layout` (rebuilt when the model, the scene, N or the sensors change)."""
-        lay = self._cache
-        if (
-            lay is not None
-            and sensors is lay.sensors
-            and isinstance(sensors, (type(None), tuple, range))  # immutable: the same object, the same sensors
-            and lay.refs[0] is params
-            and lay.refs[1] is geometry
-            and lay.key[2] == n
-        ):
-            return lay
-        idx = np.arange(n) if sensors is None else np.asarray(sensors, dtype=int).reshape(-1)
-        if len(idx) and (idx.min() < 0 or idx.max() >= n):
-            raise ValueError(f"lidar sensors must be vehicle indices in [0, {n}), got {idx.tolist()}")
-        key = (id(params), id(geometry), n, tuple(idx.tolist()))
-        if lay is None or lay.key != key:
-            local = params.footprint_local()
-            local = local[:, 0] + 1j * local[:, 1]
-            M = len(geometry.segments)
-            segs = geometry.segments[:, :, 0] + 1j * geometry.segments[:, :, 1]  # (M, 2) complex
-            T, S, K = M + 4 * n, len(idx), len(self._bearings)
-            ends = np.empty(2 * T, dtype=complex)
-            ends[:M], ends[T : T + M] = segs[:, 0], segs[:, 1]
-            owner = np.concatenate([np.full(M, -1), np.repeat(np.arange(n), 4)])
-            contiguous = S > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + S))
-            pq = np.empty((2 * T, S), dtype=complex)
-            dots = np.empty((2 * T * S, K))
-            cross = np.empty((T, S))
-            lay = _Layout(
-                key=key,
-                refs=(params, geometry),
-                sensors=sensors,
-                select=slice(int(idx[0]), int(idx[0]) + S) if contiguous else idx,
-                corners=np.stack([local, np.roll(local, -1)])[:, None, :],
-                ends=ends,
-                vehicle_ends=ends.reshape(2, T)[:, M:].reshape(2, n, 4),
-                own=np.where(owner[:, None] == idx[None, :], np.nan, 0.0),
-                pq=pq,
-                p=pq[:T],
-                r=pq[T:],
-                pq_xy=pq.view(float).reshape(-1, 2),
-                dots=dots,
-                p_n=dots[: T * S].reshape(T, S, K),
-                r_n=dots[T * S :].reshape(T, S, K),
-                work=np.empty((T, S), dtype=complex),
-                cross=cross,
-                cross_=cross[:, :, None],
-            )
-            assert np.shares_memory(lay.vehicle_ends, ends) and np.shares_memory(lay.p_n, dots)  # views, not copies
-        self._cache = lay._replace(sensors=sensors)
-        return self._cache
+    # ------------------------------------------------------------------ one world
+    def scan(self, pose, params: vm.VehicleParams, geometry: StaticGeometry, rng: np.random.Generator | None = None, sensors=None):
+        """Ranges (S, n_beams) [m] from the vehicles ``sensors`` (indices; default all) at (N, 3) ``pose``
+        in one world: :meth:`measure` with one copy. Noise needs ``rng`` when enabled."""
+        pose = np.asarray(pose, dtype=float)
+        n = len(pose)
+        one = Lidar(self.config)
+        one.bind(1, params, n, range(n) if sensors is None else sensors)
+        one.set_scene(0, geometry)
+        z, u = (pose[:, 0] + 1j * pose[:, 1])[None], np.exp(1j * pose[:, 2])[None]
+        return one.measure(z, u, None, [rng])[0]
+
+
+class _Bound:
+    """A lidar's per-copy scene arrays, padded to the most segments and circles of any copy (padding rows
+    never hit: NaN in ``seg_pad`` and in the circles), and the vehicles' part shared by every copy."""
+
+    def __init__(self, n_copies: int, params, n_vehicles: int, sensors: np.ndarray, corners: np.ndarray):
+        self.n_copies, self.params, self.n_vehicles, self.sensors, self.corners = n_copies, params, n_vehicles, sensors, corners
+        S = len(sensors)
+        owner = np.repeat(np.arange(n_vehicles), 4)
+        self.own_vehicle = np.where(owner[:, None] == sensors[None, :], np.nan, 0.0)  # (4V, S)
+        self.zero_s = np.zeros(S)
+        self.seg_start = np.zeros((n_copies, 0), dtype=complex)
+        self.seg_end = np.zeros((n_copies, 0), dtype=complex)
+        self.seg_pad = np.zeros((n_copies, 0))
+        self.circles = np.zeros((n_copies, 0, 3))
+        self._all = None
+
+    def set_scene(self, copy: int, geometry: StaticGeometry) -> None:
+        segs = geometry.segments[:, :, 0] + 1j * geometry.segments[:, :, 1]  # (M, 2) complex
+        M, C = len(segs), len(geometry.circles)
+        if M > self.seg_start.shape[1]:  # grow every copy's padding
+            grow = M - self.seg_start.shape[1]
+            self.seg_start = np.pad(self.seg_start, ((0, 0), (0, grow)))
+            self.seg_end = np.pad(self.seg_end, ((0, 0), (0, grow)))
+            self.seg_pad = np.pad(self.seg_pad, ((0, 0), (0, grow)), constant_values=np.nan)
+            self._all = None
+        if C > self.circles.shape[1]:
+            self.circles = np.pad(self.circles, ((0, 0), (0, C - self.circles.shape[1]), (0, 0)), constant_values=np.nan)
+        self.seg_start[copy], self.seg_end[copy], self.seg_pad[copy] = 0.0, 0.0, np.nan
+        self.seg_start[copy, :M], self.seg_end[copy, :M], self.seg_pad[copy, :M] = segs[:, 0], segs[:, 1], 0.0
+        self.circles[copy] = np.nan
+        self.circles[copy, :C] = geometry.circles
+        if self._all is not None:  # the all-copies buffers: this copy's rows
+            self._fill(self._all[0][copy : copy + 1], self._all[1][copy : copy + 1], np.array([copy]))
+
+    def buffers(self, copies) -> tuple[np.ndarray, np.ndarray]:
+        """(ends (k, 2T) complex, own (k, T, S)) for the copies (None: all, kept between calls; the
+        vehicles' part of ``ends`` is the caller's to fill)."""
+        if copies is not None:
+            k, T = len(copies), self.seg_start.shape[1] + 4 * self.n_vehicles
+            ends, own = np.empty((k, 2 * T), dtype=complex), np.empty((k, T, len(self.sensors)))
+            self._fill(ends, own, copies)
+            return ends, own
+        if self._all is None:
+            self._all = self.buffers(np.arange(self.n_copies))
+        return self._all
+
+    def _fill(self, ends, own, copies) -> None:
+        M, T = self.seg_start.shape[1], self.seg_start.shape[1] + 4 * self.n_vehicles
+        ends[:, :M], ends[:, T : T + M] = self.seg_start[copies], self.seg_end[copies]
+        own[:, :M] = self.seg_pad[copies][:, :, None]
+        own[:, M:] = self.own_vehicle
+
+    def vehicle_view(self, ends: np.ndarray) -> np.ndarray:
+        """The vehicles' edge starts and ends in ``ends``, as a (k, 2, V, 4) view."""
+        M, T = self.seg_start.shape[1], self.seg_start.shape[1] + 4 * self.n_vehicles
+        view = ends.reshape(len(ends), 2, T)[:, :, M:].reshape(len(ends), 2, self.n_vehicles, 4)
+        assert view.base is not None and np.shares_memory(view, ends)  # written in place
+        return view

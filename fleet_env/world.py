@@ -316,6 +316,12 @@ class World:
                 bad = np.flatnonzero(~(np.isfinite(v_cmd) & np.isfinite(gamma_cmd)))
                 raise ValueError(f"non-finite command for vehicle(s) {bad.tolist()}")
         new_pose, v, gamma = vm.step(self.pose, self.v, self.gamma, v_cmd, gamma_cmd, self.params, self.dt)
+        return self.move(new_pose, v, gamma)
+
+    def move(self, new_pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> StepResult:
+        """Carry every vehicle to ``new_pose`` (N, 3), the end of its exact arc under the applied (v, gamma)
+        (N,) (:func:`fleet_env.vehicle.step`, which the caller has run, for many worlds at once): the
+        contacts, collision response, and the new state (``pose``, ``v``, ``gamma``)."""
         old_pose = self.pose
         # Velocities that carry each body from its pose to the exact arc end pose in one step. The body sits
         # at ``old_pose`` up to pymunk's rounding of p + v dt (~1e-16 m per step, not compounding: each step
@@ -328,7 +334,7 @@ class World:
         self._contacts = []
         self.space.step(self.dt)
         contacts = self._contacts
-        held = np.zeros(n, dtype=bool)
+        held = np.zeros(len(old_pose), dtype=bool)
         if contacts:
             for c in contacts:
                 held[c.vehicle] = True

@@ -191,13 +191,13 @@ def test_a_leader_contact_truncates_every_follower(monkeypatch):
 
     env = fleet_env.parallel_env("paper", max_steps=300)
     env.reset(seed=0)
-    real = env.world.step
+    real = env.world.move
 
-    def leader_hits_the_box(v, g):
-        res = real(v, g)
+    def leader_hits_the_box(pose, v, g):
+        res = real(pose, v, g)
         return StepResult([Contact("obstacle", 0, 0, (0.0, 0.0))], res.held)
 
-    monkeypatch.setattr(env.world, "step", leader_hits_the_box)
+    monkeypatch.setattr(env.world, "move", leader_hits_the_box)
     _, rewards, terms, truncs, infos = env.step({a: np.zeros(2) for a in env.agents})
     assert not any(terms.values()) and all(truncs.values()) and not env.agents
     assert all(not i["collision"] for i in infos.values()) and all(r >= 0 for r in rewards.values())

@@ -1,0 +1,345 @@
+"""The batched engine: K copies of one scenario, stepped together on arrays with a copy axis.
+
+State: poses (K, V, 3), speeds and steering (K, V) (V = N + 1 vehicles, the leader first), the targets
+(K, N, ...), every copy's generator. One :meth:`Engine.step` runs named stages:
+
+1. ``_simulate``: actions (K, N, 2) -> commands (:mod:`fleet_env.actions`), the leaders' commands, the
+   kinematics of every vehicle of every copy in one call (:func:`fleet_env.vehicle.step`), each copy's
+   pymunk Space for contacts (:meth:`fleet_env.world.World.move`), the leaders' bookkeeping (trajectory
+   buffer, SFR), the targets and their preview, the conditions' link;
+2. ``_view``: the named arrays every term reads (:class:`fleet_env.terms.View`), the sensors included;
+3. ``_observe``, ``_rewards``: the terms of :mod:`fleet_env.terms`;
+4. ``_ends``: terminations (the followers in a contact that ends the episode) and truncations (the others,
+   and everyone at ``max_steps``);
+5. ``_infos``: numeric arrays with a copy axis.
+
+Each copy's scenario, leader (a scripted state machine), pymunk Space and conditions' channel are its own;
+everything random draws from the copy's generator, seeded at :meth:`Engine.reset_copy`. Copy k seeded with s
+behaves exactly as a one-copy engine seeded with s (the single env is the one-copy view).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from gymnasium.utils import seeding
+
+from fleet_env import actions as act
+from fleet_env import terms
+from fleet_env import vehicle as vm
+from fleet_env.conditions import Channel
+from fleet_env.control.ellipses import scene_ellipses
+from fleet_env.leader import Leader
+from fleet_env.scenarios import make_spec
+from fleet_env.sensors import Lidar
+from fleet_env.world import World
+
+
+@dataclass
+class Copy:
+    """One copy's own objects (its state arrays live in the :class:`Engine`)."""
+
+    scenario: object
+    world: World
+    leader: Leader
+    channel: Channel
+    max_steps: int
+
+
+@dataclass
+class StepOutput:
+    """What a step (or reset) of some copies gives: observations (k, N, D) float32, rewards (k, N),
+    terminated / truncated (k, N) bool, ``done`` (k,) bool, infos (dict of arrays with a copy axis)."""
+
+    obs: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    done: np.ndarray
+    infos: dict
+
+
+class Engine:
+    """K copies of the scenario of ``config`` (:class:`fleet_env.config.EnvConfig`)."""
+
+    def __init__(self, config, n_copies: int):
+        self.config = config
+        self.spec = make_spec(config.scenario, config.scenario_options)
+        self.seeded_layout = bool(getattr(self.spec, "seeded", True))
+        self.fixed = None if self.seeded_layout else self.spec.build(None)  # a fixed layout: built (and validated) once
+        self.n_copies = int(n_copies)
+        self.n_followers = self.spec.n_followers
+        self.params = vm.VehicleParams() if self.fixed is None else self.fixed.vehicle  # the space bounds
+        oc = self.config.observation
+        self.lidar = Lidar(oc.lidar)
+        self.sensors = [self.lidar]
+        self.layout = terms.layout(oc)
+        self.obs_low, self.obs_high = terms.bounds(vm.VehicleParams(), oc)
+        K, N = self.n_copies, self.n_followers
+        V = N + 1
+        self.rngs: list[np.random.Generator | None] = [None] * K
+        self.copies: list[Copy | None] = [None] * K
+        self.pose = np.zeros((K, V, 3))
+        self.v, self.gamma = np.zeros((K, V)), np.zeros((K, V))
+        self.prev_v, self.prev_gamma = np.zeros((K, V)), np.zeros((K, V))
+        self.first = np.ones(K, dtype=bool)  # just reset: no smoothness penalty yet
+        self.target_pose, self.target_v, self.target_omega = np.zeros((K, N, 3)), np.zeros((K, N)), np.zeros((K, N))
+        self.preview = np.zeros((K, N, len(oc.preview_times), 2))
+        self.step_count = np.zeros(K, dtype=int)
+        self.max_steps = np.ones(K, dtype=int)
+        self.hit = np.zeros((K, V), dtype=bool)
+        # the obstacles' enclosing ellipses, padded to the most of any copy (NaN rows: padding)
+        self.n_obstacles = np.zeros(K, dtype=int)
+        self._ell_centre, self._ell_shape = np.zeros((K, 0), dtype=complex), np.zeros((K, 0, 3))
+        self._bound_params = None
+        self.dt = vm.T_S
+
+    # ------------------------------------------------------------------ reset
+    def reset_copy(self, c: int, seed: int | None) -> None:
+        """A new episode for copy ``c``: from ``seed`` (a new generator), or on with its generator."""
+        if seed is not None:
+            self.rngs[c], _ = seeding.np_random(seed)
+        elif self.rngs[c] is None:
+            self.rngs[c], _ = seeding.np_random()
+        rng = self.rngs[c]
+        sc = self.fixed if self.fixed is not None else self.spec.build(rng)
+        if sc.n_followers != self.n_followers:
+            raise ValueError(f"scenario built {sc.n_followers} followers, the env has {self.n_followers}")
+        self._bind(sc.vehicle, sc.dt, c)
+        max_steps = self.config.max_steps or sc.horizon
+        world = World(sc.scene, sc.vehicle, sc.dt)
+        world.reset(sc.start_poses())
+        ctrl = self.config.control
+        leader = Leader(sc, ctrl.gains, ctrl.limit_cycle, deadline=max_steps)
+        channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
+        self.copies[c] = Copy(sc, world, leader, channel, max_steps)
+        self.pose[c], self.v[c], self.gamma[c] = world.pose, world.v, world.gamma
+        self.prev_v[c], self.prev_gamma[c] = self.v[c], self.gamma[c]
+        self.first[c] = True
+        self.step_count[c], self.max_steps[c] = 0, max_steps
+        self.hit[c] = False
+        self._set_targets(c, 0.0)
+        channel.reset(self.target_pose[c], self.target_v[c], self.target_omega[c], self.preview[c])
+        self._set_obstacles(c, scene_ellipses(sc.scene))
+        for s in self.sensors:
+            s.set_scene(c, world.geometry)
+
+    def _bind(self, params: vm.VehicleParams, dt: float, c: int) -> None:
+        """Every copy shares one vehicle model and step (the kinematics run on all of them at once); a
+        one-copy engine takes each episode's."""
+        if self._bound_params is None or (self.n_copies == 1 and (params != self._bound_params or float(dt) != self.dt)):
+            for s in self.sensors:
+                s.bind(self.n_copies, params, self.n_followers + 1, range(1, self.n_followers + 1))
+            self._bound_params, self.dt = params, float(dt)
+        elif params != self._bound_params or float(dt) != self.dt:
+            raise ValueError(f"copy {c}'s scenario has another vehicle model or time step than the others'; "
+                             "the copies of one engine must share both")
+        self.params = params
+
+    def _set_obstacles(self, c: int, ellipses: np.ndarray) -> None:
+        M = len(ellipses)
+        if M > self._ell_centre.shape[1]:
+            grow = M - self._ell_centre.shape[1]
+            self._ell_centre = np.pad(self._ell_centre, ((0, 0), (0, grow)), constant_values=np.nan)
+            self._ell_shape = np.pad(self._ell_shape, ((0, 0), (0, grow), (0, 0)), constant_values=np.nan)
+        self.n_obstacles[c] = M
+        self._ell_centre[c], self._ell_shape[c] = np.nan, np.nan
+        self._ell_centre[c, :M] = ellipses[:, 0] + 1j * ellipses[:, 1]
+        self._ell_shape[c, :M] = ellipses[:, 2:5]
+
+    def _set_targets(self, c: int, v_leader: float) -> None:
+        leader = self.copies[c].leader
+        tg = leader.targets(v_leader)
+        self.target_pose[c], self.target_v[c], self.target_omega[c] = tg.pose, tg.v, tg.omega
+        self.preview[c] = leader.preview(v_leader, self.config.observation.preview_times)
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: np.ndarray) -> StepOutput:
+        """Advance every copy by one step with ``actions`` (K, N, 2) (validated by the caller)."""
+        self._simulate(actions)
+        return self.output(None, first=False)
+
+    def output(self, idx: np.ndarray | None, first: bool) -> StepOutput:
+        """Observations, rewards, ends and infos of the copies ``idx`` (None: all) in their current state."""
+        view = self._view(idx)
+        obs = self._observe(view)
+        reward, reward_terms = terms.rewards(view, self.config.reward)
+        terminated, truncated, done = self._ends(idx, first)
+        infos = self._infos(idx, view, reward_terms)
+        return StepOutput(obs, reward, terminated, truncated, done, infos)
+
+    def _simulate(self, actions: np.ndarray) -> None:
+        K, V = self.n_copies, self.n_followers + 1
+        p, dt = self.params, self.dt
+        v_f, g_f = act.to_commands(actions, p)
+        v_cmd, g_cmd = np.empty((K, V)), np.empty((K, V))
+        v_cmd[:, 1:], g_cmd[:, 1:] = v_f, g_f
+        for c, cp in enumerate(self.copies):
+            v_cmd[c, 0], g_cmd[c, 0] = cp.leader.command(self.pose[c, 0], float(self.v[c, 0]), float(self.gamma[c, 0]))
+        self.prev_v, self.prev_gamma = self.v, self.gamma
+        pose, v, gamma = vm.step(self.pose.reshape(-1, 3), self.v.ravel(), self.gamma.ravel(), v_cmd.ravel(), g_cmd.ravel(), p, dt)
+        pose, v, gamma = pose.reshape(K, V, 3), v.reshape(K, V), gamma.reshape(K, V)
+        self.hit = np.zeros((K, V), dtype=bool)
+        for c, cp in enumerate(self.copies):
+            result = cp.world.move(pose[c], v[c], gamma[c])
+            if result.contacts:  # held vehicles are back at their last free pose, with v = gamma = 0
+                pose[c], v[c], gamma[c] = cp.world.pose, cp.world.v, cp.world.gamma
+                for contact in result.contacts:
+                    self.hit[c, contact.vehicle] = True
+                cp.world.pose, cp.world.v, cp.world.gamma = pose[c], v[c], gamma[c]
+        self.pose, self.v, self.gamma = pose, v, gamma
+        self.step_count += 1
+        self.first[:] = False
+        link = not self.config.conditions.ideal_link
+        for c, cp in enumerate(self.copies):
+            v_L, g_L = float(v[c, 0]), float(gamma[c, 0])  # as applied (clipped, or 0 if held)
+            cp.leader.after_step(pose[c, 0], v_L, g_L, dt)
+            self._set_targets(c, v_L)
+            if link:
+                cp.channel.transmit(self.target_pose[c], self.target_v[c], self.target_omega[c], self.preview[c], self.rngs[c])
+
+    # ------------------------------------------------------------------ terms
+    def _copy_ids(self, idx) -> list[int]:
+        return list(range(self.n_copies)) if idx is None else np.asarray(idx).tolist()
+
+    def _view(self, idx) -> terms.View:
+        """The named arrays of the copies ``idx`` (None: all; :class:`fleet_env.terms.View`)."""
+        p = self.params
+        sel = slice(None) if idx is None else idx
+        pose, v, gamma = self.pose[sel], self.v[sel], self.gamma[sel]
+        th = pose[..., 2]
+        z = pose[..., 0] + 1j * pose[..., 1]  # rear axles (k, V)
+        u = np.cos(th) + 1j * np.sin(th)  # headings
+        readings = {s.name: s.measure(z, u, idx, self.rngs) for s in self.sensors}  # noise: copy by copy
+        zf, uf, thf = z[:, 1:], u[:, 1:], th[:, 1:]
+        tp = self.target_pose[sel]
+        true_error = (tp[..., 0] + 1j * tp[..., 1] - zf) * uf.conjugate()
+        seen_pose, seen_v, seen_w, me, path = self._seen(sel, tp, pose)
+        origin = me[..., 0] + 1j * me[..., 1]
+        frame = np.cos(me[..., 2]) - 1j * np.sin(me[..., 2])
+        seen_error = (seen_pose[..., 0] + 1j * seen_pose[..., 1] - origin) * frame
+        path_rel = (path[..., 0] + 1j * path[..., 1] - origin[..., None]) * frame[..., None]
+        first = self.first[sel][:, None]
+        dv = (v[:, 1:] - self.prev_v[sel, 1:]) / p.v_max
+        dg = (gamma[:, 1:] - self.prev_gamma[sel, 1:]) / p.gamma_max
+        jerk = np.where(first, 0.0, np.minimum(1.0, dv * dv + dg * dg))
+        neighbours, nearest = self._neighbours(z, u, v, gamma)
+        self._nearest = nearest
+        reconf = np.array([1.0 if self.copies[c].leader.reconfiguring else 0.0 for c in self._copy_ids(idx)])
+        return terms.View(
+            seen_error=seen_error, seen_heading_error=seen_pose[..., 2] - me[..., 2], seen_speed=seen_v, seen_yaw_rate=seen_w,
+            path=path_rel, speed=v[:, 1:], steering=gamma[:, 1:],
+            sensors=readings, neighbours=neighbours, reconfiguring=reconf,
+            true_distance=np.abs(true_error), true_cos_heading_error=np.cos(tp[..., 2] - thf), jerk=jerk,
+            collided=self.hit[sel, 1:],
+        )
+
+    def _seen(self, idx, tp: np.ndarray, pose: np.ndarray):
+        """What each follower knows of its target (pose, v, omega, path) and where it believes it is."""
+        cond = self.config.conditions
+        if cond.ideal_link and cond.ideal_localisation:
+            return tp, self.target_v[idx], self.target_omega[idx], pose[:, 1:], self.preview[idx]
+        seen_pose, seen_v, seen_w, me, path = (np.empty_like(a) for a in (tp, self.target_v[idx], self.target_omega[idx], pose[:, 1:], self.preview[idx]))
+        for j, c in enumerate(np.arange(self.n_copies)[idx].tolist()):
+            ch = self.copies[c].channel
+            if cond.ideal_link:
+                seen_pose[j], seen_v[j], seen_w[j], path[j] = self.target_pose[c], self.target_v[c], self.target_omega[c], self.preview[c]
+            else:
+                seen_pose[j], seen_v[j], seen_w[j], path[j] = ch.pose, ch.v, ch.omega, ch.path
+            me[j] = ch.localise(pose[j, 1:], self.rngs[c])
+        return seen_pose, seen_v, seen_w, me, path
+
+    def _neighbours(self, z, u, v, gamma):
+        """(dx, dy, dvx, dvy) of each follower's k nearest other vehicles (leader included; nearest first,
+        ties by index) in its frame, footprint centre to centre, and the nearest one's distance."""
+        p, oc = self.params, self.config.observation
+        k, V = z.shape
+        n_near = min(oc.k_nearest, V - 1)
+        off = p.center_offset
+        both = np.empty((k, 2, V), dtype=complex)
+        both[:, 0] = z + off * u  # footprint centres
+        # footprint-centre velocities: v along the heading plus omega x offset (omega = v kappa, eq. (1))
+        both[:, 1] = u * (v + 1j * (v * vm.curvature(gamma, p.wheelbase) * off))
+        rel = both[:, None, :, :] - both[:, :, 1:, None].transpose(0, 2, 1, 3)  # (k, N, 2, V): vehicle m from follower i
+        dist = np.abs(rel[:, :, 0]) + self._self_mask(V)  # inf on itself
+        order = np.argsort(dist, axis=-1, kind="stable")[..., :n_near]
+        kk, ii = self._grid(k, V - 1)
+        picked = rel.transpose(0, 1, 3, 2)[kk, ii, order] * u[:, 1:, None, None].conjugate()  # (k, N, n_near, 2)
+        out = picked.view(float).reshape(k, V - 1, 4 * n_near)
+        if oc.k_nearest > n_near:
+            out = np.concatenate([out, np.broadcast_to(self._missing(oc.k_nearest - n_near), (k, V - 1, 4 * (oc.k_nearest - n_near)))], axis=-1)
+        return out, dist.min(axis=-1)
+
+    def _self_mask(self, V: int) -> np.ndarray:
+        mask = getattr(self, "_mask", None)
+        if mask is None or mask.shape[1] != V:
+            mask = self._mask = np.zeros((V - 1, V))
+            mask[np.arange(V - 1), np.arange(1, V)] = np.inf
+        return mask
+
+    def _grid(self, k: int, n: int):
+        key = (k, n)
+        if getattr(self, "_grid_key", None) != key:
+            self._grid_key, self._grid_val = key, (np.arange(k)[:, None, None], np.arange(n)[None, :, None])
+        return self._grid_val
+
+    def _missing(self, m: int) -> np.ndarray:
+        D = self.config.observation.max_vehicle_distance
+        return np.tile([D, 0.0, 0.0, 0.0], m)
+
+    def _observe(self, view: terms.View) -> np.ndarray:
+        obs = terms.observe(view).astype(np.float32)
+        return np.minimum(np.maximum(obs, self.obs_low, out=obs), self.obs_high, out=obs)
+
+    def _ends(self, idx, first: bool):
+        """(terminated, truncated) (k, N) and done (k,): a contact (``end_on_collision``) terminates the
+        followers in it and truncates the others; the horizon truncates everyone."""
+        sel = slice(None) if idx is None else idx
+        hit = self.hit[sel]
+        if first:
+            z = np.zeros(hit[:, 1:].shape, dtype=bool)
+            return z, z.copy(), np.zeros(len(hit), dtype=bool)
+        end = bool(self.config.termination.end_on_collision) & hit.any(axis=1)
+        time_up = self.step_count[sel] >= self.max_steps[sel]
+        terminated = end[:, None] & hit[:, 1:]
+        truncated = (end | time_up)[:, None] & ~terminated
+        return terminated, truncated, end | time_up
+
+    def _infos(self, idx, view: terms.View, reward_terms: dict) -> dict:
+        """Numeric infos with a copy axis (see the env docstring's table)."""
+        sel = slice(None) if idx is None else idx
+        ids = self._copy_ids(idx)
+        leaders = [self.copies[c].leader for c in ids]
+        pose = self.pose[sel]
+        k, V = pose.shape[:2]
+        z, th = pose[:, 1:, 0] + 1j * pose[:, 1:, 1], pose[:, 1:, 2]
+        rel = (self._ell_centre[sel][:, None, :] - z[..., None]) * (np.cos(th) - 1j * np.sin(th))[..., None]  # (k, N, M)
+        shape = self._ell_shape[sel]
+        ellipses = np.empty(rel.shape + (5,))
+        ellipses[..., 0], ellipses[..., 1] = rel.real, rel.imag
+        ellipses[..., 2:4] = shape[:, None, :, 0:2]
+        ellipses[..., 4] = (shape[:, None, :, 2] - th[..., None] + math.pi / 2) % math.pi - math.pi / 2
+        tv = np.empty((k, V - 1, 2))
+        tv[..., 0], tv[..., 1] = self.target_v[sel], self.target_omega[sel]
+        cmd = np.empty((k, V - 1, 2))
+        cmd[..., 0], cmd[..., 1] = self.v[sel, 1:], self.gamma[sel, 1:]
+        return {
+            "target_pose": self.target_pose[sel].copy(),
+            "target_velocity": tv,
+            "tracking_error": view.true_distance,
+            "nearest_vehicle_distance": self._nearest,
+            "collision": view.collided.copy(),
+            "command": cmd,
+            "reward_terms": reward_terms,
+            "broadcast_age": np.array([self.copies[c].channel.age for c in ids]),
+            "step": self.step_count[sel].copy(),
+            "formation": np.array([L.formation for L in leaders]),
+            "reconfiguring": np.array([L.reconfiguring for L in leaders]),
+            "route_progress": np.array([min(1.0, L.progress / max(L.route.length, 1e-9)) for L in leaders]),
+            "leader_done": np.array([L.done for L in leaders]),
+            "leader_pose": pose[:, 0].copy(),
+            "obstacle_ellipses": ellipses,
+            "n_obstacles": self.n_obstacles[sel].copy(),
+        }

@@ -1,0 +1,136 @@
+"""``fleet_env.vector_env(num_envs, scenario, **overrides)``: many copies of the env stepped together.
+
+Arrays throughout, copies first: ``reset(seed)`` -> ``(obs, infos)`` with ``obs`` of shape (num_envs, N, D);
+``step(actions)`` with ``actions`` (num_envs, N, 2) -> ``(obs, rewards, terminations, truncations, infos)``,
+the last four (num_envs, N) arrays and ``infos`` a dict of arrays with the copy axis first (the
+single env's info leaves: ``target_pose`` (num_envs, N, 3), ``tracking_error`` (num_envs, N), ``reward_terms``
+{name: (num_envs, N)}, ``formation`` (num_envs, N, 2), ``obstacle_ellipses`` (num_envs, N, M, 5) padded
+with NaN rows to the most obstacles of any copy, ``n_obstacles`` (num_envs,), ...).
+
+* Seeding: ``reset(seed=s)`` seeds copy k with ``s + k``; copy k then behaves exactly as
+  ``fleet_env.parallel_env`` reset with ``seed=s + k`` (same observations, rewards, ends and infos) until
+  its episode ends, and its later episodes as that env's later ``reset()`` calls (its generator goes on).
+  A list of seeds gives each copy its own (None: a random one).
+* Auto-reset (``autoreset=True``, the default; Gymnasium's same-step mode, as SB3 expects): on the step
+  where copy k's episode ends, its rewards, terminations and truncations are the ended episode's, its
+  row of ``obs`` and of every info leaf is already the new episode's first; the ended episode's last
+  observation is ``infos["final_obs"][k]`` and its infos ``infos["final_info"]`` (rows where
+  ``infos["_final_obs"]`` is True). With ``autoreset=False`` ended copies wait for :meth:`reset_copies`.
+* Contacts: one pymunk Space per copy (copies never touch). Kinematics, sensors, observations, rewards
+  and infos run on all copies at once (:mod:`fleet_env.engine`).
+* Bad actions raise ValueError naming the copy and the agent, before anything moves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from fleet_env import actions as act
+from fleet_env import config as cfgmod
+from fleet_env.engine import Engine
+
+
+class FleetVectorEnv:
+    """``num_envs`` copies of ``scenario`` (see the module docstring)."""
+
+    metadata = {"name": "fleet_v2", "autoreset_mode": "same-step"}
+
+    def __init__(self, num_envs: int, scenario="paper", autoreset: bool = True, **overrides):
+        if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if not isinstance(autoreset, bool):
+            raise ValueError(f"autoreset must be True or False, got {autoreset!r}")
+        self.config = cfgmod.merge(cfgmod.EnvConfig(scenario=scenario), overrides)
+        self.engine = Engine(self.config, int(num_envs))
+        self.num_envs = int(num_envs)
+        self.autoreset = autoreset
+        self.n_followers = self.engine.n_followers
+        self.possible_agents = [f"follower_{i}" for i in range(self.n_followers)]
+        self.observation_layout = self.engine.layout
+        low, high = self.engine.obs_low, self.engine.obs_high
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        shape = (self.num_envs, self.n_followers)
+        self.observation_space = spaces.Box(np.broadcast_to(low, shape + low.shape), np.broadcast_to(high, shape + high.shape), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape + (2,), dtype=np.float32)
+        self.done = np.ones(self.num_envs, dtype=bool)  # every copy waits for its first reset
+        self.episode = np.zeros(self.num_envs, dtype=int)  # episodes started per copy
+
+    def _name(self, c: int, i: int) -> str:
+        return f"copy {c}, {self.possible_agents[i]}"
+
+    # ------------------------------------------------------------------ episodes
+    def reset(self, seed=None, options: dict | None = None):
+        """Reset every copy: copy k from ``seed + k`` (an int), ``seed[k]`` (a sequence), or on with
+        its generator (None). ``options`` is accepted and unused. Returns ``(obs, infos)``."""
+        return self.reset_copies(range(self.num_envs), self._seeds(seed))
+
+    def _seeds(self, seed) -> list:
+        K = self.num_envs
+        if seed is None:
+            return [None] * K
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + k for k in range(K)]
+        seeds = list(seed)
+        if len(seeds) != K or not all(s is None or (isinstance(s, (int, np.integer)) and not isinstance(s, bool)) for s in seeds):
+            raise ValueError(f"seed must be None, an int or {K} ints (or None), got {seed!r}")
+        return [None if s is None else int(s) for s in seeds]
+
+    def reset_copies(self, copies, seeds=None):
+        """Reset the copies ``copies`` (from ``seeds``, one per copy, None: on with its generator) and
+        return every copy's ``(obs, infos)`` as they are now (the others unchanged from their last step)."""
+        ids = np.asarray(list(copies), dtype=int)
+        seeds = [None] * len(ids) if seeds is None else list(seeds)
+        if len(seeds) != len(ids):
+            raise ValueError(f"reset_copies needs one seed per copy: {len(ids)} copies, {len(seeds)} seeds")
+        for c, s in zip(ids.tolist(), seeds):
+            if not 0 <= c < self.num_envs:
+                raise ValueError(f"copy {c} does not exist (num_envs = {self.num_envs})")
+            self.engine.reset_copy(c, s)
+            self.done[c] = False
+            self.episode[c] += 1
+        out = self.engine.output(None, first=True)  # every copy's state (rewards and ends do not apply)
+        return out.obs, out.infos
+
+    def step(self, actions):
+        """One step of every copy (see the module docstring for auto-reset)."""
+        if self.done.any():
+            raise RuntimeError(f"copies {np.flatnonzero(self.done).tolist()} have ended (or were never reset); "
+                               "call reset() (or reset_copies())")
+        arr = act.check_batch(actions, (self.num_envs, self.n_followers, 2), self._name)
+        out = self.engine.step(arr)
+        obs, infos = out.obs, out.infos
+        ended = np.flatnonzero(out.done)
+        self.done[ended] = True
+        if len(ended) and self.autoreset:
+            infos = dict(infos, final_obs=obs.copy(), _final_obs=out.done.copy(), final_info=infos, _final_info=out.done.copy())
+            for c in ended.tolist():
+                self.engine.reset_copy(c, None)
+                self.done[c] = False
+                self.episode[c] += 1
+            first = self.engine.output(ended, first=True)
+            obs = obs.copy()
+            obs[ended] = first.obs
+            infos.update(_merge_rows({k: infos[k] for k in first.infos}, first.infos, ended))
+        return obs, out.reward, out.terminated, out.truncated, infos
+
+    def close(self) -> None:
+        pass
+
+
+def _merge_rows(dst: dict, src: dict, rows: np.ndarray) -> dict:
+    """``dst``'s arrays with ``rows`` replaced by ``src``'s (a new dict; padded obstacle axes widened)."""
+    out = {}
+    for key, value in dst.items():
+        if isinstance(value, dict):
+            out[key] = _merge_rows(value, src[key], rows)
+            continue
+        new = src[key]
+        if value.shape[1:] != new.shape[1:]:  # obstacle_ellipses: pad both to the wider obstacle axis
+            m = max(value.shape[2], new.shape[2])
+            value, new = (np.pad(a, ((0, 0), (0, 0), (0, m - a.shape[2]), (0, 0)), constant_values=np.nan) for a in (value, new))
+        value = value.copy()
+        value[rows] = new
+        out[key] = value
+    return out
