@@ -27,6 +27,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from fleet_env import actions as act
+from fleet_env import formation as fm
 from fleet_env import terms
 from fleet_env import vehicle as vm
 from fleet_env.conditions import Channel
@@ -95,6 +96,7 @@ class Engine:
         self._ell_centre, self._ell_shape = np.zeros((K, 0), dtype=complex), np.zeros((K, 0, 3))
         self._bound_params = None
         self.dt = vm.T_S
+        self.trajectories = fm.Trajectories(K)  # the leaders' recorded paths, one row per copy
 
     # ------------------------------------------------------------------ reset
     def reset_copy(self, c: int, seed: int | None) -> None:
@@ -112,7 +114,7 @@ class Engine:
         world = World(sc.scene, sc.vehicle, sc.dt)
         world.reset(sc.start_poses())
         ctrl = self.config.control
-        leader = Leader(sc, ctrl.gains, ctrl.limit_cycle, deadline=max_steps)
+        leader = Leader(sc, ctrl.gains, ctrl.limit_cycle, deadline=max_steps, store=self.trajectories, copy=c)
         channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
         self.copies[c] = Copy(sc, world, leader, channel, max_steps)
         self.pose[c], self.v[c], self.gamma[c] = world.pose, world.v, world.gamma
@@ -120,7 +122,7 @@ class Engine:
         self.first[c] = True
         self.step_count[c], self.max_steps[c] = 0, max_steps
         self.hit[c] = False
-        self._set_targets(c, 0.0)
+        self._set_targets(np.array([c]), np.zeros(1))
         channel.reset(self.target_pose[c], self.target_v[c], self.target_omega[c], self.preview[c])
         self._set_obstacles(c, scene_ellipses(sc.scene))
         for s in self.sensors:
@@ -149,11 +151,15 @@ class Engine:
         self._ell_centre[c, :M] = ellipses[:, 0] + 1j * ellipses[:, 1]
         self._ell_shape[c, :M] = ellipses[:, 2:5]
 
-    def _set_targets(self, c: int, v_leader: float) -> None:
-        leader = self.copies[c].leader
-        tg = leader.targets(v_leader)
-        self.target_pose[c], self.target_v[c], self.target_omega[c] = tg.pose, tg.v, tg.omega
-        self.preview[c] = leader.preview(v_leader, self.config.observation.preview_times)
+    def _set_targets(self, idx: np.ndarray | None, v_leader: np.ndarray) -> None:
+        """The targets (eq. (2)-(4)) and their preview of the copies ``idx`` (None: all), whose leaders
+        drive at ``v_leader`` (k,)."""
+        ids = self._copy_ids(idx)
+        F, rate, accel, goal = (np.array(a) for a in zip(*(self.copies[c].leader.formation_state() for c in ids)))
+        tg = fm.batch_targets(self.trajectories, idx, v_leader, F, rate, accel)
+        sel = slice(None) if idx is None else idx
+        self.target_pose[sel], self.target_v[sel], self.target_omega[sel] = tg.pose, tg.v, tg.omega
+        self.preview[sel] = fm.batch_preview(self.trajectories, idx, v_leader, F, rate, goal, self.config.observation.preview_times)
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> StepOutput:
@@ -192,12 +198,12 @@ class Engine:
         self.pose, self.v, self.gamma = pose, v, gamma
         self.step_count += 1
         self.first[:] = False
-        link = not self.config.conditions.ideal_link
+        v_L, g_L = v[:, 0].tolist(), gamma[:, 0].tolist()  # as applied (clipped, or 0 if held)
         for c, cp in enumerate(self.copies):
-            v_L, g_L = float(v[c, 0]), float(gamma[c, 0])  # as applied (clipped, or 0 if held)
-            cp.leader.after_step(pose[c, 0], v_L, g_L, dt)
-            self._set_targets(c, v_L)
-            if link:
+            cp.leader.after_step(pose[c, 0], v_L[c], g_L[c], dt)
+        self._set_targets(None, v[:, 0])
+        if not self.config.conditions.ideal_link:
+            for c, cp in enumerate(self.copies):
                 cp.channel.transmit(self.target_pose[c], self.target_v[c], self.target_omega[c], self.preview[c], self.rngs[c])
 
     # ------------------------------------------------------------------ terms

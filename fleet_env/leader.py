@@ -169,8 +169,10 @@ class Leader:
     """Leader behaviour over a :class:`Scenario`; ``buffer`` is its recorded trajectory (for the targets);
     ``deadline``: the episode's last step (None: no limit), before which every reconfiguration must end."""
 
-    def __init__(self, scenario: Scenario, gains: LyapunovGains, limit_cycle: LimitCycleConfig, deadline: int | None = None):
+    def __init__(self, scenario: Scenario, gains: LyapunovGains, limit_cycle: LimitCycleConfig, deadline: int | None = None,
+                 store: fm.Trajectories | None = None, copy: int = 0):
         self.sc = scenario
+        self._store, self._copy = store, copy  # where the trajectory is recorded (row ``copy`` of a batch)
         self.params = scenario.vehicle
         self.gains = gains
         self.lc = limit_cycle
@@ -207,7 +209,7 @@ class Leader:
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
         sc = self.sc
-        self.buffer = fm.TrajectoryBuffer(sc.leader_start, prefill=self._prefill, keep=self._prefill)
+        self.buffer = fm.TrajectoryBuffer(sc.leader_start, prefill=self._prefill, keep=self._prefill, store=self._store, copy=self._copy)
         self.formation_name = sc.nominal
         self.sfr: fm.Reconfiguration | None = None
         self._set_formation(sc.formations[sc.nominal].copy())
@@ -374,28 +376,21 @@ class Leader:
             self.sfr.set_speed(*self._scale.step(dt, self.sfr.unscaled_rate, float(v)))
             self._set_formation(self.sfr.formation)  # with its (scaled) rate
 
+    def formation_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(F, F', F'', the formation F changes to) (N, 2) each: zeros and F itself when none runs."""
+        if self.sfr is None:
+            zero = np.zeros_like(self.formation)
+            return self.formation, zero, zero, self.formation
+        return self.formation, self.sfr.rate, self.sfr.acceleration, self.sfr.F_to
+
     def preview(self, v_leader: float, times) -> np.ndarray:
-        """Where each target will be ``times`` [s] ahead (world frame, (N, K, 2)): on the leader's recorded
-        path at s_L + h_i + v_L t (beyond the leader's head: straight on along its heading), offset by l_i
-        (eq. (2)), with the formation moved on by its rate but not past the one it changes to. A target
-        with h_i < 0 runs on path the leader has already driven, so this is known, not guessed, up to
-        |h_i| / v_L seconds ahead."""
-        F = np.asarray(self._rows, dtype=float)
-        out = np.empty((len(F), len(times), 2))
-        rate = None if self._rate_rows is None else np.asarray(self._rate_rows, dtype=float)
-        goal = None if self.sfr is None else self.sfr.F_to
-        hx, hy, hth = self.buffer.head.tolist()
-        for k, t in enumerate(times):
-            Ft = F if rate is None else F + np.clip(rate * t, np.minimum(goal - F, 0.0), np.maximum(goal - F, 0.0))
-            for i, (h, l) in enumerate(Ft.tolist()):
-                s = h + v_leader * t
-                if s <= 0.0:
-                    x, y, th, _ = self.buffer.pose_at_offset(s)
-                else:
-                    x, y, th = hx + s * math.cos(hth), hy + s * math.sin(hth), hth
-                out[i, k] = (x - l * math.sin(th), y + l * math.cos(th))
-        return out
+        """Where each target will be ``times`` [s] ahead (world frame, (N, K, 2)):
+        :func:`fleet_env.formation.batch_preview` for this leader."""
+        F, rate, _, goal = self.formation_state()
+        buf = self.buffer
+        return fm.batch_preview(buf.store, np.array([buf.copy]), np.array([float(v_leader)]), F[None], rate[None], goal[None], times)[0]
 
     def targets(self, v_leader: float) -> fm.Targets:
         """The followers' virtual targets now (eq. (2)-(4))."""
-        return fm.virtual_targets(self.buffer, v_leader, self._rows, self._rate_rows, self._accel_rows)
+        F, rate, accel, _ = self.formation_state()
+        return fm.virtual_targets(self.buffer, v_leader, F, rate, accel)

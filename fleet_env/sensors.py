@@ -120,6 +120,21 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     return np.minimum(best, float(max_range), out=best)
 
 
+_CULL_FROM = 24  # scene segments (or circles) beyond this many are culled by distance before the ray casts
+
+
+def _near_circles(circles: np.ndarray, origins: np.ndarray, max_range: float) -> np.ndarray:
+    """The circles (k, C, 3) that come within ``max_range`` of a sensor, packed (NaN rows: padding)."""
+    centre = circles[:, :, 0] + 1j * circles[:, :, 1]
+    gap = np.abs(centre[:, :, None] - origins[:, None, :]).min(axis=2) - circles[:, :, 2]
+    near = gap <= max_range  # NaN padding is never near
+    count = near.sum(axis=1)
+    order = np.argsort(~near, axis=1, kind="stable")[:, : int(count.max()) if len(count) else 0]
+    out = np.take_along_axis(circles, order[:, :, None], axis=1)
+    out[np.arange(out.shape[1])[None, :] >= count[:, None]] = np.nan
+    return out
+
+
 class Lidar:
     """Range sensor model shared by every vehicle of a world, for one copy (:meth:`scan`) or many
     (:meth:`bind`, :meth:`set_scene`, :meth:`measure`: the :class:`Sensor` interface)."""
@@ -169,14 +184,20 @@ class Lidar:
         k, V = z.shape
         if V != bd.n_vehicles:
             raise ValueError(f"the lidar was bound to {bd.n_vehicles} vehicles, got {V}")
-        ends, own = bd.buffers(copies)
-        # the vehicles' footprint edges (start and end corners) after each copy's scene segments, in place
-        veh = bd.vehicle_view(ends)
-        np.add(np.multiply(u[:, None, :, None], bd.corners[None], out=veh), z[:, None, :, None], out=veh)
         us = u[:, bd.sensors]
         origins = z[:, bd.sensors] + bd.params.center_offset * us  # footprint centres of the sensing vehicles
         c = self.config
-        ranges = _first_hits(ends, own, origins, us.conjugate(), self._beams, self._normals, bd.circles if copies is None else bd.circles[copies], c.max_range)
+        circles = bd.circles if copies is None else bd.circles[copies]
+        if bd.seg_start.shape[1] > _CULL_FROM:  # many scene segments: keep those within range of a sensor
+            ends, own = bd.near_segments(origins, copies, c.max_range)
+        else:
+            ends, own = bd.buffers(copies)
+        # the vehicles' footprint edges (start and end corners) after each copy's scene segments, in place
+        veh = bd.vehicle_view(ends)
+        np.add(np.multiply(u[:, None, :, None], bd.corners[None], out=veh), z[:, None, :, None], out=veh)
+        if circles.shape[1] > _CULL_FROM:
+            circles = _near_circles(circles, origins, c.max_range)
+        ranges = _first_hits(ends, own, origins, us.conjugate(), self._beams, self._normals, circles, c.max_range)
         if c.noise_std > 0.0:
             for j, copy in enumerate(range(bd.n_copies) if copies is None else np.asarray(copies).reshape(-1).tolist()):
                 rng = rngs[copy] if rngs is not None else None
@@ -250,9 +271,35 @@ class _Bound:
         own[:, :M] = self.seg_pad[copies][:, :, None]
         own[:, M:] = self.own_vehicle
 
+    def near_segments(self, origins: np.ndarray, copies, max_range: float) -> tuple[np.ndarray, np.ndarray]:
+        """(ends, own) as :meth:`buffers` gives, with only the scene segments that come within
+        ``max_range`` of one of a copy's sensors at ``origins`` (k, S) (the others cannot be hit inside the
+        range, so the ranges are the same), packed to the most of any copy (padding: NaN in ``own``)."""
+        sel = slice(None) if copies is None else copies
+        a, b, pad = self.seg_start[sel], self.seg_end[sel], self.seg_pad[sel]
+        ab = b - a
+        rel = origins[:, None, :] - a[:, :, None]  # (k, M, S)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.clip((rel * ab.conjugate()[:, :, None]).real / (ab * ab.conjugate()).real[:, :, None], 0.0, 1.0)
+        dist = np.abs(rel - t * ab[:, :, None])
+        near = (dist.min(axis=2) <= max_range) & (pad == 0.0)
+        count = near.sum(axis=1)
+        Mn = int(count.max()) if len(count) else 0
+        order = np.argsort(~near, axis=1, kind="stable")[:, :Mn]
+        k, V4 = len(a), 4 * self.n_vehicles
+        T = Mn + V4
+        ends = np.empty((k, 2 * T), dtype=complex)
+        ends[:, :Mn] = np.take_along_axis(a, order, axis=1)
+        ends[:, T : T + Mn] = np.take_along_axis(b, order, axis=1)
+        own = np.empty((k, T, len(self.sensors)))
+        own[:, :Mn] = np.where(np.arange(Mn)[None, :] < count[:, None], 0.0, np.nan)[:, :, None]
+        own[:, Mn:] = self.own_vehicle
+        return ends, own
+
     def vehicle_view(self, ends: np.ndarray) -> np.ndarray:
         """The vehicles' edge starts and ends in ``ends``, as a (k, 2, V, 4) view."""
-        M, T = self.seg_start.shape[1], self.seg_start.shape[1] + 4 * self.n_vehicles
+        T = ends.shape[1] // 2
+        M = T - 4 * self.n_vehicles
         view = ends.reshape(len(ends), 2, T)[:, :, M:].reshape(len(ends), 2, self.n_vehicles, 4)
         assert view.base is not None and np.shares_memory(view, ends)  # written in place
         return view

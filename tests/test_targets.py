@@ -63,23 +63,28 @@ def test_buffer_memory_is_bounded_and_exact_within_keep():
     np.testing.assert_array_equal(bounded.pose_at(h)[1], full.pose_at(h)[1])
 
 
-def test_float_path_agrees_with_the_vectorised_query_after_pruning():
-    """pose_at_offset (one offset, floats; what the env's targets use) == pose_at (vectorised), including
-    offsets behind the oldest stored point, after the buffer has dropped old segments."""
-    buf = fm.TrajectoryBuffer((1.0, -2.0, 0.3), prefill=12.0, keep=12.0)
+def test_many_records_answer_queries_as_one_record_each():
+    """Trajectories with several copies, each driven differently (with pruning and compaction), answer a
+    batched query as separate one-copy records do, behind the oldest stored point included."""
     rng = np.random.default_rng(5)
+    store = fm.Trajectories(3, capacity=8)
+    bufs = [fm.TrajectoryBuffer((1.0, -2.0, 0.3 * c), prefill=12.0, keep=12.0, store=store, copy=c) for c in range(3)]
+    alone = [fm.TrajectoryBuffer((1.0, -2.0, 0.3 * c), prefill=12.0, keep=12.0) for c in range(3)]
     for _ in range(400):
-        buf.extend(float(rng.choice([-0.3, 0.0, 0.2])), float(rng.uniform(0.0, 0.3)))
-    assert len(buf._starts) == len(buf.segments)
-    np.testing.assert_array_equal(buf._starts, buf.segments[:, 0])
-    h = np.concatenate([np.linspace(-30.0, 0.0, 61), [buf.s_tail - buf.s_head - 5.0]])
-    pose, kappa = buf.pose_at(h)
-    for hi, p, k in zip(h, pose, kappa):
-        x, y, th, kk = buf.pose_at_offset(float(hi))
-        np.testing.assert_allclose([x, y, th], p, atol=1e-12)
-        assert kk == k
+        for b, a in zip(bufs, alone):
+            kappa, ds = float(rng.choice([-0.3, 0.0, 0.2])), float(rng.uniform(0.0, 0.3))
+            b.extend(kappa, ds)
+            a.extend(kappa, ds)
+    h = np.concatenate([np.linspace(-30.0, 0.0, 61), [-40.0]])
+    pose, kappa = store.query(store.s_head[:, None] + h[None, :])
+    for c, a in enumerate(alone):
+        p1, k1 = a.pose_at(h)
+        np.testing.assert_array_equal(pose[c], p1)
+        np.testing.assert_array_equal(kappa[c], k1)
+        np.testing.assert_array_equal(bufs[c].segments, a.segments)
+    assert (kappa[:, -1] == 0.0).all()  # behind the oldest kept point: straight on
     with pytest.raises(ValueError, match="ahead of the leader"):
-        buf.pose_at_offset(0.5)
+        bufs[0].pose_at([0.5])
 
 
 def test_virtual_targets_agree_with_the_vectorised_equations():

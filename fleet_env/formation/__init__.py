@@ -34,8 +34,8 @@ from fleet_env.formation.shapes import (
     triangle,
     wedge,
 )
-from fleet_env.formation.targets import Targets, target_poses, target_velocities, virtual_targets
-from fleet_env.formation.trajectory import TrajectoryBuffer
+from fleet_env.formation.targets import Targets, batch_preview, batch_targets, target_poses, target_velocities, virtual_targets
+from fleet_env.formation.trajectory import Trajectories, TrajectoryBuffer
 
 __all__ = [
     "PAPER_A",
@@ -47,6 +47,7 @@ __all__ = [
     "LeaderLimits",
     "Reconfiguration",
     "Targets",
+    "Trajectories",
     "TrajectoryBuffer",
     "as_formation",
     "certify",
@@ -69,6 +70,8 @@ __all__ = [
     "pairwise_distances",
     "propagate",
     "reconfiguration_matrix",
+    "batch_preview",
+    "batch_targets",
     "target_poses",
     "target_velocities",
     "time_to_reach",

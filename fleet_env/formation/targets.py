@@ -8,7 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from fleet_env._xp import namespace
-from fleet_env.formation.trajectory import TrajectoryBuffer
+from fleet_env.formation.trajectory import Trajectories, TrajectoryBuffer
 from fleet_env.vehicle import wrap_angle
 
 
@@ -99,35 +99,64 @@ def target_velocities(v_leader: float, kappa, formation, formation_rate=None, fo
 
 
 def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, formation_rate=None, formation_accel=None) -> Targets:
-    """All targets for the leader's recorded trajectory, its speed ``v_leader`` [m/s], the formation
-    (N, 2), its rate f' (N, 2) and the rate's derivative f'' (``None`` = 0; either may be given as lists of
-    rows): eq. (2)-(4), the heading and yaw rate including the lateral motion (:func:`lateral_motion`).
+    """All targets of one leader's recorded trajectory, its speed ``v_leader`` [m/s], the formation (N, 2),
+    its rate f' (N, 2) and the rate's derivative f'' (``None`` = 0): :func:`batch_targets` for one copy."""
+    F = np.asarray(formation, dtype=float)[None]
+    rate = None if formation_rate is None else np.asarray(formation_rate, dtype=float)[None]
+    accel = None if formation_accel is None else np.asarray(formation_accel, dtype=float)[None]
+    tg = batch_targets(buffer.store, np.array([buffer.copy]), np.array([float(v_leader)]), F, rate, accel)
+    return Targets(*(a[0] for a in tg))
 
-    One target at a time on Python floats (N is a handful; the same functions as the vectorised
-    :func:`target_poses` / :func:`target_velocities`).
-    """
-    F = formation if isinstance(formation, list) else np.asarray(formation, dtype=float).tolist()
-    zero = [(0.0, 0.0)] * len(F)
-    rates = zero if formation_rate is None else _rows(formation_rate)
-    accels = zero if formation_accel is None else _rows(formation_accel)
-    rows = []
-    for (h, l), (h_dot, l_dot), (h_dd, l_dd) in zip(F, rates, accels):
-        x_L, y_L, th_L, kappa = buffer.pose_at_offset(h)
-        x, y, _ = target_pose(x_L, y_L, th_L, l)
-        slope = 0.0
-        if l_dot != 0.0:  # beta' needs the path's curvature change just ahead of the target
-            ahead = min(_SLOPE_STEP, -h)
-            if ahead > 1e-6:
-                slope = (buffer.pose_at_offset(h + ahead)[3] - kappa) / ahead
-        v, omega, beta = _motion(v_leader + h_dot, kappa, l, l_dot, h_dd, l_dd, slope)
-        th = wrap_angle(th_L + beta)
-        rows.append((x, y, th, v, omega, kappa, v * math.cos(th), v * math.sin(th)))
-    out = np.array(rows).reshape(len(F), 8)
-    return Targets(pose=out[:, 0:3], v=out[:, 3], omega=out[:, 4], kappa=out[:, 5], velocity=out[:, 6:8])
+
+def batch_targets(store: Trajectories, copies, v_leader, formation, formation_rate=None, formation_accel=None) -> Targets:
+    """Eq. (2)-(4) for k copies at once: the targets (arrays (k, N, ...)) of the records ``copies`` of
+    ``store`` (None: all), the leaders' speeds (k,), the formations (k, N, 2), their rates f' and the rates'
+    derivatives f'' (k, N, 2) (``None`` = 0). Heading and yaw rate include the lateral motion
+    (:func:`lateral_motion`); dkappa/ds, which beta' needs while l' != 0, is the curvature's change over
+    the ``_SLOPE_STEP`` metres of path just ahead of each target."""
+    F = np.asarray(formation, dtype=float)
+    zero = np.zeros_like(F)
+    rate = zero if formation_rate is None else np.asarray(formation_rate, dtype=float)
+    accel = zero if formation_accel is None else np.asarray(formation_accel, dtype=float)
+    h, l, l_dot = F[..., 0], F[..., 1], rate[..., 1]
+    sel = slice(None) if copies is None else copies
+    ahead = np.minimum(_SLOPE_STEP, -h)
+    sloped = (l_dot != 0.0) & (ahead > 1e-6)
+    s = store.s_head[sel][:, None] + h
+    n = h.shape[1]
+    pose, kappa_all = store.query(np.concatenate([s, np.where(sloped, s + ahead, s)], axis=1), copies)
+    leader, kappa = pose[:, :n], kappa_all[:, :n]
+    slope = np.where(sloped, (kappa_all[:, n:] - kappa) / np.where(sloped, ahead, 1.0), 0.0)
+    x, y, _ = target_pose(leader[..., 0], leader[..., 1], leader[..., 2], l)
+    v, omega, beta = _motion(np.asarray(v_leader, dtype=float)[:, None] + rate[..., 0], kappa, l, l_dot, accel[..., 0], accel[..., 1], slope)
+    th = wrap_angle(leader[..., 2] + beta)
+    out = np.stack([x, y, th], axis=-1)
+    return Targets(pose=out, v=v, omega=omega, kappa=kappa, velocity=np.stack([v * np.cos(th), v * np.sin(th)], axis=-1))
+
+
+def batch_preview(store: Trajectories, copies, v_leader, formation, formation_rate, goal, times) -> np.ndarray:
+    """Where each target will be ``times`` (P,) [s] ahead, world frame (k, N, P, 2), for k copies: on the
+    leader's recorded path at s_L + h_i + v_L t (beyond the leader's head: straight on along its heading),
+    offset by l_i (eq. (2)), with the formation (k, N, 2) moved on by its rate (k, N, 2) but not past
+    ``goal`` (k, N, 2), the one it changes to (rate 0 and goal = formation when none runs). A target with
+    h_i < 0 runs on path the leader has already driven, so this is known, not guessed, up to |h_i| / v_L
+    seconds ahead."""
+    F, rate, goal = (np.asarray(a, dtype=float) for a in (formation, formation_rate, goal))
+    t = np.asarray(times, dtype=float)
+    k, n, P = F.shape[0], F.shape[1], len(t)
+    gap = (goal - F)[:, :, None, :]
+    Ft = F[:, :, None, :] + np.clip(rate[:, :, None, :] * t[:, None], np.minimum(gap, 0.0), np.maximum(gap, 0.0))
+    sel = slice(None) if copies is None else copies
+    s = Ft[..., 0] + np.asarray(v_leader, dtype=float)[:, None, None] * t  # (k, N, P) ahead of the head
+    queried, _ = store.query((store.s_head[sel][:, None, None] + np.minimum(s, 0.0)).reshape(k, n * P), copies)
+    queried = queried.reshape(k, n, P, 3)
+    head = store.head[sel][:, None, None, :]
+    on = s <= 0.0
+    x = np.where(on, queried[..., 0], head[..., 0] + s * np.cos(head[..., 2]))
+    y = np.where(on, queried[..., 1], head[..., 1] + s * np.sin(head[..., 2]))
+    th = np.where(on, queried[..., 2], head[..., 2])
+    l = Ft[..., 1]
+    return np.stack([x - l * np.sin(th), y + l * np.cos(th)], axis=-1)
 
 
 _SLOPE_STEP = 0.5  # [m] dkappa/ds is the curvature's change over this stretch of the path ahead
-
-
-def _rows(a) -> list:
-    return a if isinstance(a, list) else np.asarray(a, dtype=float).tolist()

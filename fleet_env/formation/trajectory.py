@@ -1,22 +1,24 @@
-"""The leader's trajectory buffer, indexed by arc length (SPEC 2).
+"""The leader's trajectory record, indexed by arc length (SPEC 2), for K copies at once.
 
-The leader moves along circular arcs (constant (v, gamma) over each step, eq. (1)). The buffer stores those
+The leader moves along circular arcs (constant (v, gamma) over each step, eq. (1)). The record stores those
 arcs: segment ``k`` starts at arc length ``s[k]`` at pose ``(x[k], y[k], theta[k])`` with curvature
 ``kappa[k]``, and ends where segment ``k + 1`` starts (the last one ends at the head, the leader's current
 pose, at arc length ``s_head``). A pose at any arc length is therefore exact, not interpolated by a chord:
 it is :func:`fleet_env.vehicle.arc_pose` from the segment's start, the same function the vehicles move by.
 
-* Prefill: at reset the buffer holds one straight segment of length ``prefill`` behind the leader, so every
+* Prefill: at reset the record holds one straight segment of length ``prefill`` behind the leader, so every
   target with ``h >= -prefill`` exists at t = 0. Queries behind the oldest stored point continue straight
   along the oldest heading.
 * Bounded memory: segments lying wholly more than ``keep`` metres behind the head are dropped, and
   consecutive segments with the same curvature are merged, so the size stays bounded by the route's
   variety over ``keep`` metres rather than by the episode's length.
+
+:class:`Trajectories` holds K records in arrays (copies x segments); :meth:`Trajectories.query` answers
+queries (k, Q) for many copies in one pass. :class:`TrajectoryBuffer` is one record (a view of one row).
 """
 
 from __future__ import annotations
 
-import bisect
 import math
 
 import numpy as np
@@ -24,20 +26,21 @@ import numpy as np
 from fleet_env.vehicle import arc_pose
 
 
-class TrajectoryBuffer:
-    """Arc-length indexed record of the leader's path.
+class Trajectories:
+    """K arc-length indexed records; rows ``lo[c] .. hi[c] - 1`` of the segment arrays are copy c's."""
 
-    Args:
-        pose: the leader's start pose (x, y, theta).
-        prefill: length [m] of the straight history laid behind the start.
-        keep: how far [m] behind the head the record must stay exact (at least the rearmost target's |h|
-            plus any reconfiguration); defaults to ``prefill``.
+    def __init__(self, n_copies: int, capacity: int = 64):
+        K, L = int(n_copies), int(capacity)
+        self.s0 = np.full((K, L), np.inf)  # segment starts; inf past the last row
+        self.rows = np.zeros((K, L, 4))  # x, y, theta, kappa at each start
+        self.lo = np.zeros(K, dtype=int)
+        self.hi = np.zeros(K, dtype=int)
+        self.s_head = np.zeros(K)
+        self.head = np.zeros((K, 3))
+        self.keep = np.ones(K)
 
-    The segments are a list of ``(s, x, y, theta, kappa)`` tuples: the buffer grows by one arc per step and
-    is read a few times per step, which plain floats do cheaper than numpy rows.
-    """
-
-    def __init__(self, pose, prefill: float = 30.0, keep: float | None = None):
+    def reset(self, c: int, pose, prefill: float = 30.0, keep: float | None = None) -> None:
+        """Copy ``c`` starts at ``pose`` with ``prefill`` metres of straight history behind it."""
         pose = np.asarray(pose, dtype=float)
         if pose.shape != (3,) or not np.all(np.isfinite(pose)):
             raise ValueError(f"pose must be a finite (x, y, theta), got {pose!r}")
@@ -46,73 +49,131 @@ class TrajectoryBuffer:
         keep = prefill if keep is None else keep
         if not (math.isfinite(keep) and keep > 0):
             raise ValueError(f"keep must be positive, got {keep!r}")
-        self.keep = float(keep)
         x0, y0, th0 = pose.tolist()
         prefill = float(prefill)
-        self._rows = [(-prefill, x0 - prefill * math.cos(th0), y0 - prefill * math.sin(th0), th0, 0.0)]
-        self._starts = [-prefill]  # column s of the rows (for bisect)
-        self.s_head = 0.0
-        self._head = (x0, y0, th0)
+        self.s0[c] = np.inf
+        self.s0[c, 0] = -prefill
+        self.rows[c, 0] = (x0 - prefill * math.cos(th0), y0 - prefill * math.sin(th0), th0, 0.0)
+        self.lo[c], self.hi[c] = 0, 1
+        self.s_head[c], self.head[c], self.keep[c] = 0.0, (x0, y0, th0), float(keep)
 
     # --------------------------------------------------------------- recording
+    def extend(self, c: int, kappa: float, ds: float) -> None:
+        """Copy ``c``'s leader drove ``ds`` >= 0 metres at curvature ``kappa``."""
+        if not (math.isfinite(kappa) and math.isfinite(ds)) or ds < 0:
+            raise ValueError(f"extend needs finite kappa and ds >= 0, got kappa={kappa!r}, ds={ds!r}")
+        if ds == 0.0:
+            return
+        kappa, ds = float(kappa), float(ds)
+        hi = int(self.hi[c])
+        if self.rows[c, hi - 1, 3] != kappa:  # a new arc starts at the head
+            if hi == self.s0.shape[1]:
+                hi = self._make_room(c)
+            self.s0[c, hi] = self.s_head[c]
+            self.rows[c, hi, :3], self.rows[c, hi, 3] = self.head[c], kappa
+            hi += 1
+            self.hi[c] = hi
+        # else: same curvature, the last segment simply grows (its end is the head)
+        s0 = float(self.s0[c, hi - 1])
+        x0, y0, th0, _ = self.rows[c, hi - 1].tolist()
+        s_head = float(self.s_head[c]) + ds
+        self.s_head[c] = s_head
+        self.head[c] = arc_pose(x0, y0, th0, kappa, s_head - s0)
+        limit = s_head - float(self.keep[c])
+        lo = int(self.lo[c])
+        if hi - lo > 1 and self.s0[c, lo + 1] <= limit:  # segments wholly behind the kept stretch go
+            self.lo[c] = lo + int(np.searchsorted(self.s0[c, lo:hi], limit, side="right")) - 1
+
+    def _make_room(self, c: int) -> int:
+        """Copy ``c``'s rows moved to the front (or every copy's arrays doubled); its new ``hi``."""
+        lo, hi = int(self.lo[c]), int(self.hi[c])
+        if lo == 0:  # full of live rows: double the capacity of every copy
+            L = self.s0.shape[1]
+            self.s0 = np.concatenate([self.s0, np.full_like(self.s0, np.inf)], axis=1)
+            self.rows = np.concatenate([self.rows, np.zeros_like(self.rows)], axis=1)
+            return hi
+        n = hi - lo
+        self.s0[c, :n], self.rows[c, :n] = self.s0[c, lo:hi].copy(), self.rows[c, lo:hi].copy()
+        self.s0[c, n:] = np.inf
+        self.lo[c], self.hi[c] = 0, n
+        return n
+
+    # --------------------------------------------------------------- queries
+    def query(self, s, copies=None) -> tuple[np.ndarray, np.ndarray]:
+        """Poses (k, Q, 3) and curvatures (k, Q) at arc lengths ``s`` (k, Q), each <= its copy's s_head,
+        in the copies ``copies`` (index array; None: all)."""
+        sel = slice(None) if copies is None else copies
+        s = np.asarray(s, dtype=float)
+        ids = np.arange(len(self.s0))[sel]
+        if s.size and (s > self.s_head[sel][:, None] + 1e-9).any():
+            c, q = np.argwhere(s > self.s_head[sel][:, None] + 1e-9)[0]
+            raise ValueError(f"arc length {float(s[c, q])} lies ahead of the leader (s_head = {float(self.s_head[ids[c]])})")
+        k = np.empty(s.shape, dtype=int)
+        for j, c in enumerate(ids.tolist()):  # one search per copy (the rows of each copy are sorted)
+            k[j] = np.searchsorted(self.s0[c, : self.hi[c]], s[j], side="right") - 1
+        lo = self.lo[sel][:, None]
+        behind = k < lo  # behind the oldest kept point: straight along its heading
+        k = np.maximum(k, lo)
+        row = self.rows[ids[:, None], k]  # (k, Q, 4)
+        start = self.s0[ids[:, None], k]
+        kappa = np.where(behind, 0.0, row[..., 3])
+        out = np.empty(s.shape + (3,))
+        out[..., 0], out[..., 1], out[..., 2] = arc_pose(row[..., 0], row[..., 1], row[..., 2], kappa, s - start)
+        return out, kappa
+
+    def segments(self, c: int) -> np.ndarray:
+        """Copy ``c``'s stored segments (M, 5): columns s, x, y, theta, kappa (a copy)."""
+        lo, hi = int(self.lo[c]), int(self.hi[c])
+        return np.concatenate([self.s0[c, lo:hi, None], self.rows[c, lo:hi]], axis=1)
+
+
+class TrajectoryBuffer:
+    """One arc-length indexed record of the leader's path (row ``copy`` of ``store``; its own by default).
+
+    Args:
+        pose: the leader's start pose (x, y, theta).
+        prefill: length [m] of the straight history laid behind the start.
+        keep: how far [m] behind the head the record must stay exact (at least the rearmost target's |h|
+            plus any reconfiguration); defaults to ``prefill``.
+    """
+
+    def __init__(self, pose, prefill: float = 30.0, keep: float | None = None, store: Trajectories | None = None, copy: int = 0):
+        self.store = store if store is not None else Trajectories(1)
+        self.copy = copy
+        self.store.reset(copy, pose, prefill, keep)
+
     @property
     def segments(self) -> np.ndarray:
         """Stored segments (M, 5): columns s, x, y, theta, kappa (a copy)."""
-        return np.array(self._rows, dtype=float).reshape(-1, 5)
+        return self.store.segments(self.copy)
 
     @property
     def head(self) -> np.ndarray:
         """The leader's pose at the head, (x, y, theta)."""
-        return np.array(self._head)
+        return self.store.head[self.copy].copy()
+
+    @property
+    def s_head(self) -> float:
+        return float(self.store.s_head[self.copy])
 
     @property
     def s_tail(self) -> float:
-        return self._starts[0]
+        return float(self.store.s0[self.copy, self.store.lo[self.copy]])
+
+    @property
+    def keep(self) -> float:
+        return float(self.store.keep[self.copy])
 
     def extend(self, kappa: float, ds: float) -> None:
         """Record the leader driving ``ds`` >= 0 metres at curvature ``kappa`` (the new head pose is
         :attr:`head`)."""
-        if not (math.isfinite(kappa) and math.isfinite(ds)) or ds < 0:
-            raise ValueError(f"extend needs finite kappa and ds >= 0, got kappa={kappa!r}, ds={ds!r}")
-        kappa, ds = float(kappa), float(ds)
-        if ds != 0.0:
-            rows, starts = self._rows, self._starts
-            if rows[-1][4] != kappa:  # a new arc starts at the head
-                rows.append((self.s_head, *self._head, kappa))
-                starts.append(self.s_head)
-            # else: same curvature, the last segment simply grows (its end is the head)
-            s0, x0, y0, th0, _ = rows[-1]
-            self.s_head += ds
-            self._head = arc_pose(x0, y0, th0, kappa, self.s_head - s0)
-            limit = self.s_head - self.keep
-            if len(starts) > 1 and starts[1] <= limit:  # segments wholly behind the kept stretch go
-                drop = bisect.bisect_right(starts, limit) - 1
-                del rows[:drop], starts[:drop]
+        self.store.extend(self.copy, kappa, ds)
 
-    # --------------------------------------------------------------- queries
     def query(self, s) -> tuple[np.ndarray, np.ndarray]:
         """Poses (..., 3) and curvatures (...) at arc lengths ``s`` (array-like, each <= s_head)."""
         s = np.asarray(s, dtype=float)
-        if s.size and max(s.ravel().tolist()) > self.s_head + 1e-9:
-            raise ValueError(f"arc length {float(np.max(s))} lies ahead of the leader (s_head = {self.s_head})")
-        seg = self.segments
-        k = np.searchsorted(seg[:, 0], s, side="right") - 1
-        row = seg[np.maximum(k, 0)]
-        kappa = np.where(k < 0, 0.0, row[..., 4])  # behind the oldest point: straight along its heading
-        out = np.empty(s.shape + (3,))
-        out[..., 0], out[..., 1], out[..., 2] = arc_pose(row[..., 1], row[..., 2], row[..., 3], kappa, s - row[..., 0])
-        return out, kappa
-
-    def pose_at_offset(self, h: float) -> tuple[float, float, float, float]:
-        """:meth:`pose_at` for one offset ``h`` <= 0, on floats: ``(x, y, theta, kappa)``."""
-        s = self.s_head + h
-        if s > self.s_head + 1e-9:
-            raise ValueError(f"arc length {s} lies ahead of the leader (s_head = {self.s_head})")
-        k = bisect.bisect_right(self._starts, s) - 1
-        s0, x0, y0, th0, kappa = self._rows[max(k, 0)]
-        if k < 0:
-            kappa = 0.0  # behind the oldest point: straight along its heading
-        return (*arc_pose(x0, y0, th0, kappa, s - s0), kappa)
+        pose, kappa = self.store.query(s.reshape(1, -1), np.array([self.copy]))
+        return pose.reshape(s.shape + (3,)), kappa.reshape(s.shape)
 
     def pose_at(self, h) -> tuple[np.ndarray, np.ndarray]:
         """Poses and curvatures at ``s_head + h`` for curvilinear offsets ``h`` <= 0 (eq. (2))."""
