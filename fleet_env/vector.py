@@ -35,6 +35,7 @@ class FleetVectorEnv:
     """``num_envs`` copies of ``scenario`` (see the module docstring)."""
 
     metadata = {"name": "fleet_v2", "autoreset_mode": "same-step"}
+    render_mode = None  # the copies are not rendered; render one with fleet_env.parallel_env(render_mode=...)
 
     def __init__(self, num_envs: int, scenario="paper", autoreset: bool = True, **overrides):
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) or num_envs < 1:
@@ -56,6 +57,7 @@ class FleetVectorEnv:
         self.action_space = spaces.Box(-1.0, 1.0, shape + (2,), dtype=np.float32)
         self.done = np.ones(self.num_envs, dtype=bool)  # every copy waits for its first reset
         self.episode = np.zeros(self.num_envs, dtype=int)  # episodes started per copy
+        self._last = None  # (obs, infos) of the last step or reset
 
     def _name(self, c: int, i: int) -> str:
         return f"copy {c}, {self.possible_agents[i]}"
@@ -79,19 +81,30 @@ class FleetVectorEnv:
 
     def reset_copies(self, copies, seeds=None):
         """Reset the copies ``copies`` (from ``seeds``, one per copy, None: on with its generator) and
-        return every copy's ``(obs, infos)`` as they are now (the others unchanged from their last step)."""
+        return every copy's ``(obs, infos)``: the reset copies' first ones, the others' from their last
+        step (nothing else is recomputed or drawn)."""
         ids = np.asarray(list(copies), dtype=int)
         seeds = [None] * len(ids) if seeds is None else list(seeds)
         if len(seeds) != len(ids):
             raise ValueError(f"reset_copies needs one seed per copy: {len(ids)} copies, {len(seeds)} seeds")
-        for c, s in zip(ids.tolist(), seeds):
+        if len(ids) == 0:
+            return self._last
+        for c in ids.tolist():
             if not 0 <= c < self.num_envs:
                 raise ValueError(f"copy {c} does not exist (num_envs = {self.num_envs})")
+        for c, s in zip(ids.tolist(), seeds):
             self.engine.reset_copy(c, s)
             self.done[c] = False
             self.episode[c] += 1
-        out = self.engine.output(None, first=True)  # every copy's state (rewards and ends do not apply)
-        return out.obs, out.infos
+        if len(ids) == self.num_envs and (ids == np.arange(self.num_envs)).all():
+            out = self.engine.output(None, first=True)
+            self._last = out.obs, out.infos
+        else:
+            first = self.engine.output(ids, first=True)
+            obs = self._last[0].copy()
+            obs[ids] = first.obs
+            self._last = obs, _merge_rows(self._last[1], first.infos, ids)
+        return self._last
 
     def step(self, actions):
         """One step of every copy (see the module docstring for auto-reset)."""
@@ -103,16 +116,11 @@ class FleetVectorEnv:
         obs, infos = out.obs, out.infos
         ended = np.flatnonzero(out.done)
         self.done[ended] = True
+        self._last = obs, infos
         if len(ended) and self.autoreset:
-            infos = dict(infos, final_obs=obs.copy(), _final_obs=out.done.copy(), final_info=infos, _final_info=out.done.copy())
-            for c in ended.tolist():
-                self.engine.reset_copy(c, None)
-                self.done[c] = False
-                self.episode[c] += 1
-            first = self.engine.output(ended, first=True)
-            obs = obs.copy()
-            obs[ended] = first.obs
-            infos.update(_merge_rows({k: infos[k] for k in first.infos}, first.infos, ended))
+            final = dict(final_obs=obs.copy(), _final_obs=out.done.copy(), final_info=infos, _final_info=out.done.copy())
+            obs, infos = self.reset_copies(ended)
+            infos = dict(infos, **final)
         return obs, out.reward, out.terminated, out.truncated, infos
 
     def close(self) -> None:

@@ -1,4 +1,6 @@
-"""An SB3 ``VecEnv`` over K copies of the ParallelEnv, with parameter sharing: one row per follower.
+"""An SB3 ``VecEnv`` over K copies of the env, with parameter sharing: one row per follower.
+
+The copies of each mixture part are one :func:`fleet_env.vector_env` (stepped on arrays, all at once).
 
 ``FleetVecEnv(n_copies=4, scenario="paper", workers=0, **env_kwargs)``: ``scenario`` is one scenario or a
 mixture (``"paper,random:2,random:6"``, ``"standard"``, see :mod:`training.mixture`); copy ``k`` plays part
@@ -18,8 +20,8 @@ order: ``num_envs`` is the sum of their follower counts, and copy k's ``follower
   followers it terminated (their own collision), so SB3 bootstraps exactly the rows it should.
 * ``workers=W`` (W >= 2) runs the copies in W worker processes (contiguous blocks), to use both cores.
 
-Works under ``VecNormalize`` and ``VecMonitor``. Infos are the ParallelEnv's per-agent infos, without the
-shared ``fleet`` and ``privileged`` entries.
+Works under ``VecNormalize`` and ``VecMonitor``. Infos per row are light (``tracking_error``, ``collision``,
+plus the auto-reset keys above): the full numeric infos of every copy are the vector envs'.
 """
 
 from __future__ import annotations
@@ -31,62 +33,84 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from fleet_env.benchmark import TRAIN_SEEDS
-from fleet_env.parallel import FleetParallelEnv
+from fleet_env.vector import FleetVectorEnv
 from training import mixture
-
-_DROP = ("fleet", "privileged")
 
 
 class _Copies:
-    """Some copies of the ParallelEnv (copy ids ``ids`` of ``n_total``), stepped in this process."""
+    """Some copies (copy ids ``ids`` of ``n_total``) stepped in this process: the copies of each mixture
+    part (same kwargs) are one vector env; rows stay in copy order."""
 
     def __init__(self, kwargs_per_copy: list[dict], ids: list[int], n_total: int, seeds: range):
-        self.envs = [FleetParallelEnv(**kw) for kw in kwargs_per_copy]
-        self.agents = [list(env.possible_agents) for env in self.envs]
+        groups: dict = {}
+        for j, kw in enumerate(kwargs_per_copy):
+            groups.setdefault(repr(sorted(kw.items())), (kw, []))[1].append(j)
+        self.groups = [(FleetVectorEnv(len(members), autoreset=False, **kw), members) for kw, members in groups.values()]
+        self.n_followers = [0] * len(kwargs_per_copy)
+        for venv, members in self.groups:
+            for j in members:
+                self.n_followers[j] = venv.n_followers
+        self.offsets = np.concatenate([[0], np.cumsum(self.n_followers)]).astype(int)
         self.ids, self.n_total, self.seeds = list(ids), n_total, seeds
-        self.base = [0] * len(self.envs)  # set by the first reset
-        self.episode = [0] * len(self.envs)
+        self.base = [0] * len(kwargs_per_copy)  # set by the first reset
+        self.episode = [0] * len(kwargs_per_copy)
+        self.probe = self.groups[0][0]
 
-    @staticmethod
-    def _slim(info: dict) -> dict:
-        return {k: v for k, v in info.items() if k not in _DROP}
+    def _seed(self, j: int) -> int:
+        seed = mixture.episode_seed(self.base[j], self.ids[j], self.n_total, self.episode[j], self.seeds)
+        self.episode[j] += 1
+        return seed
 
-    def _reset_copy(self, c: int):
-        seed = mixture.episode_seed(self.base[c], self.ids[c], self.n_total, self.episode[c], self.seeds)
-        self.episode[c] += 1
-        return self.envs[c].reset(seed=seed)
+    def _rows(self, out: np.ndarray, per_group: list[np.ndarray]) -> np.ndarray:
+        """Scatter each group's (n_g, N_g, ...) arrays into rows in copy order."""
+        for (venv, members), arr in zip(self.groups, per_group):
+            for local, j in enumerate(members):
+                out[self.offsets[j] : self.offsets[j + 1]] = arr[local]
+        return out
+
+    def _light(self, infos: dict, local: int, i: int) -> dict:
+        return {"tracking_error": float(infos["tracking_error"][local, i]), "collision": bool(infos["collision"][local, i])}
 
     def reset(self, bases: list | None) -> tuple[np.ndarray, list[dict]]:
         """Reset every copy: from ``bases`` (one per copy), or, when None, on each copy's next seed."""
-        obs, infos = [], []
-        for c in range(len(self.envs)):
+        obs_g, info_rows = [], [None] * int(self.offsets[-1])
+        for venv, members in self.groups:
             if bases is not None:
-                self.base[c], self.episode[c] = int(bases[c]), 0
-            o, i = self._reset_copy(c)
-            obs += [o[a] for a in self.agents[c]]
-            infos += [self._slim(i[a]) for a in self.agents[c]]
-        return np.stack(obs), infos
+                for j in members:
+                    self.base[j], self.episode[j] = int(bases[j]), 0
+            obs, infos = venv.reset_copies(range(len(members)), [self._seed(j) for j in members])
+            obs_g.append(obs)
+            for local, j in enumerate(members):
+                for i in range(venv.n_followers):
+                    info_rows[self.offsets[j] + i] = self._light(infos, local, i)
+        return self._rows(np.empty((int(self.offsets[-1]),) + obs_g[0].shape[2:], dtype=np.float32), obs_g), info_rows
 
     def step(self, actions: np.ndarray):
-        obs, rewards, dones, infos = [], [], [], []
-        row = 0
-        for c, env in enumerate(self.envs):
-            agents = self.agents[c]
-            acts = {a: actions[row + i] for i, a in enumerate(agents)}
-            row += len(agents)
-            o, r, term, trunc, info = env.step(acts)
-            rows = [self._slim(info[a]) for a in agents]
-            done = not env.agents
-            if done:
-                for a, inf in zip(agents, rows):
-                    inf["terminal_observation"] = o[a]
-                    inf["TimeLimit.truncated"] = bool(trunc[a] and not term[a])
-                o, _ = self._reset_copy(c)
-            obs += [o[a] for a in agents]
-            rewards += [r[a] for a in agents]
-            dones += [done] * len(agents)
-            infos += rows
-        return np.stack(obs), np.asarray(rewards, dtype=np.float32), np.asarray(dones), infos
+        n_rows = int(self.offsets[-1])
+        obs = np.empty((n_rows,) + self.probe.single_observation_space.shape, dtype=np.float32)
+        rewards, dones = np.empty(n_rows, dtype=np.float32), np.zeros(n_rows, dtype=bool)
+        info_rows = [None] * n_rows
+        for venv, members in self.groups:
+            acts = np.stack([actions[self.offsets[j] : self.offsets[j + 1]] for j in members])
+            o, r, term, trunc, infos = venv.step(acts)
+            ended = np.flatnonzero(venv.done).tolist()
+            last = o.copy() if ended else o
+            for local, j in enumerate(members):
+                rows = slice(self.offsets[j], self.offsets[j + 1])
+                rewards[rows], dones[rows] = r[local], venv.done[local]
+                for i in range(venv.n_followers):
+                    info_rows[self.offsets[j] + i] = self._light(infos, local, i)
+            if ended:
+                for local in ended:
+                    j = members[local]
+                    for i in range(venv.n_followers):
+                        row = info_rows[self.offsets[j] + i]
+                        row["terminal_observation"] = last[local, i]
+                        row["TimeLimit.truncated"] = bool(trunc[local, i] and not term[local, i])
+                o, _ = venv.reset_copies(ended, [self._seed(members[local]) for local in ended])
+            for local, j in enumerate(members):
+                obs[self.offsets[j] : self.offsets[j + 1]] = o[local]
+        return obs, rewards, dones, info_rows
 
 
 def _worker(conn, kwargs_per_copy: list[dict], ids: list[int], n_total: int, seeds: range) -> None:
@@ -99,7 +123,7 @@ def _worker(conn, kwargs_per_copy: list[dict], ids: list[int], n_total: int, see
             elif cmd == "step":
                 conn.send(copies.step(arg))
             elif cmd == "getattr":
-                conn.send(getattr(copies.envs[0], arg))
+                conn.send(getattr(copies.probe, arg))
             elif cmd == "close":
                 break
     finally:
@@ -117,7 +141,7 @@ class FleetVecEnv(VecEnv):
             raise ValueError(f"n_copies = {n_copies} is fewer than the mixture's {len(self.parts)} parts "
                              f"({mixture.label(self.parts)}): some would never be played")
         self.copy_kwargs = [self.parts[k % len(self.parts)].kwargs for k in range(n_copies)]
-        probes = {p.label: FleetParallelEnv(**p.kwargs) for p in self.parts}
+        probes = {p.label: FleetVectorEnv(1, **p.kwargs) for p in self.parts}
         self.copy_labels = [self.parts[k % len(self.parts)].label for k in range(n_copies)]
         counts = [probes[lab].n_followers for lab in self.copy_labels]
         self.offsets = np.concatenate([[0], np.cumsum(counts)]).astype(int)
@@ -145,7 +169,7 @@ class FleetVecEnv(VecEnv):
         self._actions = None
         self._started = False
         self._unseeded_base = int(np.random.default_rng().integers(len(seeds)))  # if seed() is never called
-        super().__init__(int(self.offsets[-1]), probe.observation_space(self.agents[0]), probe.action_space(self.agents[0]))
+        super().__init__(int(self.offsets[-1]), probe.single_observation_space, probe.single_action_space)
 
     # ------------------------------------------------------------------ copies <-> rows
     def _copy_bases(self) -> list | None:
@@ -205,7 +229,7 @@ class FleetVecEnv(VecEnv):
             self._pipes[0].send(("getattr", attr_name))
             value = self._pipes[0].recv()
         else:
-            value = getattr(self._local.envs[0], attr_name)
+            value = getattr(self._local.probe, attr_name)
         return [value for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
