@@ -1,35 +1,41 @@
 """Reference policies, all with one interface: ``reset(seed=None)`` and ``act(observations, infos=None)``.
 
-``make_policy(name, env)``: ``expert`` (oracle perception), ``expert-lidar``, ``pure-pursuit``,
-``proportional``, ``zero``, ``random``, and trained followers ``ppo:PATH`` / ``bc:PATH`` (a run folder of
-``fleet-env train``).
+``make_policy(name, env)`` builds one from the registry (:mod:`baselines.registry`): ``expert`` (oracle
+perception), ``expert-lidar``, ``pure-pursuit``, ``proportional``, ``zero``, ``random``; importing
+:mod:`training` adds the trained followers ``bc:PATH`` / ``ppo:PATH`` (a run folder of ``fleet-env train``).
+``POLICIES`` is the tuple of the names registered here.
 """
 
 from __future__ import annotations
 
-
-def make_policy(name: str, env):
-    from baselines.expert import ExpertPolicy
-    from baselines.simple import Proportional, PurePursuit, RandomAction, ZeroAction
-
-    makers = {
-        "expert": lambda: ExpertPolicy(env, "oracle"),
-        "expert-lidar": lambda: ExpertPolicy(env, "lidar"),
-        "pure-pursuit": lambda: PurePursuit(env),
-        "proportional": lambda: Proportional(env),
-        "zero": lambda: ZeroAction(env),
-        "random": lambda: RandomAction(env),
-    }
-    kind, _, path = name.partition(":")
-    if kind in ("ppo", "bc") and path:
-        from training.common import LearnedPolicy
-
-        return LearnedPolicy(env, path)
-    if name not in makers:
-        raise ValueError(f"unknown policy {name!r}; valid policies: {sorted(makers)}, ppo:PATH, bc:PATH")
-    return makers[name]()
+from baselines.registry import describe, make_policy, names, register, register_prefix
 
 
-POLICIES = ("expert", "expert-lidar", "pure-pursuit", "proportional", "zero", "random")
+def _expert(perception: str):
+    def make(env):
+        from fleet_env.control.expert import ExpertPolicy
 
-__all__ = ["POLICIES", "make_policy"]
+        return ExpertPolicy(env, perception)
+
+    return make
+
+
+def _simple(cls_name: str):
+    def make(env):
+        from baselines import simple
+
+        return getattr(simple, cls_name)(env)
+
+    return make
+
+
+register("expert", _expert("oracle"), "the paper's expert: Lyapunov target reaching + limit cycles on the true obstacle ellipses")
+register("expert-lidar", _expert("lidar"), "the expert with ellipses fitted to its own lidar scan")
+register("pure-pursuit", _simple("PurePursuit"), "pure pursuit of the virtual target (no avoidance)")
+register("proportional", _simple("Proportional"), "steer toward the target, speed from the distance ahead")
+register("zero", _simple("ZeroAction"), "the action (0, 0): half speed, straight")
+register("random", _simple("RandomAction"), "uniform random actions")
+
+POLICIES = tuple(names())
+
+__all__ = ["POLICIES", "describe", "make_policy", "names", "register", "register_prefix"]

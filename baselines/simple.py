@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.expert import _unwrapped
+from fleet_env import unwrap
+from fleet_env.actions import to_actions
 
 
 class _ObsPolicy:
     def __init__(self, env):
-        self.env = _unwrapped(env)
+        self.env = unwrap(env)
         self.layout = self.env.observation_layout
         self.params = self.env.params
 
@@ -33,10 +34,8 @@ class _ObsPolicy:
         return agents, col
 
     def _actions(self, agents, v, gamma) -> dict:
-        p = self.params
-        a0 = np.clip(2.0 * np.asarray(v) / p.v_max - 1.0, -1.0, 1.0)
-        a1 = np.clip(np.asarray(gamma) / p.gamma_max, -1.0, 1.0)
-        return {a: np.array([a0[i], a1[i]], dtype=np.float32) for i, a in enumerate(agents)}
+        actions = to_actions(v, gamma, self.params)
+        return {a: actions[i] for i, a in enumerate(agents)}
 
 
 class PurePursuit(_ObsPolicy):

@@ -40,6 +40,18 @@ def vector_env(num_envs: int, scenario="paper", **overrides):
     return FleetVectorEnv(num_envs, scenario, **overrides)
 
 
+def unwrap(env):
+    """The fleet_env env (single or vector) inside ``env``: wrappers are followed through ``.env`` (PettingZoo,
+    SuperSuit, Gymnasium) and the single-follower view through ``.par``; ValueError for anything else."""
+    seen = env
+    while not hasattr(env, "engine"):
+        inner = getattr(env, "env", None) or getattr(env, "par", None)
+        if inner is None or inner is env:
+            raise ValueError(f"not a fleet_env environment (nor a wrapper of one): {type(seen).__name__}")
+        env = inner
+    return env
+
+
 def _register() -> None:
     import gymnasium
 
@@ -49,4 +61,4 @@ def _register() -> None:
 
 _register()
 
-__all__ = ["__version__", "env", "parallel_env", "vector_env"]
+__all__ = ["__version__", "env", "parallel_env", "unwrap", "vector_env"]

@@ -2,12 +2,7 @@
 
 ``fleet-env benchmark --policy NAME [--policy NAME ...] [--suite standard] [--episodes N] [--workers K] [--out DIR]``
 
-Suites (:data:`SUITES`): ``standard`` = {paper, random with 2 / 4 / 6 followers, corridor, slalom, curves}
-x {ideal, latency 0.3 s, 20 % packet loss, localisation noise 0.1 m}; ``stress`` (the expert's own test,
-ideal link) = random layouts with boxes on the followers' own lanes (with and without a narrow formation),
-a dense obstacle field (60 draws, 1 m from the outer lanes), every waypoint a turn at the leader's radius
-bound, and 6 followers with lane boxes; ``tiny`` (for tests) = paper and random N = 2, ideal,
-60 steps.
+Suites (:data:`SUITES`, :mod:`fleet_env.suites`): ``standard``, ``stress`` and ``tiny`` (a smoke test).
 
 Seeds: episode ``k`` of every cell is reset with ``BENCHMARK_SEED_BASE + k``. Training must draw its seeds
 from :data:`TRAIN_SEEDS` (0-499,999) and evaluate during training on :data:`EVAL_SEEDS` (500,000-999,999),
@@ -27,89 +22,28 @@ import csv
 import json
 import math
 import sys
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from fleet_env._progress import run_tasks
-
-BENCHMARK_SEED_BASE = 1_000_000
-TRAIN_SEEDS = range(0, 500_000)  # the seeds training episodes are played on
-EVAL_SEEDS = range(500_000, BENCHMARK_SEED_BASE)  # evaluation during training (model selection)
-
-CONDITIONS = {
-    "ideal": {},
-    "latency 0.3 s": {"latency_steps": 3},
-    "packet loss 20 %": {"packet_loss": 0.2},
-    "localisation 0.1 m": {"localisation_position_std": 0.1},
-}
+from fleet_env.seeds import BENCHMARK_SEED_BASE, EVAL_SEEDS, TRAIN_SEEDS  # noqa: F401  (part of this module's API)
+from fleet_env.suites import CONDITIONS, SUITES, Cell  # noqa: F401  (part of this module's API)
 
 METRICS = ("mean_tracking_error", "max_tracking_error", "min_vehicle_distance", "collision_free", "smoothness", "saturation", "route_completion")
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One scenario of a suite: a scenario name, its options and a label."""
-
-    label: str
-    scenario: str
-    options: dict = field(default_factory=dict)
-    max_steps: int | None = None
-
-
-#: every waypoint turns (by up to 60 deg, the layouts' certified bound) after short legs
-_TURNS = {"n_waypoints": (5, 7), "straight_probability": 0.0, "leg_lengths": (25.0, 30.0)}
-#: boxes on the followers' lanes instead of the leader's route, formations with lanes beside the leader's
-_LANES = {"lane_obstacles": 2, "route_obstacles": 0, "n_waypoints": (3, 5), "shapes": ("triangle", "echelon", "diamond")}
-
-SUITES = {
-    "standard": (
-        [
-            Cell("paper", "paper"),
-            Cell("random N=2", "random", {"n_followers": 2}),
-            Cell("random N=4", "random", {"n_followers": 4}),
-            Cell("random N=6", "random", {"n_followers": 6}),
-            Cell("corridor", "corridor"),
-            Cell("slalom", "slalom"),
-            Cell("curves", "curves"),
-        ],
-        list(CONDITIONS),
-    ),
-    "stress": (
-        [
-            Cell("lane boxes", "random", _LANES | {"n_followers": 3}),
-            Cell("lane boxes, no narrow", "random", _LANES | {"n_followers": 3, "narrow": False}),
-            Cell("dense field", "random", {"n_followers": 4, "field_obstacles": 60, "field_clearance": 1.0}),
-            Cell("tight turns", "random", _TURNS | {"n_followers": 4}),
-            Cell("N=6 lane boxes", "random", _LANES | {"n_followers": 6}),
-        ],
-        ["ideal"],
-    ),
-    "tiny": ([Cell("paper", "paper", max_steps=60), Cell("random N=2", "random", {"n_followers": 2}, max_steps=60)], ["ideal"]),
-}
 
 
 def run_episode(policy: str, cell: Cell, condition: str, episode: int) -> dict:
     """One seeded episode; returns the fleet metrics."""
     import fleet_env
-    from baselines import make_policy
-    from fleet_env.metrics import EpisodeRecorder
+    from fleet_env.rollout import make_policy, run_episode
 
     kwargs = {"scenario_options": dict(cell.options), "conditions": dict(CONDITIONS[condition])}
     if cell.max_steps:
         kwargs["max_steps"] = cell.max_steps
     env = fleet_env.parallel_env(cell.scenario, **kwargs)
-    pol = make_policy(policy, env)
     seed = BENCHMARK_SEED_BASE + episode
-    obs, infos = env.reset(seed=seed)
-    pol.reset(seed=seed)
-    rec = EpisodeRecorder(env)
-    rec.reset(infos)
-    while env.agents:
-        obs, rewards, _, _, infos = env.step(pol.act(obs, infos))
-        rec.record(infos, rewards)
-    fleet = rec.summary()["fleet"]
+    fleet = run_episode(env, make_policy(policy, env), seed).summary()["fleet"]
     out = {k: float(fleet[k]) for k in METRICS}
     out.update(policy=policy, scenario=cell.label, condition=condition, episode=episode, seed=seed, steps=fleet["steps"])
     return out
@@ -174,11 +108,13 @@ def benchmark(policies, suite: str = "standard", episodes: int = 3, workers: int
     seeded episodes each."""
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; valid suites: {sorted(SUITES)}")
-    from baselines import POLICIES
+    from fleet_env.rollout import policy_names
 
-    bad = [p for p in policies if p not in POLICIES and not (p.partition(":")[0] in ("ppo", "bc") and p.partition(":")[2])]
+    known = policy_names()
+    families = [n.partition(":")[0] for n in known if n.endswith(":PATH")]
+    bad = [p for p in policies if p not in known and not (p.partition(":")[0] in families and p.partition(":")[2])]
     if bad:
-        raise ValueError(f"unknown policy {bad[0]!r}; valid policies: {list(POLICIES)}, bc:PATH, ppo:PATH")
+        raise ValueError(f"unknown policy {bad[0]!r}; valid policies: {known}")
     missing = [p for p in policies if ":" in p and not (Path(p.partition(":")[2]) / "model.zip").exists()]
     if missing:
         raise ValueError(f"no trained model for policy {missing[0]!r} (expected {Path(missing[0].partition(':')[2]) / 'model.zip'})")

@@ -68,8 +68,8 @@ def _demo(args) -> int:
     from pathlib import Path
 
     import fleet_env
-    from baselines.expert import ExpertPolicy
-    from fleet_env.metrics import EpisodeRecorder, format_table
+    from fleet_env.metrics import format_table
+    from fleet_env.rollout import make_policy, run_episode
 
     overrides = {}
     if args.followers is not None:
@@ -91,27 +91,26 @@ def _demo(args) -> int:
     except ValueError as exc:
         print(f"fleet-env demo: {exc}", file=sys.stderr)
         return 2
-    policy = ExpertPolicy(env, perception=args.perception)
-    obs, infos = env.reset(seed=args.seed)
-    policy.reset(seed=args.seed)
-    rec = EpisodeRecorder(env)
-    rec.reset(infos)
-    frames, window = [], None
+    policy = make_policy("expert" if args.perception == "oracle" else "expert-lidar", env)
+    frames, window = [], [None]
     every = max(1, int(args.gif_every))
-    progress = _Progress(env.max_steps, f"{args.scenario} seed {args.seed}")
-    step = 0
-    while env.agents:
-        obs, rewards, terms, truncs, infos = env.step(policy.act(obs, infos))
-        rec.record(infos, rewards)
-        step += 1
-        progress.update()
+    progress = []
+
+    def on_step(actions, out):
+        if not progress:  # the horizon is known once the episode has been reset
+            progress.append(_Progress(env.max_steps, f"{args.scenario} seed {args.seed}"))
+        progress[0].update()
+        step = env.step_count
         if (gif and step % every == 0) or args.render:
             frame = env.render()
             if gif and step % every == 0:
                 frames.append(frame)
             if args.render:
-                window = _show(frame, window, env.metadata["render_fps"])
-    progress.close()
+                window[0] = _show(frame, window[0], env.metadata["render_fps"])
+
+    rec = run_episode(env, policy, args.seed, on_step)
+    if progress:
+        progress[0].close()
     summary = rec.summary()
     summary["scenario"] = args.scenario
     summary["seed"] = args.seed
@@ -236,7 +235,9 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--gif-speed", type=float, default=2.0, help="GIF playback speed-up (default 2)")
     demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     bench = sub.add_parser("benchmark", help="benchmark policies on a held-out suite (markdown, CSV, JSON)")
-    bench.add_argument("--policy", action="append", required=True, help="policy name (repeatable): expert, expert-lidar, pure-pursuit, proportional, zero, random")
+    from fleet_env.rollout import policy_names
+
+    bench.add_argument("--policy", action="append", required=True, help=f"policy name (repeatable): {', '.join(policy_names())}")
     bench.add_argument("--suite", default="standard", help="suite: standard or tiny (default standard)")
     bench.add_argument("--scenario", action="append", default=None, help="run only this cell of the suite (label such as 'random N=4', or scenario name; repeatable)")
     bench.add_argument("--episodes", type=int, default=3, help="episodes per policy x scenario x condition (default 3)")

@@ -1,6 +1,8 @@
 """``fleet_env/Follower-v2``: the single-agent view of the fleet.
 
-``follower_0`` is the learner; every other follower is driven by the expert (oracle perception). The
+``follower_0`` is the learner; every other follower is driven by ``others`` (a policy with ``reset(seed)``
+and ``act(observations, infos)`` over the parallel env; default: the expert controller of
+:mod:`fleet_env.control.expert`, oracle perception), made as ``others(parallel_env)`` if it is a class. The
 observation and action spaces are follower_0's; the reward is its reward; the episode ends when the
 ParallelEnv's does: terminated when follower_0 is in the contact that ends it, truncated when another
 vehicle's contact or the horizon ends it. Keyword arguments go to :func:`fleet_env.parallel_env`
@@ -20,8 +22,8 @@ LEARNER = "follower_0"
 class FollowerEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
-    def __init__(self, scenario="paper", render_mode: str | None = None, **overrides):
-        from baselines.expert import ExpertPolicy
+    def __init__(self, scenario="paper", render_mode: str | None = None, others=None, **overrides):
+        from fleet_env.control.expert import ExpertPolicy
         from fleet_env.parallel import FleetParallelEnv
 
         self.par = FleetParallelEnv(scenario=scenario, render_mode=render_mode, **overrides)
@@ -29,7 +31,10 @@ class FollowerEnv(gym.Env):
         self.metadata = dict(self.metadata, render_fps=self.par.metadata["render_fps"])
         self.observation_space = self.par.observation_space(LEARNER)
         self.action_space = self.par.action_space(LEARNER)
-        self.expert = ExpertPolicy(self.par, perception="oracle")
+        others = ExpertPolicy if others is None else others
+        self.expert = others(self.par) if isinstance(others, type) else others
+        if not (callable(getattr(self.expert, "act", None)) and callable(getattr(self.expert, "reset", None))):
+            raise ValueError(f"others must be a policy with reset() and act(observations, infos), got {type(self.expert).__name__}")
         self._obs = self._infos = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

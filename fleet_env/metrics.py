@@ -33,9 +33,9 @@ import numpy as np
 
 class EpisodeRecorder:
     def __init__(self, env):
-        self.env = env
-        while not hasattr(self.env, "leader") and hasattr(self.env, "env"):
-            self.env = self.env.env
+        from fleet_env import unwrap
+
+        self.env = unwrap(env)
         self.reset()
 
     def reset(self, infos: dict | None = None) -> None:

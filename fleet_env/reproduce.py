@@ -36,28 +36,38 @@ FIG9_D_MIN = 0.5
 def run_paper(max_steps: int | None = None, seed: int = 0) -> dict:
     """One expert episode on ``paper``; returns its time series."""
     import fleet_env
-    from baselines.expert import ExpertPolicy
+    from fleet_env.rollout import make_policy, run_episode
 
     env = fleet_env.parallel_env("paper", **({"max_steps": max_steps} if max_steps else {}))
-    policy = ExpertPolicy(env, "oracle")
-    obs, infos = env.reset(seed=seed)
-    policy.reset(seed=seed)
-    rows = {"pose": [env.world.pose.copy()], "v": [env.world.v.copy()], "gamma": [env.world.gamma.copy()],
-            "formation": [env.leader.formation.copy()], "error": [[infos[a]["tracking_error"] for a in env.agents]],
-            "collision": [False], "target_velocity": [np.array([infos[a]["target_velocity"] for a in env.agents])],
-            "reconfiguring": [env.leader.reconfiguring], "command": []}
-    while env.agents:
-        actions = policy.act(obs, infos)
-        rows["command"].append(np.stack(to_commands(np.stack([actions[a] for a in env.agents]), env.params), axis=-1))  # the expert's (v, gamma), before the world
-        obs, _, terms, _, infos = env.step(actions)
+    rows = {k: [] for k in ("pose", "v", "gamma", "formation", "error", "collision", "target_velocity", "reconfiguring", "command")}
+
+    def record(infos, collision: bool) -> None:
         rows["reconfiguring"].append(env.leader.reconfiguring)
         rows["pose"].append(env.world.pose.copy())
         rows["v"].append(env.world.v.copy())
         rows["gamma"].append(env.world.gamma.copy())
         rows["formation"].append(env.leader.formation.copy())
-        rows["error"].append([infos[a]["tracking_error"] for a in infos])
-        rows["collision"].append(any(i["collision"] for i in infos.values()))
+        rows["error"].append([i["tracking_error"] for i in infos.values()])
+        rows["collision"].append(collision)
         rows["target_velocity"].append(np.array([i["target_velocity"] for i in infos.values()]))
+
+    class _Recording:
+        """The expert, recording the state before each step (and its commands, before the world)."""
+
+        def __init__(self):
+            self.policy = make_policy("expert", env)
+
+        def reset(self, seed=None):
+            self.policy.reset(seed=seed)
+
+        def act(self, obs, infos):
+            if not rows["pose"]:
+                record(infos, False)
+            actions = self.policy.act(obs, infos)
+            rows["command"].append(np.stack(to_commands(np.stack([actions[a] for a in env.agents]), env.params), axis=-1))
+            return actions
+
+    run_episode(env, _Recording(), seed, lambda actions, out: record(out[4], any(i["collision"] for i in out[4].values())))
     series = {k: np.asarray(v) for k, v in rows.items()}
     series["t"] = np.arange(len(series["pose"])) * env.dt
     series["events"] = [dict(e) for e in env.leader.events]

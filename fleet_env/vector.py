@@ -59,6 +59,9 @@ class FleetVectorEnv:
         self.episode = np.zeros(self.num_envs, dtype=int)  # episodes started per copy
         self._last = None  # (obs, infos) of the last step or reset
 
+    params = property(lambda self: self.engine.params, doc="The vehicle model (the scenario's after reset).")
+    dt = property(lambda self: self.engine.dt, doc="The step [s].")
+
     def _name(self, c: int, i: int) -> str:
         return f"copy {c}, {self.possible_agents[i]}"
 

@@ -9,7 +9,7 @@ import numpy as np
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-from fleet_env.benchmark import EVAL_SEEDS
+from fleet_env.seeds import EVAL_SEEDS
 from training.vec_env import FleetVecEnv
 
 #: Evaluation during training uses seeds from here on: above the training seeds and below the benchmark's

@@ -26,7 +26,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from fleet_env.benchmark import SUITES, TRAIN_SEEDS
+from fleet_env.seeds import TRAIN_SEEDS
+from fleet_env.suites import SUITES
 
 
 @dataclass(frozen=True)

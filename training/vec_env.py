@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from fleet_env.benchmark import TRAIN_SEEDS
+from fleet_env.seeds import TRAIN_SEEDS
 from fleet_env.vector import FleetVectorEnv
 from training import mixture
 

@@ -88,7 +88,6 @@ class Trajectories:
         """Copy ``c``'s rows moved to the front (or every copy's arrays doubled); its new ``hi``."""
         lo, hi = int(self.lo[c]), int(self.hi[c])
         if lo == 0:  # full of live rows: double the capacity of every copy
-            L = self.s0.shape[1]
             self.s0 = np.concatenate([self.s0, np.full_like(self.s0, np.inf)], axis=1)
             self.rows = np.concatenate([self.rows, np.zeros_like(self.rows)], axis=1)
             return hi

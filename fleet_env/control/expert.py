@@ -1,0 +1,153 @@
+"""The paper's expert follower: Lyapunov target reaching (SPEC 5) + elliptic limit-cycle avoidance (SPEC 6).
+
+``ExpertPolicy(env, perception="oracle" | "lidar")`` has the interface every policy of this project has:
+``reset(seed=None)`` and ``act(observations, infos=None) -> {agent: action}`` in the env's normalised action
+space (:mod:`fleet_env.actions`). On a :func:`fleet_env.vector_env` it acts on the whole batch:
+``act(obs, infos)`` with ``obs`` (num_envs, N, D) and the vector env's infos gives actions (num_envs, N, 2)
+(``reset(copies=...)`` forgets the memory of the copies that were reset). It lives beside the controllers it
+combines (the env's single-follower view uses it for the other followers; :mod:`baselines` registers it).
+Everything is computed in each follower's own frame from its observation:
+
+* target reaching from (e_x, e_y, e_theta, v_T, omega_T);
+* anticipatory avoidance: an obstacle counts once it cuts the polyline follower -> target -> the target's
+  previewed path (the observation's ``target_path``), with the selector's release hysteresis
+  (:class:`fleet_env.control.limit_cycle.AvoidanceSelector`);
+* obstacles: ``"oracle"`` reads the true enclosing ellipses from ``infos[agent]["privileged"]``;
+  ``"lidar"`` uses only the observation: it clusters the scan, drops the points on the observed
+  neighbours, and fits ellipses (SPEC 6's substitute). Its avoidance memory is carried between steps by
+  dead reckoning with the follower's own (v, gamma) and the shared kinematics (:func:`fleet_env.vehicle.arc_pose`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fleet_env import unwrap
+from fleet_env import vehicle as vm
+from fleet_env.actions import to_actions
+from fleet_env.control.ellipses import ellipses_from_scan, inflate
+from fleet_env.control.limit_cycle import AvoidanceSelector, avoidance_command
+from fleet_env.control.lyapunov import errors_from_frame, lyapunov_control
+
+_MATCH_RADIUS = 1.5  # [m] a lidar ellipse within this of a remembered one is the same obstacle
+
+
+class ExpertPolicy:
+    """Expert followers for a fleet_env env (or a wrapper of one): the single env, or a vector env."""
+
+    def __init__(self, env, perception: str = "oracle"):
+        if perception not in ("oracle", "lidar"):
+            raise ValueError(f"perception must be 'oracle' or 'lidar', got {perception!r}")
+        self.env = unwrap(env)
+        self.perception = perception
+        self.layout = self.env.observation_layout
+        self.params: vm.VehicleParams = self.env.params
+        ctrl = self.env.config.control
+        self.gains, self.lc = ctrl.gains, ctrl.limit_cycle
+        self.lidar_cfg = self.env.config.observation.lidar
+        self.bearings = self.lidar_cfg.bearings()
+        self.agents = list(self.env.possible_agents)
+        self.n_copies = getattr(self.env, "num_envs", 1)
+        self.reset()
+
+    def reset(self, seed: int | None = None, copies=None) -> None:
+        """Forget the avoidance memory (of the copies ``copies`` of a vector env; default all). The expert
+        draws no random numbers; ``seed`` is accepted for the common policy interface."""
+        keys = [(c, i) for c in (range(self.n_copies) if copies is None else copies) for i in range(len(self.agents))]
+        if copies is None:
+            self.selectors, self._tracks, self._next_id = {}, {}, {}
+        for key in keys:
+            self.selectors[key] = AvoidanceSelector(self.lc)
+            self._tracks[key] = []
+            self._next_id[key] = 0
+
+    def _split(self, obs: np.ndarray):
+        L = self.layout
+        col = lambda name: obs[..., L[name]][..., 0].astype(float)  # noqa: E731
+        return {name: col(name) for name in ("e_x", "e_y", "sin_e_theta", "cos_e_theta", "target_speed", "target_yaw_rate", "speed", "steering")}
+
+    def act(self, observations, infos=None):
+        """{agent: action} for the single env's dicts; actions (num_envs, N, 2) for a vector env's arrays."""
+        if isinstance(observations, dict):
+            agents = [a for a in self.agents if a in observations]
+            if not agents:
+                return {}
+            if self.perception == "oracle" and infos is None:
+                raise ValueError("ExpertPolicy(perception='oracle') needs the env's infos (privileged obstacle ellipses)")
+            obs = np.stack([np.asarray(observations[a]) for a in agents])[None]
+            rows = [(0, self.agents.index(a)) for a in agents]
+            ell = None if self.perception != "oracle" else [[infos[a]["privileged"]["obstacle_ellipses"] for a in agents]]
+            actions = self._act(obs, rows, ell)[0]
+            return {a: actions[j] for j, a in enumerate(agents)}
+        obs = np.asarray(observations)
+        if self.perception == "oracle" and infos is None:
+            raise ValueError("ExpertPolicy(perception='oracle') needs the env's infos (privileged obstacle ellipses)")
+        k, n = obs.shape[:2]
+        rows = [(c, i) for c in range(k) for i in range(n)]
+        ell = None
+        if self.perception == "oracle":
+            m = infos["n_obstacles"]
+            ell = [[infos["obstacle_ellipses"][c, i, : m[c]] for i in range(n)] for c in range(k)]
+        return self._act(obs, rows, ell)
+
+    def _act(self, obs: np.ndarray, rows: list, ellipses) -> np.ndarray:
+        """Actions (k, n, 2) for observations (k, n, D); ``rows`` the (copy, agent index) of each
+        (flattened) row; ``ellipses[c][j]`` the oracle ellipses of copy c's j-th row."""
+        k, n = obs.shape[:2]
+        f = self._split(obs)
+        err = errors_from_frame(f["e_x"].ravel(), f["e_y"].ravel(), np.arctan2(f["sin_e_theta"], f["cos_e_theta"]).ravel())
+        v, gamma = lyapunov_control(err, f["target_speed"].ravel(), f["target_yaw_rate"].ravel(), self.gains, self.params)
+        v, gamma = np.array(v, dtype=float), np.array(gamma, dtype=float)
+        margin = self.params.enclosing_radius + self.lc.margin
+        origin = np.zeros(3)
+        flat = obs.reshape(k * n, -1)
+        ex, ey, sp, st = (f[name].ravel() for name in ("e_x", "e_y", "speed", "steering"))
+        paths = flat[:, self.layout["target_path"]].astype(float).reshape(k * n, -1, 2)
+        for r, key in enumerate(rows):
+            if ellipses is not None:
+                ell = ellipses[r // n][r % n]
+                ids = list(range(len(ell)))
+            else:
+                ell, ids = self._lidar_obstacles(key, flat[r], sp[r], st[r])
+            choice = self.selectors[key].select(inflate(ell, margin), ids, origin, (ex[r], ey[r]), paths[r])
+            if choice is not None:
+                v[r], gamma[r] = avoidance_command(choice[0], origin, float(v[r]), choice[1], self.lc, self.params)
+        return to_actions(v, gamma, self.params).reshape(k, n, 2)
+
+    def _lidar_obstacles(self, agent, obs_row: np.ndarray, v: float, gamma: float):
+        """Ellipses (vehicle frame) fitted to this step's scan, with ids matched to the previous step's."""
+        L = self.layout
+        ranges = obs_row[L["lidar"]].astype(float)
+        nb = obs_row[L["neighbours"]].astype(float).reshape(-1, 4)[:, :2]
+        # the scan and the neighbours are relative to the footprint centre; ellipses move to the rear-axle frame
+        off = self.params.center_offset
+        exclude = nb
+        ell = ellipses_from_scan(
+            ranges,
+            self.bearings,
+            self.lidar_cfg.max_range,
+            full_circle=self.lidar_cfg.fov >= 2 * math.pi - 1e-9,
+            exclude=exclude,
+            exclude_radius=self.params.enclosing_radius + 0.3,
+        )
+        ell[:, 0] += off
+        # dead reckoning: where the remembered obstacles are in this step's frame
+        dt = self.env.dt
+        x, y, th = vm.arc_pose(0.0, 0.0, 0.0, vm.curvature(gamma, self.params.wheelbase), v * dt)
+        c, s = math.cos(float(th)), math.sin(float(th))
+        tracks = []
+        for tid, centre in self._tracks[agent]:
+            dx, dy = centre[0] - float(x), centre[1] - float(y)
+            tracks.append((tid, np.array([c * dx + s * dy, -s * dx + c * dy])))
+        ids = []
+        for e in ell:
+            best = min(tracks, key=lambda t: np.hypot(*(t[1] - e[:2])), default=None)
+            if best is not None and np.hypot(*(best[1] - e[:2])) < _MATCH_RADIUS and best[0] not in ids:
+                ids.append(best[0])
+            else:
+                ids.append(self._next_id[agent])
+                self._next_id[agent] += 1
+        self._tracks[agent] = [(tid, e[:2].copy()) for tid, e in zip(ids, ell)]
+        return ell, ids

@@ -1,0 +1,10 @@
+"""The seed ranges that keep training, model selection and the benchmark apart.
+
+Training episodes draw from :data:`TRAIN_SEEDS` (0-499,999), evaluation during training from
+:data:`EVAL_SEEDS` (500,000-999,999); benchmark episode ``k`` is reset with ``BENCHMARK_SEED_BASE + k``, so the
+benchmark's ``random`` layouts (and its noise) are never trained or selected on.
+"""
+
+BENCHMARK_SEED_BASE = 1_000_000
+TRAIN_SEEDS = range(0, 500_000)  # the seeds training episodes are played on
+EVAL_SEEDS = range(500_000, BENCHMARK_SEED_BASE)  # evaluation during training (model selection)
