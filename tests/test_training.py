@@ -50,12 +50,12 @@ def test_bc_action_error_on_unseen_expert_data_is_small(bc_run):
     """On a whole expert episode of a layout the run never saw (turns, obstacles), the learned action's RMS
     error is below 0.6 of the expert action's own spread, for speed and steering alike: a constant
     predictor scores 1.0 at best, an untrained network worse."""
-    from training.bc import _episode
+    from training.bc import _episodes
 
     out, _ = bc_run
-    held_out = _episode((0, {"scenario": "random", "scenario_options": {"n_followers": 2}}, 777, None, 0))
+    held_out = _episodes((0, {"scenario": "random", "scenario_options": {"n_followers": 2}}, [777], None, 0))
     policy = LearnedPolicy(None, out)
-    pred = np.concatenate([policy.act({"follower_0": row})["follower_0"][None] for row in held_out["obs"]])
+    pred = policy.act(held_out["obs"][None])[0]
     rms = np.sqrt(np.mean((pred - held_out["actions"]) ** 2, axis=0))
     spread = held_out["actions"].std(axis=0)
     assert spread.min() > 0.1  # the episode does exercise both actions
@@ -225,3 +225,26 @@ def test_a_real_run_keeps_its_best_checkpoint_and_ignores_an_earlier_run(tmp_pat
     assert config["selected_checkpoint"] is None and not list((tmp_path / "checkpoints").glob("*"))
     assert (tmp_path / "model.zip").read_bytes() == (tmp_path / "final" / "model.zip").read_bytes()
     assert json.loads((tmp_path / "final" / "config.json").read_text())["timesteps"] == 128
+
+
+def test_batched_recording_equals_one_env_per_episode():
+    """Demonstrations recorded in a vector env are the samples one env per episode gives, in that order."""
+    from baselines.expert import ExpertPolicy
+    from training.bc import _episodes
+
+    kwargs = {"scenario": "random", "scenario_options": {"n_followers": 2}, "max_steps": 40}
+    seeds = [11, 12, 13]
+    got = _episodes((0, kwargs, seeds, None, 0))
+    obs, actions = [], []
+    for s in seeds:
+        env = fleet_env.parallel_env(**kwargs)
+        expert = ExpertPolicy(env, "oracle")
+        o, i = env.reset(seed=s)
+        while env.agents:
+            label = expert.act(o, i)
+            obs += [o[a] for a in env.agents]
+            actions += [label[a] for a in env.agents]
+            o, _, _, _, i = env.step(label)
+    np.testing.assert_array_equal(got["obs"], np.asarray(obs))
+    np.testing.assert_array_equal(got["actions"], np.asarray(actions))
+    assert got["episode"].tolist() == sorted(got["episode"].tolist()) and set(got["episode"]) == set(seeds)

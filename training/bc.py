@@ -13,7 +13,8 @@ on the expert's, on observations scaled with the statistics of the expert's own 
 DAgger rounds keep that scaling) and the std floor of
 :data:`training.common.OBS_STD_FLOOR` (saved as a VecNormalize, so ``fleet-env train ppo --init-from`` can
 fine-tune it). DAgger: the learner drives, the expert labels, the new samples join the data and the
-network is trained again. Episodes run in ``workers`` processes; results do not depend on their number.
+network is trained again. Episodes of a part run together in a vector env (up to :data:`CHUNK` at a time),
+the chunks in ``workers`` processes; results do not depend on their number.
 """
 
 from __future__ import annotations
@@ -36,32 +37,46 @@ def deterministic(env) -> bool:
     return not env.seeded_layout and c.conditions.ideal_link and c.conditions.ideal_localisation and c.observation.lidar.noise_std == 0
 
 
-def _episode(task) -> dict:
-    """One labelled episode: (part index, env kwargs, seed, driver run folder or None, round)."""
-    import fleet_env
-    from baselines.expert import ExpertPolicy
+#: Episodes of one part recorded together in one vector env (one task of ``run_tasks``).
+CHUNK = 32
 
-    part, kwargs, seed, driver_path, rnd = task
+
+def _episodes(task) -> dict:
+    """Labelled episodes of one part, all at once in a vector env: (part index, env kwargs, seeds, driver
+    run folder or None, round). Samples come out in the order of the seeds, then steps, then followers."""
+    import fleet_env
+    from fleet_env.control.expert import ExpertPolicy
+
+    part, kwargs, seeds, driver_path, rnd = task
     driver = None
     if driver_path is not None:
         import torch
 
         torch.set_num_threads(1)
         driver = LearnedPolicy(None, driver_path)
-    env = fleet_env.parallel_env(**kwargs)
-    expert = ExpertPolicy(env, "oracle")
-    obs, infos = env.reset(seed=seed)
-    rows = {"obs": [], "actions": [], "agent": []}
-    while env.agents:
+    venv = fleet_env.vector_env(len(seeds), **kwargs)
+    expert = ExpertPolicy(venv, "oracle")
+    obs, infos = venv.reset(seed=list(seeds))
+    live = np.ones(len(seeds), dtype=bool)  # still in the first (recorded) episode
+    rows, t = [], 0
+    while live.any():
         label = expert.act(obs, infos)
-        for i, a in enumerate(env.agents):
-            rows["obs"].append(obs[a])
-            rows["actions"].append(label[a])
-            rows["agent"].append(int(a.rpartition("_")[2]))
-        obs, _, _, _, infos = env.step(label if driver is None else driver.act(obs, infos))
-    n = len(rows["obs"])
-    return {"obs": np.asarray(rows["obs"], np.float32).reshape(n, -1), "actions": np.asarray(rows["actions"], np.float32).reshape(n, 2),
-            "episode": np.full(n, seed), "agent": np.asarray(rows["agent"], dtype=int), "part": np.full(n, part), "round": np.full(n, rnd)}
+        ids = np.flatnonzero(live)
+        rows.append((ids, t, obs[ids], label[ids]))
+        obs, _, _, _, infos = venv.step(label if driver is None else driver.act(obs, infos))
+        if "_final_obs" in infos:  # ended copies were reset on: their later episodes are not recorded
+            live &= ~infos["_final_obs"]
+        t += 1
+    n_f = venv.n_followers
+    copy = np.concatenate([np.repeat(ids, n_f) for ids, _, _, _ in rows])
+    step = np.concatenate([np.full(len(ids) * n_f, t) for ids, t, _, _ in rows])
+    agent = np.concatenate([np.tile(np.arange(n_f), len(ids)) for ids, _, _, _ in rows])
+    order = np.lexsort((agent, step, copy))  # episode by episode, as one env would have played them
+    o = np.concatenate([x.reshape(-1, x.shape[-1]) for _, _, x, _ in rows])[order]
+    a = np.concatenate([y.reshape(-1, 2) for _, _, _, y in rows])[order]
+    m = len(o)
+    return {"obs": o.astype(np.float32), "actions": a.astype(np.float32), "episode": np.asarray(seeds)[copy[order]],
+            "agent": agent[order], "part": np.full(m, part), "round": np.full(m, rnd)}
 
 
 def plan(parts: list, episodes: int, seed: int, first_episode: int = 0) -> list[tuple[int, dict, int]]:
@@ -79,10 +94,17 @@ def plan(parts: list, episodes: int, seed: int, first_episode: int = 0) -> list[
 
 def record(parts: list, episodes: int, seed: int = 0, driver: str | Path | None = None, rnd: int = 0,
            first_episode: int = 0, workers: int = 1, progress: bool = True) -> dict:
-    """Expert-labelled samples of the planned episodes; ``driver`` (a saved run folder) acts instead of
-    the expert when given (DAgger round ``rnd``)."""
-    tasks = [t + (None if driver is None else str(driver), rnd) for t in plan(parts, episodes, seed, first_episode)]
-    out = run_tasks(_episode, tasks, workers, "expert episodes" if driver is None else f"DAgger round {rnd}", progress)
+    """Expert-labelled samples of the planned episodes, up to :data:`CHUNK` of a part at a time in one
+    vector env; ``driver`` (a saved run folder) acts instead of the expert when given (DAgger round
+    ``rnd``)."""
+    planned = plan(parts, episodes, seed, first_episode)
+    tasks = []
+    for p in range(len(parts)):
+        mine = [t for t in planned if t[0] == p]
+        for k in range(0, len(mine), CHUNK):
+            chunk = mine[k : k + CHUNK]
+            tasks.append((p, chunk[0][1], [t[2] for t in chunk], None if driver is None else str(driver), rnd))
+    out = run_tasks(_episodes, tasks, workers, "expert episodes" if driver is None else f"DAgger round {rnd}", progress)
     return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
 
 

@@ -98,13 +98,19 @@ class LearnedPolicy:
     def reset(self, seed: int | None = None) -> None:
         pass
 
-    def act(self, observations: dict, infos=None) -> dict:
+    def act(self, observations, infos=None):
+        """{agent: action} for the single env's dicts; actions (num_envs, N, 2) for a vector env's arrays."""
+        if not isinstance(observations, dict):
+            obs = np.asarray(observations, dtype=np.float32)
+            return self._predict(obs.reshape(-1, obs.shape[-1])).reshape(obs.shape[:-1] + (2,))
         agents = list(observations)
         if not agents:
             return {}
-        obs = np.stack([observations[a] for a in agents]).astype(np.float32)
+        actions = self._predict(np.stack([observations[a] for a in agents]).astype(np.float32))
+        return {a: actions[i] for i, a in enumerate(agents)}
+
+    def _predict(self, obs: np.ndarray) -> np.ndarray:
         if self.scaler is not None:
             obs = self.scaler._normalize_obs(obs, self.scaler.obs_rms).astype(np.float32)
         actions, _ = self.model.predict(obs, deterministic=True)
-        actions = np.clip(actions, -1.0, 1.0).astype(np.float32)
-        return {a: actions[i] for i, a in enumerate(agents)}
+        return np.clip(actions, -1.0, 1.0).astype(np.float32)
