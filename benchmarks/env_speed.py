@@ -1,9 +1,15 @@
-"""Environment speed: steps/s for `paper` (N = 2) and `random` with N = 6, random actions and the expert,
-plus a per-component breakdown of one env step. Prints figures; asserts nothing.
+"""Environment speed beside its peers, in one run, through public APIs only. Prints figures; asserts nothing.
 
-Each figure is the median over a few windows, with the slowest and the fastest window: timings on a
-shared machine vary from run to run (noise only ever adds time, so the fastest window is the best estimate
-of what the code itself costs; the median is what a training run sees).
+* fleet_env ``parallel_env("paper")`` (2 followers) against MPE2 ``simple_spread_v3`` with N = 3, one env,
+  random actions;
+* ``fleet_env.vector_env`` on ``random`` with 3 followers at 32 and 256 copies against VMAS ``navigation``
+  with 3 agents at 32 and 256 envs on the CPU with one torch thread, random actions;
+* the expert (oracle) on one env and on 256 copies (the batched expert).
+
+Each figure is the median over ``--repeats`` windows (with the slowest and the fastest): timings on a shared
+machine vary from run to run, and noise only ever adds time. Resets are included (auto-reset in the vector
+envs). MPE2 and VMAS come with the ``bench`` extra (``pip install -e '.[bench]'``); a peer that is not
+installed is reported as missing.
 
 Run: python benchmarks/env_speed.py [--seconds S] [--repeats R]
 """
@@ -17,112 +23,127 @@ import time
 import numpy as np
 
 import fleet_env
-from baselines.expert import ExpertPolicy
-from fleet_env import vehicle as vm
+from baselines import make_policy
 
 
-def _make(n):
-    if n == 2:
-        return fleet_env.parallel_env("paper"), "paper"
-    return fleet_env.parallel_env("random", scenario_options={"n_followers": n}), f"random N={n}"
-
-
-def steps_per_second(env, policy, seconds: float, repeats: int = 5) -> tuple[float, float, float]:
-    """(median, slowest, fastest) steps/s over ``repeats`` windows of ``seconds / repeats`` each, stepping
-    whole episodes (resets included). Random actions are drawn uniformly in [-1, 1] in blocks of 1,000
-    steps, so the figure is the env's, not the sampler's."""
-    rng = np.random.default_rng(0)
-    n_agents = len(env.possible_agents)
-    obs, infos = env.reset(seed=0)
-    if policy is not None:
-        policy.reset()
-    block, k = rng.uniform(-1, 1, (1000, n_agents, 2)).astype(np.float32), 0
+def windows(step, seconds: float, repeats: int) -> tuple[float, float, float]:
+    """(median, slowest, fastest) calls of ``step`` per second over ``repeats`` windows."""
     rates = []
     for _ in range(repeats):
         n, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < seconds / repeats:
-            if not env.agents:
-                obs, infos = env.reset()
-                if policy is not None:
-                    policy.reset()
-            if policy is None:
-                if k == len(block):
-                    block, k = rng.uniform(-1, 1, (1000, n_agents, 2)).astype(np.float32), 0
-                actions = {a: block[k, j] for j, a in enumerate(env.agents)}
-                k += 1
-            else:
-                actions = policy.act(obs, infos)
-            obs, _, _, _, infos = env.step(actions)
+            step()
             n += 1
         rates.append(n / (time.perf_counter() - t0))
     return float(np.median(rates)), min(rates), max(rates)
 
 
-def _timed(fn, totals: dict, name: str):
-    def wrapper(*args, **kwargs):
-        t0 = time.perf_counter()
-        out = fn(*args, **kwargs)
-        totals[name] = totals.get(name, 0.0) + time.perf_counter() - t0
-        return out
+def fleet_single(policy: str | None):
+    env = fleet_env.parallel_env("paper")
+    pol = None if policy is None else make_policy(policy, env)
+    rng = np.random.default_rng(0)
+    state = {"obs": None, "infos": None, "block": rng.uniform(-1, 1, (1000, 2, 2)).astype(np.float32), "k": 0}
 
-    return wrapper
+    def step():
+        if not env.agents:
+            state["obs"], state["infos"] = env.reset()
+            if pol is not None:
+                pol.reset()
+        if pol is None:
+            if state["k"] == 1000:
+                state["block"], state["k"] = rng.uniform(-1, 1, (1000, 2, 2)).astype(np.float32), 0
+            actions = {a: state["block"][state["k"], j] for j, a in enumerate(env.agents)}
+            state["k"] += 1
+        else:
+            actions = pol.act(state["obs"], state["infos"])
+        state["obs"], _, _, _, state["infos"] = env.step(actions)
+
+    state["obs"], state["infos"] = env.reset(seed=0)
+    return step, len(env.possible_agents)
 
 
-def breakdown(env, steps: int = 3000) -> dict:
-    """Microseconds per env step spent in each piece, measured in place: the pieces are wrapped with timers
-    during ``steps`` steps of random actions (resets excluded), so each is timed amid the rest of the step
-    (alone in a tight loop a piece runs up to ~2x faster: caches stay warm)."""
-    totals: dict = {}
-    rng = np.random.default_rng(1)
-    kinematics = vm.step
-    vm.step = _timed(kinematics, totals, "kinematics")  # the world calls vehicle.step through the module
-    try:
-        done = 0
-        while done < steps:
-            env.reset(seed=done)
-            w, L = env.world, env.leader
-            w.step = _timed(w.step, totals, "world")
-            env.lidar.scan_at = _timed(type(env.lidar).scan_at.__get__(env.lidar), totals, "lidar")
-            env._observe = _timed(type(env)._observe.__get__(env), totals, "observation")
-            L.targets = _timed(L.targets, totals, "targets")
-            L.command = _timed(L.command, totals, "leader command")
-            L.after_step = _timed(L.after_step, totals, "leader after_step")
-            block = rng.uniform(-1, 1, (steps, len(env.possible_agents), 2)).astype(np.float32)
-            t0 = time.perf_counter()
-            while env.agents and done < steps:
-                env.step({a: block[done, j] for j, a in enumerate(env.agents)})
-                done += 1
-            totals["step"] = totals.get("step", 0.0) + time.perf_counter() - t0
-    finally:
-        vm.step = kinematics
-        del env.lidar.scan_at, env._observe
-    us = {k: v / steps * 1e6 for k, v in totals.items()}
-    return {
-        "kinematics (vehicle.step)": us["kinematics"],
-        "pymunk and the rest of world.step": us["world"] - us["kinematics"],
-        "lidar": us["lidar"],
-        "observation, rewards, infos (besides lidar)": us["observation"] - us["lidar"],
-        "leader (command + after_step)": us["leader command"] + us["leader after_step"],
-        "targets (eq. (2)-(4))": us["targets"],
-        "actions, dicts, the rest": us["step"] - us["world"] - us["observation"] - us["targets"] - us["leader command"] - us["leader after_step"],
-        "whole step (timers included)": us["step"],
-    }
+def fleet_vector(copies: int, policy: str | None):
+    venv = fleet_env.vector_env(copies, "random", scenario_options={"n_followers": 3})
+    pol = None if policy is None else make_policy(policy, venv)
+    rng = np.random.default_rng(0)
+    state = {}
+    state["obs"], state["infos"] = venv.reset(seed=0)
+
+    def step():
+        if pol is None:
+            actions = rng.uniform(-1, 1, (copies, 3, 2))
+        else:
+            actions = pol.act(state["obs"], state["infos"])
+            if "_final_obs" in state["infos"]:
+                pol.reset(copies=np.flatnonzero(state["infos"]["_final_obs"]).tolist())
+        state["obs"], _, _, _, state["infos"] = venv.step(actions)
+
+    return step, copies * 3
+
+
+def mpe2_single():
+    from mpe2 import simple_spread_v3
+
+    env = simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=True)
+    env.reset(seed=0)
+    for a in env.possible_agents:
+        env.action_space(a).seed(0)
+
+    def step():
+        if not env.agents:
+            env.reset()
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+
+    return step, 3
+
+
+def vmas_vector(n_envs: int):
+    import torch
+    import vmas
+
+    torch.set_num_threads(1)
+    env = vmas.make_env("navigation", num_envs=n_envs, device="cpu", continuous_actions=True, n_agents=3, seed=0, max_steps=200)
+    env.reset()
+    gen = torch.Generator().manual_seed(0)
+
+    def step():
+        actions = [torch.rand((n_envs, 2), generator=gen) * 2 - 1 for _ in range(3)]
+        _, _, dones, _ = env.step(actions)
+        if dones.any():
+            for i in torch.nonzero(dones).flatten().tolist():
+                env.reset_at(i)
+
+    return step, n_envs * 3
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seconds", type=float, default=5.0, help="seconds per measurement, split into --repeats windows")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--seconds", type=float, default=6.0, help="seconds per measurement, split into --repeats windows")
+    ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    print(f"machine: {platform.machine()}, {platform.system()}, python {platform.python_version()}, numpy {np.__version__}")
-    for n in (2, 6):
-        env, name = _make(n)
-        rnd = steps_per_second(env, None, args.seconds, args.repeats)
-        exp = steps_per_second(env, ExpertPolicy(env, "oracle"), args.seconds, args.repeats)
-        for label, (median, slowest, fastest) in (("random actions", rnd), ("expert (oracle)", exp)):
-            print(f"{name:14s} {label:16s} {median:6.0f} steps/s median   (slowest window {slowest:.0f}, fastest {fastest:.0f})")
-        for k, us in breakdown(env).items():
-            print(f"    {k:44s} {us:7.1f} us")
+    import torch
+
+    print(f"machine: {platform.machine()}, {platform.system()}, python {platform.python_version()}, numpy {np.__version__}, torch {torch.__version__}")
+    print(f"{'system':58s} {'env-steps/s':>12} {'agent-steps/s':>14}   (slowest, fastest window: agent-steps/s)")
+    runs = [
+        ("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None)),
+        ("MPE2 simple_spread N=3, 1 env, random", mpe2_single),
+        ("fleet_env vector_env random N=3, 32 copies, random", lambda: fleet_vector(32, None)),
+        ("VMAS navigation 3 agents, 32 envs, CPU, 1 thread", lambda: vmas_vector(32)),
+        ("fleet_env vector_env random N=3, 256 copies, random", lambda: fleet_vector(256, None)),
+        ("VMAS navigation 3 agents, 256 envs, CPU, 1 thread", lambda: vmas_vector(256)),
+        ("fleet_env parallel_env paper, expert (oracle)", lambda: fleet_single("expert")),
+        ("fleet_env vector_env random N=3, 256 copies, expert", lambda: fleet_vector(256, "expert")),
+    ]
+    for label, make in runs:
+        try:
+            step, agents = make()
+        except ImportError as exc:
+            print(f"{label:58s} not installed ({exc.name}): pip install -e '.[bench]'")
+            continue
+        copies = agents // 3 if "vector" in label or "VMAS" in label else 1
+        median, slowest, fastest = windows(step, args.seconds, args.repeats)
+        print(f"{label:58s} {median * copies:12.0f} {median * agents:14.0f}   ({slowest * agents:.0f}, {fastest * agents:.0f})")
 
 
 if __name__ == "__main__":
