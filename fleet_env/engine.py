@@ -20,7 +20,6 @@ behaves exactly as a one-copy engine seeded with s (the single env is the one-co
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +30,7 @@ from fleet_env import formation as fm
 from fleet_env import terms
 from fleet_env import vehicle as vm
 from fleet_env.conditions import Channel
-from fleet_env.control.ellipses import scene_ellipses
+from fleet_env.control.ellipses import frames_batch, scene_ellipses
 from fleet_env.leader import Leader
 from fleet_env.scenarios import make_spec
 from fleet_env.sensors import Lidar
@@ -156,10 +155,9 @@ class Engine:
         drive at ``v_leader`` (k,)."""
         ids = self._copy_ids(idx)
         F, rate, accel, goal = (np.array(a) for a in zip(*(self.copies[c].leader.formation_state() for c in ids)))
-        tg = fm.batch_targets(self.trajectories, idx, v_leader, F, rate, accel)
+        tg, preview = fm.batch_targets(self.trajectories, idx, v_leader, F, rate, accel, (goal, self.config.observation.preview_times))
         sel = slice(None) if idx is None else idx
-        self.target_pose[sel], self.target_v[sel], self.target_omega[sel] = tg.pose, tg.v, tg.omega
-        self.preview[sel] = fm.batch_preview(self.trajectories, idx, v_leader, F, rate, goal, self.config.observation.preview_times)
+        self.target_pose[sel], self.target_v[sel], self.target_omega[sel], self.preview[sel] = tg.pose, tg.v, tg.omega, preview
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> StepOutput:
@@ -320,13 +318,7 @@ class Engine:
         leaders = [self.copies[c].leader for c in ids]
         pose = self.pose[sel]
         k, V = pose.shape[:2]
-        z, th = pose[:, 1:, 0] + 1j * pose[:, 1:, 1], pose[:, 1:, 2]
-        rel = (self._ell_centre[sel][:, None, :] - z[..., None]) * (np.cos(th) - 1j * np.sin(th))[..., None]  # (k, N, M)
-        shape = self._ell_shape[sel]
-        ellipses = np.empty(rel.shape + (5,))
-        ellipses[..., 0], ellipses[..., 1] = rel.real, rel.imag
-        ellipses[..., 2:4] = shape[:, None, :, 0:2]
-        ellipses[..., 4] = (shape[:, None, :, 2] - th[..., None] + math.pi / 2) % math.pi - math.pi / 2
+        ellipses = frames_batch(self._ell_centre[sel], self._ell_shape[sel], pose[:, 1:, 0] + 1j * pose[:, 1:, 1], pose[:, 1:, 2])
         tv = np.empty((k, V - 1, 2))
         tv[..., 0], tv[..., 1] = self.target_v[sel], self.target_omega[sel]
         cmd = np.empty((k, V - 1, 2))

@@ -188,8 +188,6 @@ def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: 
     if not dt > 0.0:
         _positive("dt", dt)
     n = len(pose)
-    if n <= _FLOAT_PATH_MAX_N:
-        return _step_floats(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params, dt)
     v, gamma = clip_commands(v_cmd, gamma_cmd, params)
     if params.actuator.active:
         v, gamma = apply_actuator_limits(v, gamma, v_prev, gamma_prev, params, dt)
@@ -201,47 +199,6 @@ def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: 
     out = np.empty_like(pose)
     out[:, 0], out[:, 1], out[:, 2] = arc_pose(pose[:, 0], pose[:, 1], pose[:, 2], curvature(gamma, params.wheelbase), v * dt)
     return out, v, gamma
-
-
-#: Up to this many vehicles :func:`step` runs the same functions on Python floats, one vehicle at a time:
-#: inside an env step that costs less than numpy calls on length-N arrays (measured: about half for 3
-#: vehicles, still less for 7, the leader and 6 followers).
-_FLOAT_PATH_MAX_N = 8
-
-
-def _float_list(values, n: int) -> list[float]:
-    """``values`` broadcast to n Python floats."""
-    if type(values) is list and len(values) == n:
-        return values
-    if isinstance(values, np.ndarray) and values.shape == (n,):
-        return values.astype(float, copy=False).tolist()
-    return np.broadcast_to(np.asarray(values, dtype=float), (n,)).tolist()
-
-
-def _step_floats(pose: np.ndarray, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: float):
-    """:func:`step` vehicle by vehicle on floats (:func:`clip_commands`, :func:`curvature` and
-    :func:`arc_pose` take floats as well as arrays; the actuator limits clip the same way)."""
-    n = len(pose)
-    v_cmd, gamma_cmd = _float_list(v_cmd, n), _float_list(gamma_cmd, n)
-    lim = params.actuator
-    dv = None if lim.max_accel is None else lim.max_accel * dt
-    dg = None if lim.max_steer_rate is None else lim.max_steer_rate * dt
-    v_prev = _float_list(v_prev, n) if dv is not None else v_cmd
-    gamma_prev = _float_list(gamma_prev, n) if dg is not None else gamma_cmd
-    out, vs, gs = [], [], []
-    l_b, ds_per_v = params.wheelbase, float(dt)
-    for (x, y, theta), vc, gc, vp, gp in zip(pose.tolist(), v_cmd, gamma_cmd, v_prev, gamma_prev):
-        v, gamma = clip_commands(vc, gc, params)
-        if dv is not None or dg is not None:
-            if dv is not None:
-                v = min(max(v, vp - dv), vp + dv)
-            if dg is not None:
-                gamma = min(max(gamma, gp - dg), gp + dg)
-            v, gamma = clip_commands(v, gamma, params)
-        out.append(arc_pose(x, y, theta, curvature(gamma, l_b), v * ds_per_v))
-        vs.append(v)
-        gs.append(gamma)
-    return np.array(out, dtype=float).reshape(n, 3), np.array(vs, dtype=float), np.array(gs, dtype=float)
 
 
 def footprints(pose, params: VehicleParams) -> np.ndarray:

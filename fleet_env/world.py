@@ -139,41 +139,31 @@ class StaticGeometry:
     """Scene geometry as the primitives a ray meets, for vectorised sensing (see :mod:`fleet_env.sensors`).
 
     ``segments`` (S, 2, 2): polygon and box edges and the two straight sides of every road-boundary capsule;
-    ``circles`` (C, 3) rows (x, y, r): circular obstacles and the end caps of the capsules. ``segment_owner``
-    and ``circle_owner`` give the obstacle id (road boundary ``k``: ``len(scene.obstacles) + k``).
+    ``circles`` (C, 3) rows (x, y, r): circular obstacles and the end caps of the capsules.
     """
 
     segments: np.ndarray
-    segment_owner: np.ndarray
     circles: np.ndarray
-    circle_owner: np.ndarray
 
     @classmethod
     def from_scene(cls, scene: Scene) -> "StaticGeometry":
-        segs, seg_owner, circles, circle_owner = [], [], [], []
+        segs, circles = [], []
         for i, ob in enumerate(scene.obstacles):
             if isinstance(ob, Circle):
                 circles.append((*ob.center, ob.radius))
-                circle_owner.append(i)
             else:
                 pts = ob.vertices() if isinstance(ob, Box) else np.asarray(ob.vertices)
                 for a, b in zip(pts, np.roll(pts, -1, axis=0)):
                     segs.append((a, b))
-                    seg_owner.append(i)
-        for k, seg in enumerate(scene.boundaries):
-            owner = len(scene.obstacles) + k
+        for seg in scene.boundaries:
             a, b = np.asarray(seg.a), np.asarray(seg.b)
             e = b - a
             nrm = np.array([-e[1], e[0]]) / np.linalg.norm(e) * seg.radius
             segs += [(a + nrm, b + nrm), (a - nrm, b - nrm)]
-            seg_owner += [owner, owner]
             circles += [(*seg.a, seg.radius), (*seg.b, seg.radius)]
-            circle_owner += [owner, owner]
         return cls(
             segments=np.asarray(segs, dtype=float).reshape(-1, 2, 2),
-            segment_owner=np.asarray(seg_owner, dtype=int),
             circles=np.asarray(circles, dtype=float).reshape(-1, 3),
-            circle_owner=np.asarray(circle_owner, dtype=int),
         )
 
 
@@ -374,11 +364,6 @@ class World:
             self._bodies[i].angular_velocity = 0.0
 
     # ------------------------------------------------------------------ queries
-    def body_pose(self, i: int) -> tuple[float, float, float]:
-        """Pose of vehicle ``i``'s pymunk body (agrees with ``pose[i]`` to rounding)."""
-        b = self._bodies[i]
-        return float(b.position[0]), float(b.position[1]), float(b.angle)
-
     def vehicle_filter(self, i: int) -> pymunk.ShapeFilter:
         """Shape filter that excludes vehicle ``i``'s own body (for ray casts from inside it)."""
         return pymunk.ShapeFilter(group=i + 1)

@@ -138,7 +138,7 @@ def test_action_mapping_and_infos():
 
 def test_privileged_ellipses_are_the_scene_ellipses_in_each_followers_frame():
     """Back in the world frame (rotate by theta, add the rear axle) each ellipse is the scene's again (Omega
-    modulo pi), and the float path per follower equals the vectorised to_frames."""
+    modulo pi), as to_frames (one world) gives them."""
     from fleet_env.control.ellipses import scene_ellipses, to_frames
 
     env = fleet_env.parallel_env("random", scenario_options={"n_followers": 3})

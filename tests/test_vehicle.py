@@ -60,7 +60,7 @@ def test_arc_matches_fine_euler_integration():
 
 
 def test_vectorised_equals_one_at_a_time(rng):
-    """50 vehicles take the numpy path, one vehicle (and up to vm._FLOAT_PATH_MAX_N) the float path."""
+    """50 vehicles stepped together move as each does alone."""
     n = 50
     pose = np.column_stack([rng.uniform(-50, 50, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
     v_cmd = rng.uniform(-1, 4, n)
@@ -72,11 +72,6 @@ def test_vectorised_equals_one_at_a_time(rng):
         one, v1, g1 = vm.step(pose[i : i + 1], [0.0], [0.0], [v_cmd[i]], [g_cmd[i]], P)
         np.testing.assert_array_equal(one[0], batch[i])
         assert (v1[0], g1[0]) == (vb[i], gb[i])
-    few = vm._FLOAT_PATH_MAX_N
-    small, vs, gs = vm.step(pose[:few], np.zeros(few), np.zeros(few), v_cmd[:few], g_cmd[:few], P)
-    np.testing.assert_allclose(small, batch[:few], rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(vs, vb[:few])
-    np.testing.assert_array_equal(gs, gb[:few])
 
 
 def test_commands_are_clipped():

@@ -53,7 +53,7 @@ def test_free_motion_matches_the_kinematic_model_and_the_bodies():
         assert not result.contacts and not result.held.any()
     np.testing.assert_array_equal(world.pose, expected)
     for i in range(2):
-        bx, by, ba = world.body_pose(i)
+        bx, by, ba = (*world._bodies[i].position, world._bodies[i].angle)
         assert (bx, by) == pytest.approx(tuple(expected[i, :2]), abs=1e-9)
         assert float(vm.wrap_angle(ba - expected[i, 2])) == pytest.approx(0.0, abs=1e-9)
 
@@ -162,7 +162,7 @@ def test_bodies_stay_on_the_exact_poses_over_a_long_run_with_contacts():
         result = world.step(rng.uniform(0.0, P.v_max, 3), rng.uniform(-P.gamma_max, P.gamma_max, 3))
         held += int(result.held.sum())
         for i in range(3):
-            bx, by, ba = world.body_pose(i)
+            bx, by, ba = (*world._bodies[i].position, world._bodies[i].angle)
             assert abs(bx - world.pose[i, 0]) < 1e-9 and abs(by - world.pose[i, 1]) < 1e-9
             assert abs(float(vm.wrap_angle(ba - world.pose[i, 2]))) < 1e-9
     assert held > 0  # the run did exercise the hold path

@@ -89,32 +89,24 @@ def inflate(ellipses, margin: float) -> np.ndarray:
 
 
 def to_frames(ellipses, poses) -> np.ndarray:
-    """Ellipses (M, 5) in the frames of each of the (N, 3) ``poses``: (N, M, 5)."""
+    """Ellipses (M, 5) in the frames of each of the (N, 3) ``poses``: (N, M, 5) (:func:`frames_batch` for one
+    world)."""
     e = np.asarray(ellipses, dtype=float).reshape(-1, 5)
     poses = np.asarray(poses, dtype=float)
-    th = poses[:, 2]
-    return frames_from(e, poses[:, 0] + 1j * poses[:, 1], np.exp(-1j * th), th)
+    return frames_batch((e[:, 0] + 1j * e[:, 1])[None], e[None, :, 2:5], (poses[:, 0] + 1j * poses[:, 1])[None], poses[None, :, 2])[0]
 
 
-def ellipse_in_frame(centre, A, B, omega, z, to_frame, theta):
-    """One ellipse (centre as a complex number x + iy) in the frame with origin ``z`` (complex), rotation
-    ``to_frame`` = exp(-i theta) and heading ``theta``: ``(x, y, A, B, Omega)`` with Omega wrapped to
-    [-pi/2, pi/2) (an ellipse is symmetric under Omega + pi). Floats or broadcasting arrays: the centre
-    offset (c - z) * exp(-i theta) gives both coordinates in one complex multiply."""
-    rel = (centre - z) * to_frame
-    return rel.real, rel.imag, A, B, (omega - theta + math.pi / 2) % math.pi - math.pi / 2
-
-
-def frames_from(ellipses: np.ndarray, z, to_frame, theta, centres=None) -> np.ndarray:
-    """:func:`to_frames` for frames given as complex origins ``z`` (N,), rotations ``to_frame`` =
-    exp(-i theta) (N,) and headings ``theta`` (N,) (:func:`ellipse_in_frame` over every pair).
-    ``centres``: the ellipses' centres as complex numbers, if known."""
-    out = np.empty((len(z), len(ellipses), 5))
-    if len(ellipses):
-        c = ellipses[:, 0] + 1j * ellipses[:, 1] if centres is None else centres
-        out[..., 0], out[..., 1], out[..., 2], out[..., 3], out[..., 4] = ellipse_in_frame(
-            c, ellipses[:, 2], ellipses[:, 3], ellipses[:, 4], z[:, None], to_frame[:, None], theta[:, None]
-        )
+def frames_batch(centres: np.ndarray, shapes: np.ndarray, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Ellipses in vehicle frames for k worlds at once: centres (k, M) complex (x + iy), shapes (k, M, 3)
+    rows (A, B, Omega), frames with origins ``z`` (k, N) complex and headings ``theta`` (k, N); returns
+    (k, N, M, 5) rows (x, y, A, B, Omega) with Omega wrapped to [-pi/2, pi/2) (an ellipse is symmetric
+    under Omega + pi). The centre offset (c - z) exp(-i theta) gives both coordinates in one complex
+    multiply."""
+    rel = (centres[:, None, :] - z[..., None]) * (np.cos(theta) - 1j * np.sin(theta))[..., None]  # (k, N, M)
+    out = np.empty(rel.shape + (5,))
+    out[..., 0], out[..., 1] = rel.real, rel.imag
+    out[..., 2:4] = shapes[:, None, :, 0:2]
+    out[..., 4] = (shapes[:, None, :, 2] - theta[..., None] + math.pi / 2) % math.pi - math.pi / 2
     return out
 
 

@@ -107,30 +107,52 @@ def virtual_targets(buffer: TrajectoryBuffer, v_leader: float, formation, format
     return Targets(*(a[0] for a in tg))
 
 
-def batch_targets(store: Trajectories, copies, v_leader, formation, formation_rate=None, formation_accel=None) -> Targets:
+def batch_targets(store: Trajectories, copies, v_leader, formation, formation_rate=None, formation_accel=None,
+                  preview=None) -> Targets | tuple[Targets, np.ndarray]:
     """Eq. (2)-(4) for k copies at once: the targets (arrays (k, N, ...)) of the records ``copies`` of
     ``store`` (None: all), the leaders' speeds (k,), the formations (k, N, 2), their rates f' and the rates'
     derivatives f'' (k, N, 2) (``None`` = 0). Heading and yaw rate include the lateral motion
     (:func:`lateral_motion`); dkappa/ds, which beta' needs while l' != 0, is the curvature's change over
-    the ``_SLOPE_STEP`` metres of path just ahead of each target."""
+    the ``_SLOPE_STEP`` metres of path just ahead of each target. With ``preview = (goal, times)`` also
+    :func:`batch_preview`'s positions, from the same pass over the records: returns ``(targets, preview)``."""
     F = np.asarray(formation, dtype=float)
-    zero = np.zeros_like(F)
-    rate = zero if formation_rate is None else np.asarray(formation_rate, dtype=float)
-    accel = zero if formation_accel is None else np.asarray(formation_accel, dtype=float)
+    moving = formation_rate is not None and np.any(formation_rate)  # a reconfiguration runs in some copy
+    rate = np.zeros_like(F) if formation_rate is None else np.asarray(formation_rate, dtype=float)
     h, l, l_dot = F[..., 0], F[..., 1], rate[..., 1]
     sel = slice(None) if copies is None else copies
-    ahead = np.minimum(_SLOPE_STEP, -h)
-    sloped = (l_dot != 0.0) & (ahead > 1e-6)
-    s = store.s_head[sel][:, None] + h
-    n = h.shape[1]
-    pose, kappa_all = store.query(np.concatenate([s, np.where(sloped, s + ahead, s)], axis=1), copies)
+    k, n = h.shape
+    v_leader = np.asarray(v_leader, dtype=float)
+    points = [store.s_head[sel][:, None] + h]
+    if moving:
+        ahead = np.minimum(_SLOPE_STEP, -h)
+        sloped = (l_dot != 0.0) & (ahead > 1e-6)
+        points.append(np.where(sloped, points[0] + ahead, points[0]))
+    if preview is not None:
+        Ft, s_ahead = _preview_path(F, rate, preview[0], v_leader, preview[1])
+        points.append(store.s_head[sel][:, None] + np.minimum(s_ahead, 0.0).reshape(k, -1))
+    pose, kappa_all = store.query(np.concatenate(points, axis=1) if len(points) > 1 else points[0], copies)
     leader, kappa = pose[:, :n], kappa_all[:, :n]
-    slope = np.where(sloped, (kappa_all[:, n:] - kappa) / np.where(sloped, ahead, 1.0), 0.0)
     x, y, _ = target_pose(leader[..., 0], leader[..., 1], leader[..., 2], l)
-    v, omega, beta = _motion(np.asarray(v_leader, dtype=float)[:, None] + rate[..., 0], kappa, l, l_dot, accel[..., 0], accel[..., 1], slope)
-    th = wrap_angle(leader[..., 2] + beta)
-    out = np.stack([x, y, th], axis=-1)
-    return Targets(pose=out, v=v, omega=omega, kappa=kappa, velocity=np.stack([v * np.cos(th), v * np.sin(th)], axis=-1))
+    along = v_leader[:, None] + rate[..., 0]
+    if moving:
+        accel = np.zeros_like(F) if formation_accel is None else np.asarray(formation_accel, dtype=float)
+        slope = np.where(sloped, (kappa_all[:, n : 2 * n] - kappa) / np.where(sloped, ahead, 1.0), 0.0)
+        v, omega, beta = _motion(along, kappa, l, l_dot, accel[..., 0], accel[..., 1], slope)
+        th = wrap_angle(leader[..., 2] + beta)
+    else:  # no lateral motion anywhere: _motion with l' = l'' = 0 (beta = 0 forwards, pi backwards)
+        u, omega = target_speed(along, kappa, l)
+        v, back = np.abs(u), u < 0.0
+        th = wrap_angle(leader[..., 2] + np.pi) if back.any() else leader[..., 2]
+        th = np.where(back, th, leader[..., 2])
+    out = np.empty((k, n, 3))
+    out[..., 0], out[..., 1], out[..., 2] = x, y, th
+    velocity = np.empty((k, n, 2))
+    velocity[..., 0], velocity[..., 1] = v * np.cos(th), v * np.sin(th)
+    targets = Targets(pose=out, v=v, omega=omega, kappa=kappa, velocity=velocity)
+    if preview is None:
+        return targets
+    queried = pose[:, (2 if moving else 1) * n :].reshape(Ft.shape[:-1] + (3,))
+    return targets, _preview_positions(store, sel, Ft, s_ahead, queried)
 
 
 def batch_preview(store: Trajectories, copies, v_leader, formation, formation_rate, goal, times) -> np.ndarray:
@@ -140,22 +162,35 @@ def batch_preview(store: Trajectories, copies, v_leader, formation, formation_ra
     ``goal`` (k, N, 2), the one it changes to (rate 0 and goal = formation when none runs). A target with
     h_i < 0 runs on path the leader has already driven, so this is known, not guessed, up to |h_i| / v_L
     seconds ahead."""
-    F, rate, goal = (np.asarray(a, dtype=float) for a in (formation, formation_rate, goal))
-    t = np.asarray(times, dtype=float)
-    k, n, P = F.shape[0], F.shape[1], len(t)
-    gap = (goal - F)[:, :, None, :]
-    Ft = F[:, :, None, :] + np.clip(rate[:, :, None, :] * t[:, None], np.minimum(gap, 0.0), np.maximum(gap, 0.0))
+    F, rate = np.asarray(formation, dtype=float), np.asarray(formation_rate, dtype=float)
+    Ft, s = _preview_path(F, rate, goal, np.asarray(v_leader, dtype=float), times)
+    k = len(F)
     sel = slice(None) if copies is None else copies
-    s = Ft[..., 0] + np.asarray(v_leader, dtype=float)[:, None, None] * t  # (k, N, P) ahead of the head
-    queried, _ = store.query((store.s_head[sel][:, None, None] + np.minimum(s, 0.0)).reshape(k, n * P), copies)
-    queried = queried.reshape(k, n, P, 3)
+    queried, _ = store.query((store.s_head[sel][:, None] + np.minimum(s, 0.0).reshape(k, -1)), copies)
+    return _preview_positions(store, sel, Ft, s, queried.reshape(Ft.shape[:-1] + (3,)))
+
+
+def _preview_path(F, rate, goal, v_leader, times):
+    """The formation at each preview time (k, N, P, 2) and the targets' arc lengths ahead of the head
+    (k, N, P)."""
+    t = np.asarray(times, dtype=float)
+    gap = (np.asarray(goal, dtype=float) - F)[:, :, None, :]
+    Ft = F[:, :, None, :] + np.clip(rate[:, :, None, :] * t[:, None], np.minimum(gap, 0.0), np.maximum(gap, 0.0))
+    return Ft, Ft[..., 0] + v_leader[:, None, None] * t
+
+
+def _preview_positions(store, sel, Ft, s, queried) -> np.ndarray:
+    """Eq. (2) at the previewed arc lengths: on the record where ``s`` <= 0 (``queried``), straight on from
+    the head beyond it."""
     head = store.head[sel][:, None, None, :]
     on = s <= 0.0
     x = np.where(on, queried[..., 0], head[..., 0] + s * np.cos(head[..., 2]))
     y = np.where(on, queried[..., 1], head[..., 1] + s * np.sin(head[..., 2]))
     th = np.where(on, queried[..., 2], head[..., 2])
     l = Ft[..., 1]
-    return np.stack([x - l * np.sin(th), y + l * np.cos(th)], axis=-1)
+    out = np.empty(Ft.shape)
+    out[..., 0], out[..., 1] = x - l * np.sin(th), y + l * np.cos(th)
+    return out
 
 
 _SLOPE_STEP = 0.5  # [m] dkappa/ds is the curvature's change over this stretch of the path ahead

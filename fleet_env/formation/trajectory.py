@@ -101,23 +101,24 @@ class Trajectories:
     def query(self, s, copies=None) -> tuple[np.ndarray, np.ndarray]:
         """Poses (k, Q, 3) and curvatures (k, Q) at arc lengths ``s`` (k, Q), each <= its copy's s_head,
         in the copies ``copies`` (index array; None: all)."""
-        sel = slice(None) if copies is None else copies
         s = np.asarray(s, dtype=float)
-        ids = np.arange(len(self.s0))[sel]
-        if s.size and (s > self.s_head[sel][:, None] + 1e-9).any():
-            c, q = np.argwhere(s > self.s_head[sel][:, None] + 1e-9)[0]
-            raise ValueError(f"arc length {float(s[c, q])} lies ahead of the leader (s_head = {float(self.s_head[ids[c]])})")
-        k = np.empty(s.shape, dtype=int)
-        for j, c in enumerate(ids.tolist()):  # one search per copy (the rows of each copy are sorted)
-            k[j] = np.searchsorted(self.s0[c, : self.hi[c]], s[j], side="right") - 1
-        lo = self.lo[sel][:, None]
-        behind = k < lo  # behind the oldest kept point: straight along its heading
-        k = np.maximum(k, lo)
-        row = self.rows[ids[:, None], k]  # (k, Q, 4)
-        start = self.s0[ids[:, None], k]
+        ids = np.arange(len(self.s0)) if copies is None else np.asarray(copies)
+        s_head, lo, hi = self.s_head[ids], self.lo[ids], self.hi[ids]
+        ahead = s > s_head[:, None] + 1e-9
+        if ahead.any():
+            c, q = np.argwhere(ahead)[0]
+            raise ValueError(f"arc length {float(s[c, q])} lies ahead of the leader (s_head = {float(s_head[c])})")
+        L = self.s0.shape[1]
+        flat = np.empty(s.shape, dtype=int)
+        for j, (c, n) in enumerate(zip(ids.tolist(), hi.tolist())):  # one search per copy (its rows are sorted)
+            flat[j] = np.searchsorted(self.s0[c, :n], s[j], side="right") + (c * L - 1)
+        first = (ids * L + lo)[:, None]
+        behind = flat < first  # behind the oldest kept point: straight along its heading
+        flat = np.maximum(flat, first)
+        row = self.rows.reshape(-1, 4)[flat]  # (k, Q, 4): x, y, theta, kappa at the segment's start
         kappa = np.where(behind, 0.0, row[..., 3])
         out = np.empty(s.shape + (3,))
-        out[..., 0], out[..., 1], out[..., 2] = arc_pose(row[..., 0], row[..., 1], row[..., 2], kappa, s - start)
+        out[..., 0], out[..., 1], out[..., 2] = arc_pose(row[..., 0], row[..., 1], row[..., 2], kappa, s - self.s0.reshape(-1)[flat])
         return out, kappa
 
     def segments(self, c: int) -> np.ndarray:
