@@ -17,11 +17,20 @@ demo: $(VENV)/.installed
 	SDL_VIDEODRIVER=$${SDL_VIDEODRIVER:-dummy} $(BIN)/fleet-env demo --out out/demo
 
 test: $(VENV)/.installed
-	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest
+	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest -n 2
 
-bench: $(VENV)/.installed
-	$(BIN)/python benchmarks/physics_speed.py
-	$(BIN)/python benchmarks/env_speed.py
+# the benchmarks run in their own venv: the peers (VMAS, MPE2) pull packages that clash with the render extra
+BENCH := .venv-bench
+$(BENCH)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(BENCH)
+	$(BENCH)/bin/python -m pip install --quiet --upgrade pip
+	$(BENCH)/bin/python -m pip install --quiet "torch==2.13.0"
+	$(BENCH)/bin/python -m pip install --quiet -e ".[train,bench]"
+	touch $@
+
+bench: $(BENCH)/.installed
+	$(BENCH)/bin/python benchmarks/physics_speed.py
+	$(BENCH)/bin/python benchmarks/env_speed.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache .hypothesis out
+	rm -rf $(VENV) $(BENCH) .pytest_cache .hypothesis out
