@@ -1,6 +1,8 @@
 """Simple follower policies with the ExpertPolicy interface (``reset(seed=None)``, ``act(obs, infos=None)``).
 
-All read only the observation (``env.observation_layout``) and answer in the normalised action space.
+All read only the observation (``env.observation_layout``) and answer in the normalised action space
+(:func:`fleet_env.actions.to_actions`): {agent: action} for the single env's dicts, an array (num_envs, N, 2)
+for a vector env's observations.
 
 * :class:`PurePursuit`: steers on the arc through the virtual target (curvature 2 e_y / d^2), speed
   v_T + k_v e_x.
@@ -28,14 +30,18 @@ class _ObsPolicy:
         pass
 
     def _fields(self, observations):
+        """(agents, column getter): agents None for a vector env's (num_envs, N, D) array."""
+        if not isinstance(observations, dict):
+            obs = np.asarray(observations, dtype=float)
+            return None, lambda name: obs[..., self.layout[name]][..., 0]
         agents = list(observations)
         obs = np.stack([np.asarray(observations[a], dtype=float) for a in agents]) if agents else np.zeros((0, 1))
         col = lambda name: obs[:, self.layout[name]][:, 0]  # noqa: E731
         return agents, col
 
-    def _actions(self, agents, v, gamma) -> dict:
+    def _actions(self, agents, v, gamma):
         actions = to_actions(v, gamma, self.params)
-        return {a: actions[i] for i, a in enumerate(agents)}
+        return actions if agents is None else {a: actions[i] for i, a in enumerate(agents)}
 
 
 class PurePursuit(_ObsPolicy):
@@ -69,7 +75,9 @@ class Proportional(_ObsPolicy):
 class ZeroAction(_ObsPolicy):
     """The normalised zero action for every agent (half speed, straight ahead)."""
 
-    def act(self, observations, infos=None) -> dict:
+    def act(self, observations, infos=None):
+        if not isinstance(observations, dict):
+            return np.zeros(np.shape(observations)[:-1] + (2,), dtype=np.float32)
         return {a: np.zeros(2, dtype=np.float32) for a in observations}
 
 
@@ -78,10 +86,19 @@ class RandomAction(_ObsPolicy):
 
     def __init__(self, env):
         super().__init__(env)
-        self.rng = np.random.default_rng()
+        self.rng, self.rngs = np.random.default_rng(), None
 
-    def reset(self, seed: int | None = None) -> None:
-        self.rng = np.random.default_rng(seed)
+    def reset(self, seed=None) -> None:
+        """``seed``: an int (or None), or one per copy of a vector env (each copy draws from its own)."""
+        if isinstance(seed, (list, tuple)):
+            self.rng, self.rngs = None, [np.random.default_rng(s) for s in seed]
+        else:
+            self.rng, self.rngs = np.random.default_rng(seed), None
 
-    def act(self, observations, infos=None) -> dict:
+    def act(self, observations, infos=None):
+        if not isinstance(observations, dict):
+            shape = np.shape(observations)
+            if self.rngs is not None and len(self.rngs) == shape[0]:
+                return np.stack([g.uniform(-1.0, 1.0, shape[1:-1] + (2,)) for g in self.rngs]).astype(np.float32)
+            return self.rng.uniform(-1.0, 1.0, shape[:-1] + (2,)).astype(np.float32)
         return {a: self.rng.uniform(-1.0, 1.0, 2).astype(np.float32) for a in observations}

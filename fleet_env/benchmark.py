@@ -10,8 +10,10 @@ so the benchmark's ``random`` layouts (and its noise) are never trained or selec
 (``paper``, ``corridor``, ``slalom``, ``curves``) ignore the seed: under the ideal condition their benchmark
 episodes are the same as any training episode on them.
 
-Each episode is one task, run in its own process (``--workers``); tasks are independent and seeded, so
-the results do not depend on the number of workers. Outputs in ``DIR``: ``results.json`` (every episode and
+The episodes of a cell are played together in a :func:`fleet_env.vector_env` (the policy acts on the
+whole batch), split into ``--workers`` processes; every episode is seeded on its own (copy j of a vector
+env is the env reset with its seed, and the policy is reset with every copy's seed), so the results do
+not depend on the number of workers. Outputs in ``DIR``: ``results.json`` (every episode and
 the aggregates), ``results.csv`` and ``results.md`` (per policy x scenario x condition: mean and 95 %
 interval of the metrics of :mod:`fleet_env.metrics`, Student t over episodes).
 """
@@ -33,19 +35,40 @@ from fleet_env.suites import CONDITIONS, SUITES, Cell  # noqa: F401  (part of th
 METRICS = ("mean_tracking_error", "max_tracking_error", "min_vehicle_distance", "collision_free", "smoothness", "saturation", "route_completion")
 
 
-def run_episode(policy: str, cell: Cell, condition: str, episode: int) -> dict:
-    """One seeded episode; returns the fleet metrics."""
+def run_episodes(policy: str, cell: Cell, condition: str, episodes: list[int]) -> list[dict]:
+    """Seeded episodes ``episodes`` of one cell, played together in a vector env (copy j: episode
+    ``episodes[j]``, seed ``BENCHMARK_SEED_BASE + episodes[j]``, as one env reset with that seed); returns
+    each episode's fleet metrics."""
     import fleet_env
-    from fleet_env.rollout import make_policy, run_episode
+    from fleet_env.metrics import EpisodeRecorder
+    from fleet_env.rollout import make_policy
+    from fleet_env.vector import agent_infos
 
     kwargs = {"scenario_options": dict(cell.options), "conditions": dict(CONDITIONS[condition])}
     if cell.max_steps:
         kwargs["max_steps"] = cell.max_steps
-    env = fleet_env.parallel_env(cell.scenario, **kwargs)
-    seed = BENCHMARK_SEED_BASE + episode
-    fleet = run_episode(env, make_policy(policy, env), seed).summary()["fleet"]
-    out = {k: float(fleet[k]) for k in METRICS}
-    out.update(policy=policy, scenario=cell.label, condition=condition, episode=episode, seed=seed, steps=fleet["steps"])
+    seeds = [BENCHMARK_SEED_BASE + k for k in episodes]
+    venv = fleet_env.vector_env(len(seeds), cell.scenario, autoreset=False, **kwargs)
+    pol = make_policy(policy, venv)
+    obs, infos = venv.reset(seed=seeds)
+    pol.reset(seed=seeds)  # one seed per copy (the random policy draws each copy's actions from its own)
+    views = [venv.copy_view(c) for c in range(len(seeds))]
+    recs = [EpisodeRecorder(v) for v in views]
+    for c, rec in enumerate(recs):
+        rec.reset(agent_infos(infos, c, venv.possible_agents))
+    live = np.ones(len(seeds), dtype=bool)
+    while live.any():
+        obs, rewards, _, _, infos = venv.step(pol.act(obs, infos))
+        for c in np.flatnonzero(live).tolist():
+            rec_rewards = dict(zip(venv.possible_agents, rewards[c].tolist()))
+            recs[c].record(agent_infos(infos, c, venv.possible_agents), rec_rewards)
+        live &= ~venv.done
+    out = []
+    for k, seed, rec in zip(episodes, seeds, recs):
+        fleet = rec.summary()["fleet"]
+        row = {m: float(fleet[m]) for m in METRICS}
+        row.update(policy=policy, scenario=cell.label, condition=condition, episode=k, seed=seed, steps=fleet["steps"])
+        out.append(row)
     return out
 
 
@@ -54,7 +77,7 @@ def _task(args):
         import torch
 
         torch.set_num_threads(1)
-    return run_episode(*args)
+    return run_episodes(*args)
 
 
 def _interval(values) -> tuple[float, float]:
@@ -121,8 +144,10 @@ def benchmark(policies, suite: str = "standard", episodes: int = 3, workers: int
     if episodes < 1 or workers < 1:
         raise ValueError("episodes and workers must be >= 1")
     cells, conditions = select_cells(suite, scenarios), SUITES[suite][1]
-    tasks = [(p, cell, cond, k) for p in policies for cell in cells for cond in conditions for k in range(episodes)]
-    results = run_tasks(_task, tasks, workers, "benchmark", progress)
+    # each cell's episodes in ``workers`` chunks (one vector env each), so every worker has a share of each cell
+    chunks = [c.tolist() for c in np.array_split(np.arange(episodes), min(workers, episodes))]
+    tasks = [(p, cell, cond, chunk) for p in policies for cell in cells for cond in conditions for chunk in chunks]
+    results = [row for rows in run_tasks(_task, tasks, workers, "benchmark", progress) for row in rows]
     return {"suite": suite, "episodes_per_cell": episodes, "seed_base": BENCHMARK_SEED_BASE, "episodes": results,
             "table": aggregate(results)}
 

@@ -109,6 +109,7 @@ from fleet_env import actions as act
 from fleet_env import config as cfgmod
 from fleet_env import terms
 from fleet_env.engine import Engine
+from fleet_env.vector import agent_infos
 
 __doc__ = __doc__.replace("{observation_table}", terms.observation_table(cfgmod.ObservationConfig()))
 
@@ -217,33 +218,7 @@ class FleetParallelEnv(ParallelEnv):
 
     def _agent_infos(self, b: dict) -> dict:
         """Per-agent infos (the env docstring's table) from the engine's arrays of copy 0."""
-        m = int(b["n_obstacles"][0])
-        fleet = {
-            "step": int(b["step"][0]),
-            "formation": b["formation"][0],
-            "reconfiguring": bool(b["reconfiguring"][0]),
-            "route_progress": float(b["route_progress"][0]),
-            "leader_done": bool(b["leader_done"][0]),
-            "leader_pose": b["leader_pose"][0],
-        }
-        err, near, hit = b["tracking_error"][0].tolist(), b["nearest_vehicle_distance"][0].tolist(), b["collision"][0].tolist()
-        age = b["broadcast_age"][0].tolist()
-        rt = {name: v[0].tolist() for name, v in b["reward_terms"].items()}
-        return {
-            a: {
-                "target_pose": b["target_pose"][0, i],
-                "target_velocity": b["target_velocity"][0, i],
-                "tracking_error": err[i],
-                "nearest_vehicle_distance": near[i],
-                "collision": hit[i],
-                "command": b["command"][0, i],
-                "reward_terms": {name: v[i] for name, v in rt.items()},
-                "broadcast_age": age[i],
-                "fleet": fleet,
-                "privileged": {"obstacle_ellipses": b["obstacle_ellipses"][0, i, :m]},
-            }
-            for i, a in enumerate(self.possible_agents)
-        }
+        return agent_infos(b, 0, self.possible_agents)
 
     # ------------------------------------------------------------------ rendering
     def render(self):

@@ -15,7 +15,9 @@ with NaN rows to the most obstacles of any copy, ``n_obstacles`` (num_envs,), ..
   where copy k's episode ends, its rewards, terminations and truncations are the ended episode's, its
   row of ``obs`` and of every info leaf is already the new episode's first; the ended episode's last
   observation is ``infos["final_obs"][k]`` and its infos ``infos["final_info"]`` (rows where
-  ``infos["_final_obs"]`` is True). With ``autoreset=False`` ended copies wait for :meth:`reset_copies`.
+  ``infos["_final_obs"]`` is True). With ``autoreset=False`` (Gymnasium's disabled mode) an ended copy
+  stays ``done`` until :meth:`reset_copies`; it is stepped on with the others, and its outputs mean nothing
+  until then.
 * Contacts: one pymunk Space per copy (copies never touch). Kinematics, sensors, observations, rewards
   and infos run on all copies at once (:mod:`fleet_env.engine`).
 * Bad actions raise ValueError naming the copy and the agent, before anything moves.
@@ -111,23 +113,76 @@ class FleetVectorEnv:
 
     def step(self, actions):
         """One step of every copy (see the module docstring for auto-reset)."""
-        if self.done.any():
-            raise RuntimeError(f"copies {np.flatnonzero(self.done).tolist()} have ended (or were never reset); "
-                               "call reset() (or reset_copies())")
+        waiting = np.flatnonzero(self.episode == 0) if not self.autoreset else np.flatnonzero(self.done)
+        if len(waiting):
+            raise RuntimeError(f"copies {waiting.tolist()} have ended (or were never reset); call reset() (or reset_copies())")
         arr = act.check_batch(actions, (self.num_envs, self.n_followers, 2), self._name)
         out = self.engine.step(arr)
         obs, infos = out.obs, out.infos
-        ended = np.flatnonzero(out.done)
+        ended = np.flatnonzero(out.done & ~self.done)  # (with autoreset=False, copies already done stay so)
         self.done[ended] = True
         self._last = obs, infos
         if len(ended) and self.autoreset:
-            final = dict(final_obs=obs.copy(), _final_obs=out.done.copy(), final_info=infos, _final_info=out.done.copy())
+            mask = np.zeros(self.num_envs, dtype=bool)
+            mask[ended] = True
+            final = dict(final_obs=obs.copy(), _final_obs=mask, final_info=infos, _final_info=mask.copy())
             obs, infos = self.reset_copies(ended)
             infos = dict(infos, **final)
         return obs, out.reward, out.terminated, out.truncated, infos
 
+    def copy_view(self, c: int) -> "CopyView":
+        """Copy ``c`` seen as one env (read-only: ``leader``, ``world``, ``scenario``, ``params``, ``dt``,
+        ``agents``, ``max_steps``), for :class:`fleet_env.metrics.EpisodeRecorder`."""
+        return CopyView(self, c)
+
     def close(self) -> None:
         pass
+
+
+class CopyView:
+    """One copy of a :class:`FleetVectorEnv`, with the attributes of the single env that read its state."""
+
+    def __init__(self, venv: FleetVectorEnv, c: int):
+        self.engine, self._venv, self._c = venv.engine, venv, c
+
+    leader = property(lambda self: self.engine.copies[self._c].leader)
+    world = property(lambda self: self.engine.copies[self._c].world)
+    scenario = property(lambda self: self.engine.copies[self._c].scenario)
+    max_steps = property(lambda self: int(self.engine.copies[self._c].max_steps))
+    params = property(lambda self: self.engine.params)
+    dt = property(lambda self: self.engine.dt)
+    agents = property(lambda self: [] if self._venv.done[self._c] else list(self._venv.possible_agents))
+
+
+def agent_infos(b: dict, c: int, agents) -> dict:
+    """Copy ``c``'s infos as the single env gives them ({agent: {...}}) from a batch of numeric infos."""
+    m = int(b["n_obstacles"][c])
+    fleet = {
+        "step": int(b["step"][c]),
+        "formation": b["formation"][c],
+        "reconfiguring": bool(b["reconfiguring"][c]),
+        "route_progress": float(b["route_progress"][c]),
+        "leader_done": bool(b["leader_done"][c]),
+        "leader_pose": b["leader_pose"][c],
+    }
+    err, near, hit = b["tracking_error"][c].tolist(), b["nearest_vehicle_distance"][c].tolist(), b["collision"][c].tolist()
+    age = b["broadcast_age"][c].tolist()
+    rt = {name: v[c].tolist() for name, v in b["reward_terms"].items()}
+    return {
+        a: {
+            "target_pose": b["target_pose"][c, i],
+            "target_velocity": b["target_velocity"][c, i],
+            "tracking_error": err[i],
+            "nearest_vehicle_distance": near[i],
+            "collision": hit[i],
+            "command": b["command"][c, i],
+            "reward_terms": {name: v[i] for name, v in rt.items()},
+            "broadcast_age": age[i],
+            "fleet": fleet,
+            "privileged": {"obstacle_ellipses": b["obstacle_ellipses"][c, i, :m]},
+        }
+        for i, a in enumerate(agents)
+    }
 
 
 def _merge_rows(dst: dict, src: dict, rows: np.ndarray) -> dict:

@@ -88,14 +88,16 @@ def test_step_before_reset_and_bad_seeds_are_clear_errors():
         fleet_env.vector_env(0)
 
 
-def test_without_autoreset_ended_copies_wait_for_reset_copies():
+def test_without_autoreset_ended_copies_stay_done_until_reset_copies():
     venv = fleet_env.vector_env(2, "paper", autoreset=False, max_steps=3)
-    venv.reset(seed=1)
-    for _ in range(3):
-        _, _, _, trunc, _ = venv.step(np.zeros((2, 2, 2)))
-    assert trunc.all() and venv.done.all()
     with pytest.raises(RuntimeError, match=r"copies \[0, 1\]"):
         venv.step(np.zeros((2, 2, 2)))
+    venv.reset(seed=1)
+    for _ in range(3):
+        _, _, _, trunc, infos = venv.step(np.zeros((2, 2, 2)))
+    assert trunc.all() and venv.done.all() and "final_obs" not in infos
+    venv.step(np.zeros((2, 2, 2)))  # stepped on; still done
+    assert venv.done.all()
     obs, infos = venv.reset_copies([0, 1], [5, 6])
     single = fleet_env.parallel_env("paper", max_steps=3)
     o, _ = single.reset(seed=6)
