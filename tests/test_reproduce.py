@@ -39,7 +39,7 @@ def test_the_readme_says_what_a_fresh_run_measures():
 
     readme = Path(__file__).resolve().parents[1] / "README.md"
     text = readme.read_text()
-    para = text[text.index("## Measured"):text.index("Speed (")]
+    para = text[text.index("## Measured"):text.index("Speed, through public APIs")]
     series = run_paper()
     m = measured(series)
     flat = " ".join(para.split())
