@@ -26,10 +26,11 @@ def parallel_env(scenario="paper", render_mode: str | None = None, **overrides):
 
 
 def env(scenario="paper", render_mode: str | None = None, **overrides):
-    """The AEC version of :func:`parallel_env` (``pettingzoo.utils.parallel_to_aec``)."""
-    from pettingzoo.utils import parallel_to_aec
+    """The AEC version of :func:`parallel_env` (``pettingzoo.utils.parallel_to_aec``); each action is
+    checked as it arrives, so a rejected one is never buffered and the env stays usable."""
+    from fleet_env._aec import checked_aec
 
-    return parallel_to_aec(parallel_env(scenario=scenario, render_mode=render_mode, **overrides))
+    return checked_aec(parallel_env(scenario=scenario, render_mode=render_mode, **overrides))
 
 
 def vector_env(num_envs: int, scenario="paper", **overrides):

@@ -33,6 +33,25 @@ def non_negative(name: str, value) -> float:
     return value
 
 
+def integer(name: str, value, minimum: int | None = None) -> int:
+    """``value`` as an int (Python or numpy integers alike; never a bool), or ValueError naming ``name``
+    unless it is an integer >= ``minimum``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer{'' if minimum is None else f' >= {minimum}'}, got {value!r}")
+    value = int(value)
+    if minimum is not None and value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def boolean(name: str, value) -> bool:
+    """``value`` as a bool (Python or numpy), or ValueError naming ``name`` (a string such as "False" is
+    not a boolean)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
 def point(name: str, value) -> tuple[float, float]:
     """``value`` as a finite (x, y) pair, or ValueError naming ``name``."""
     try:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env._validate import non_negative
+from fleet_env._validate import integer, non_negative
 
 
 @dataclass(frozen=True)
@@ -42,9 +42,8 @@ class ConditionsConfig:
     localisation_heading_std: float = 0.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.latency_steps, int) or self.latency_steps < 0:
-            raise ValueError(f"conditions.latency_steps must be an integer >= 0, got {self.latency_steps!r}")
-        if not (0.0 <= self.packet_loss <= 1.0):
+        object.__setattr__(self, "latency_steps", integer("conditions.latency_steps", self.latency_steps, 0))
+        if isinstance(self.packet_loss, bool) or not isinstance(self.packet_loss, (int, float, np.integer, np.floating)) or not (0.0 <= self.packet_loss <= 1.0):
             raise ValueError(f"conditions.packet_loss must lie in [0, 1], got {self.packet_loss!r}")
         for name in ("broadcast_position_std", "broadcast_heading_std", "broadcast_speed_std",
                      "localisation_position_std", "localisation_heading_std"):

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from fleet_env._validate import non_negative
+from fleet_env._validate import boolean, integer, non_negative
 from fleet_env.conditions import ConditionsConfig
 from fleet_env.control.limit_cycle import LimitCycleConfig
 from fleet_env.control.lyapunov import LyapunovGains
@@ -34,12 +34,34 @@ def merge(cfg, overrides: dict[str, Any] | None, path: str = ""):
         current = getattr(cfg, key)
         if dataclasses.is_dataclass(current) and isinstance(value, dict):
             changes[key] = merge(current, value, name)
+        elif dataclasses.is_dataclass(current) and not isinstance(value, type(current)):
+            raise ValueError(f"config section {name!r} must be a dict of its fields (or a {type(current).__name__}), "
+                             f"got {type(value).__name__} {value!r}")
         else:
             changes[key] = value
     try:
         return dataclasses.replace(cfg, **changes)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"bad value in config {path or 'overrides'}: {exc}") from None
+
+
+def env_config(scenario, overrides: dict, caller: str = "parallel_env") -> "EnvConfig":
+    """The :class:`EnvConfig` of ``scenario`` with the keyword arguments ``overrides`` of ``caller`` merged
+    in. ``max_cycles`` (PettingZoo's name) is an alias of ``max_steps``. An unknown keyword raises
+    TypeError, as Python does for a function (clients such as TorchRL rely on it); unknown keys inside a
+    section raise ValueError naming the section."""
+    overrides = dict(overrides)
+    if "max_cycles" in overrides:
+        cycles = overrides.pop("max_cycles")
+        if "max_steps" in overrides and overrides["max_steps"] != cycles:
+            raise ValueError(f"max_cycles={cycles!r} and max_steps={overrides['max_steps']!r} disagree (max_cycles is an alias of max_steps)")
+        overrides["max_steps"] = cycles
+    fields = [f.name for f in dataclasses.fields(EnvConfig) if f.name != "scenario"]
+    for key in overrides:
+        if key not in fields:
+            raise TypeError(f"{caller}() got an unexpected keyword argument {key!r}; valid keyword arguments: "
+                            f"{['scenario', 'render_mode', 'max_cycles'] + sorted(fields)}")
+    return merge(EnvConfig(scenario=scenario), overrides)
 
 
 @dataclass(frozen=True)
@@ -98,8 +120,7 @@ class ObservationConfig:
         object.__setattr__(self, "preview_times", tuple(float(t) for t in times))
         if not isinstance(self.lidar, LidarConfig):
             raise ValueError("observation.lidar must be a LidarConfig or a dict of its fields")
-        if not isinstance(self.k_nearest, int) or self.k_nearest < 0:
-            raise ValueError(f"observation.k_nearest must be an integer >= 0, got {self.k_nearest!r}")
+        object.__setattr__(self, "k_nearest", integer("observation.k_nearest", self.k_nearest, 0))
         for name in ("max_error", "max_vehicle_distance"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -113,6 +134,9 @@ class TerminationConfig:
     episode goes on."""
 
     end_on_collision: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "end_on_collision", boolean("termination.end_on_collision", self.end_on_collision))
 
 
 @dataclass(frozen=True)
@@ -134,9 +158,8 @@ class RenderConfig:
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or v < 16:
-                raise ValueError(f"render.{name} must be an integer >= 16, got {v!r}")
+            object.__setattr__(self, name, integer(f"render.{name}", getattr(self, name), 16))
+        object.__setattr__(self, "lidar", boolean("render.lidar", self.lidar))
         if not (math.isfinite(self.pixels_per_meter) and self.pixels_per_meter > 0):
             raise ValueError(f"render.pixels_per_meter must be positive, got {self.pixels_per_meter!r}")
 
@@ -158,7 +181,7 @@ class EnvConfig:
     render: RenderConfig = field(default_factory=RenderConfig)
 
     def __post_init__(self) -> None:
-        if self.max_steps is not None and (not isinstance(self.max_steps, int) or self.max_steps < 1):
-            raise ValueError(f"max_steps must be a positive integer or None, got {self.max_steps!r}")
+        if self.max_steps is not None:
+            object.__setattr__(self, "max_steps", integer("max_steps", self.max_steps, 1))
         if not isinstance(self.scenario_options, dict):
             raise ValueError("scenario_options must be a dict")

@@ -79,9 +79,10 @@ not sensor-only).
 ## Arguments
 
 ``fleet_env.parallel_env(scenario="paper", render_mode=None, **overrides)``: ``overrides`` are
-:class:`fleet_env.config.EnvConfig` fields (``scenario_options``, ``max_steps``, ``reward``,
-``observation``, ``termination``, ``control``, ``conditions``, ``render``) merged recursively; unknown keys raise ValueError listing
-the valid ones.
+:class:`fleet_env.config.EnvConfig` fields (``scenario_options``, ``max_steps`` (alias ``max_cycles``, as
+PettingZoo names it), ``reward``, ``observation``, ``termination``, ``control``, ``conditions``,
+``render``) merged recursively; an unknown keyword raises TypeError, an unknown key inside a section
+ValueError, each listing the valid ones.
 
 ## Version history
 
@@ -122,7 +123,7 @@ class FleetParallelEnv(ParallelEnv):
     def __init__(self, scenario="paper", render_mode: str | None = None, **overrides):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        self.config = cfgmod.merge(cfgmod.EnvConfig(scenario=scenario), overrides)
+        self.config = cfgmod.env_config(scenario, overrides, "parallel_env")
         self.engine = Engine(self.config, 1)
         self.spec_ = self.engine.spec
         self.seeded_layout = self.engine.seeded_layout

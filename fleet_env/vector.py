@@ -44,7 +44,7 @@ class FleetVectorEnv:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if not isinstance(autoreset, bool):
             raise ValueError(f"autoreset must be True or False, got {autoreset!r}")
-        self.config = cfgmod.merge(cfgmod.EnvConfig(scenario=scenario), overrides)
+        self.config = cfgmod.env_config(scenario, overrides, "vector_env")
         self.engine = Engine(self.config, int(num_envs))
         self.num_envs = int(num_envs)
         self.autoreset = autoreset

@@ -279,7 +279,6 @@ def test_unknown_agent_for_spaces():
     "kwargs, match",
     [
         ({"reward": {"w_trackin": 1.0}}, r"unknown config key 'reward.w_trackin'; valid keys: \['collision_penalty'"),
-        ({"rewards": {}}, "unknown config key 'rewards'"),
         ({"observation": {"lidar": {"beams": 3}}}, "observation.lidar.beams"),
         ({"scenario_options": {"n_followers": 3}}, "exactly 2 followers"),
         ({"reward": {"w_tracking": -1.0}}, "reward.w_tracking"),
@@ -291,6 +290,26 @@ def test_unknown_agent_for_spaces():
 def test_bad_config_is_a_clear_error(kwargs, match):
     with pytest.raises(ValueError, match=match):
         fleet_env.parallel_env("paper", **kwargs)
+
+
+def test_unknown_keywords_are_a_type_error_as_in_python():
+    """TorchRL's GymEnv passes ``frameskip`` and relies on a TypeError for an unknown keyword."""
+    for make in (fleet_env.parallel_env, fleet_env.env, lambda **kw: fleet_env.vector_env(2, **kw)):
+        with pytest.raises(TypeError, match="unexpected keyword argument 'frameskip'.*max_cycles"):
+            make(frameskip=4)
+    with pytest.raises(TypeError, match="'rewards'"):
+        fleet_env.parallel_env("paper", rewards={})
+
+
+def test_max_cycles_is_pettingzoos_name_for_max_steps():
+    from pettingzoo.test import max_cycles_test
+
+    max_cycles_test(fleet_env)
+    env = fleet_env.parallel_env("paper", max_cycles=7)
+    env.reset(seed=0)
+    assert env.max_steps == 7
+    with pytest.raises(ValueError, match="disagree"):
+        fleet_env.parallel_env("paper", max_cycles=7, max_steps=8)
 
 
 @pytest.mark.parametrize(
@@ -429,3 +448,67 @@ def test_an_env_pickled_mid_episode_carries_on_identically():
             assert a[1][agent] == b[1][agent]
         if not env.agents:
             break
+
+
+def test_the_aec_env_stays_usable_after_a_rejected_action():
+    env = fleet_env.env("paper", max_steps=20)
+    env.reset(seed=0)
+    for bad in ("0.5", "ab", {"a": 1}, object(), np.array([1 + 1j, 0]), np.array([True, False]), [np.nan, 0.0], np.zeros(3)):
+        agent = env.agent_selection
+        with pytest.raises(ValueError, match=agent):
+            env.step(bad)
+        assert env.agent_selection == agent
+    steps = 0
+    for agent in env.agent_iter(max_iter=40):
+        _, _, term, trunc, _ = env.last()
+        env.step(None if term or trunc else np.zeros(2, dtype=np.float32))
+        steps += 1
+    assert steps == 40
+
+
+@pytest.mark.parametrize("bad", ["0.5", "ab", {"x": 1}, object(), np.array([1j, 0]), np.array([True, False]), None])
+def test_bad_action_types_name_the_agent_and_leave_the_env_usable(bad):
+    env = fleet_env.parallel_env("paper")
+    env.reset(seed=0)
+    actions = {a: np.zeros(2) for a in env.agents}
+    actions["follower_1"] = bad
+    with pytest.raises(ValueError, match="follower_1"):
+        env.step(actions)
+    env.step({a: np.zeros(2) for a in env.agents})
+
+
+@pytest.mark.parametrize(
+    "scenario, kwargs, match",
+    [
+        ("paper", {"reward": 5}, "'reward' must be a dict"),
+        ("paper", {"conditions": "ideal"}, "'conditions' must be a dict"),
+        ("paper", {"termination": True}, "'termination' must be a dict"),
+        ("paper", {"termination": {"end_on_collision": "False"}}, "end_on_collision must be True or False"),
+        ("paper", {"max_steps": True}, "max_steps must be an integer"),
+        ("paper", {"max_steps": 2.5}, "max_steps must be an integer"),
+        ("random", {"scenario_options": {"leader_speed": 0}}, "leader_speed"),
+        ("random", {"scenario_options": {"field_obstacles": 1.5}}, "field_obstacles"),
+        ("random", {"scenario_options": {"route_obstacles": -1}}, "route_obstacles"),
+        ("random", {"scenario_options": {"horizon": 0}}, "horizon"),
+        ("random", {"scenario_options": {"n_followers": True}}, "n_followers"),
+    ],
+)
+def test_bad_configuration_fails_at_construction_naming_the_key(scenario, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        fleet_env.parallel_env(scenario, **kwargs)
+
+
+def test_numpy_integers_are_accepted_like_ints():
+    env = fleet_env.parallel_env("random", max_steps=np.int64(30), scenario_options={"n_followers": np.int32(2), "field_obstacles": np.int64(3)},
+                                 conditions={"latency_steps": np.int64(1)}, observation={"k_nearest": np.int16(1)})
+    env.reset(seed=0)
+    assert env.max_steps == 30 and env.n_followers == 2 and type(env.config.max_steps) is int
+
+
+def test_seeding_one_agents_space_leaves_the_others_alone():
+    one, two = fleet_env.parallel_env("paper"), fleet_env.parallel_env("paper")
+    for env in (one, two):
+        env.action_space("follower_1").seed(7)
+    one.action_space("follower_0").seed(1)  # only in the first env
+    assert one.action_space("follower_1").sample().tolist() == two.action_space("follower_1").sample().tolist()
+    assert one.observation_space("follower_0") is not one.observation_space("follower_1")

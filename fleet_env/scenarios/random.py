@@ -24,6 +24,7 @@ from typing import ClassVar
 import numpy as np
 
 from fleet_env import formation as fm
+from fleet_env._validate import boolean, integer
 from fleet_env.formation.curved import curved_clearance, scenario_formations
 from fleet_env.scenarios.base import NarrowZone, Scenario, Waypoint, check_formation
 from fleet_env.vehicle import VehicleParams
@@ -146,27 +147,32 @@ class RandomSpec:
 
     def __post_init__(self) -> None:
         for name in ("field_obstacles", "route_obstacles", "lane_obstacles"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-                raise ValueError(f"scenario_options.{name} must be an integer >= 0, got {value!r}")
+            object.__setattr__(self, name, integer(f"scenario_options.{name}", getattr(self, name), 0))
+        if not (_real(self.leader_speed) and math.isfinite(self.leader_speed) and self.leader_speed > 0.0):
+            raise ValueError(f"scenario_options.leader_speed must be a positive number [m/s], got {self.leader_speed!r}")
+        if self.horizon is not None:
+            object.__setattr__(self, "horizon", integer("scenario_options.horizon", self.horizon, 1))
         if not (_real(self.straight_probability) and 0.0 <= self.straight_probability <= 1.0):
             raise ValueError(f"scenario_options.straight_probability must lie in [0, 1], got {self.straight_probability!r}")
         legs = self.leg_lengths
         if not (isinstance(legs, (tuple, list)) and len(legs) == 2 and all(_real(x) and math.isfinite(x) for x in legs) and 0.0 < legs[0] <= legs[1]):
             raise ValueError(f"scenario_options.leg_lengths must be (min, max) [m] with 0 < min <= max, got {legs!r}")
-        if not isinstance(self.narrow, bool):
-            raise ValueError(f"scenario_options.narrow must be True or False, got {self.narrow!r}")
+        object.__setattr__(self, "narrow", boolean("scenario_options.narrow", self.narrow))
         if not (_real(self.field_clearance) and math.isfinite(self.field_clearance) and self.field_clearance >= 0.0):
             raise ValueError(f"scenario_options.field_clearance must be a finite number >= 0, got {self.field_clearance!r}")
-        if not isinstance(self.n_followers, int) or not 1 <= self.n_followers <= 6:
-            raise ValueError(f"n_followers must be an integer from 1 to 6, got {self.n_followers!r}")
-        bad = [s for s in self.shapes if s not in _SHAPES]
+        n = integer("scenario_options.n_followers", self.n_followers, 1)
+        if n > 6:
+            raise ValueError(f"scenario_options.n_followers must be an integer from 1 to 6, got {self.n_followers!r}")
+        object.__setattr__(self, "n_followers", n)
+        bad = [s for s in self.shapes if s not in _SHAPES] if isinstance(self.shapes, (tuple, list)) else [self.shapes]
         if bad or not self.shapes:
             raise ValueError(f"shapes must be a non-empty subset of {_SHAPES}, got {self.shapes!r}")
-        lo, hi = self.n_waypoints
-        if not (1 <= lo <= hi):
-            raise ValueError(f"n_waypoints must be (min, max) with 1 <= min <= max, got {self.n_waypoints!r}")
-        if not 0.0 <= self.corridor_probability <= 1.0:
+        wp = self.n_waypoints
+        if not (isinstance(wp, (tuple, list)) and len(wp) == 2 and all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in wp)
+                and 1 <= wp[0] <= wp[1]):
+            raise ValueError(f"scenario_options.n_waypoints must be (min, max) integers with 1 <= min <= max, got {self.n_waypoints!r}")
+        object.__setattr__(self, "n_waypoints", (int(wp[0]), int(wp[1])))
+        if not (_real(self.corridor_probability) and 0.0 <= self.corridor_probability <= 1.0):
             raise ValueError(f"corridor_probability must lie in [0, 1], got {self.corridor_probability!r}")
 
     # ------------------------------------------------------------------ pieces
@@ -341,7 +347,7 @@ class RandomSpec:
 
 
 def _real(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
 
 
 def _centre(ob):
