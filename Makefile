@@ -1,19 +1,27 @@
-# `make demo` and `make test` each create the virtual environment and install everything they need.
+# `make demo` installs the environment with its render extra and runs the expert; `make test` installs everything and runs the tests.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
 .PHONY: demo test bench clean
 
-$(VENV)/.installed: pyproject.toml
+$(VENV)/.created:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
+	touch $@
+
+# the demo needs the environment and the render extra only (no torch)
+$(VENV)/.demo: pyproject.toml $(VENV)/.created
+	$(BIN)/python -m pip install --quiet -e ".[render]"
+	touch $@
+
+$(VENV)/.installed: pyproject.toml $(VENV)/.demo
 	# the pinned torch first: it is the CPU wheel where one is provided locally (no multi-GB CUDA pull)
 	$(BIN)/python -m pip install --quiet "torch==2.13.0"
 	$(BIN)/python -m pip install --quiet -e ".[all]"
 	touch $@
 
-demo: $(VENV)/.installed
+demo: $(VENV)/.demo
 	SDL_VIDEODRIVER=$${SDL_VIDEODRIVER:-dummy} $(BIN)/fleet-env demo --out out/demo
 
 test: $(VENV)/.installed

@@ -53,6 +53,19 @@ def unwrap(env):
     return env
 
 
+_SUBMODULES = ("actions", "benchmark", "conditions", "config", "control", "engine", "formation", "gym_env", "leader", "metrics",
+               "parallel", "render", "reproduce", "rollout", "scenarios", "seeds", "sensors", "suites", "terms", "vector", "vehicle", "world")
+
+
+def __getattr__(name: str):
+    """Submodules on first use (``help(fleet_env.parallel.FleetParallelEnv)`` after ``import fleet_env``)."""
+    if name in _SUBMODULES:
+        import importlib
+
+        return importlib.import_module(f"fleet_env.{name}")
+    raise AttributeError(f"module 'fleet_env' has no attribute {name!r}")
+
+
 def _register() -> None:
     import gymnasium
 

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from fleet_env._progress import run_tasks
+from fleet_env.metrics import json_ready
 from fleet_env.seeds import BENCHMARK_SEED_BASE, EVAL_SEEDS, TRAIN_SEEDS  # noqa: F401  (part of this module's API)
 from fleet_env.suites import CONDITIONS, SUITES, Cell  # noqa: F401  (part of this module's API)
 
@@ -213,21 +214,10 @@ def summary_markdown(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _nulls(x):
-    """``x`` with every NaN as None (JSON ``null``: NaN is not JSON)."""
-    if isinstance(x, float) and math.isnan(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _nulls(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_nulls(v) for v in x]
-    return x
-
-
 def write(result: dict, out: str | Path) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps(_nulls(result), indent=1, allow_nan=False))
+    (out / "results.json").write_text(json.dumps(json_ready(result), indent=1, allow_nan=False))
     with open(out / "results.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(result["table"][0]))
         writer.writeheader()

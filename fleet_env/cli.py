@@ -68,7 +68,7 @@ def _demo(args) -> int:
     from pathlib import Path
 
     import fleet_env
-    from fleet_env.metrics import format_table
+    from fleet_env.metrics import format_table, json_ready
     from fleet_env.rollout import make_policy, run_episode
 
     overrides = {}
@@ -118,7 +118,7 @@ def _demo(args) -> int:
     print(format_table(summary))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(summary, indent=2, default=float))
+    (out / "metrics.json").write_text(json.dumps(json_ready(summary), indent=2, allow_nan=False))
     print(f"wrote {out / 'metrics.json'}")
     if gif and frames:
         from PIL import Image
@@ -126,7 +126,9 @@ def _demo(args) -> int:
         images = [Image.fromarray(f) for f in frames]
         path = out / "episode.gif"
         images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 * env.dt * every / args.gif_speed), loop=0)
-        print(f"wrote {path} ({len(frames)} frames)")
+        with Image.open(path) as gif:  # what the file holds (the encoder merges identical consecutive frames)
+            n_frames = gif.n_frames
+        print(f"wrote {path} ({n_frames} frames)")
     env.close()
     return 0
 
@@ -177,6 +179,9 @@ def _reproduce(args) -> int:
         return 2
     from fleet_env.reproduce import reproduce
 
+    if args.max_steps is not None and args.max_steps < 1:
+        print(f"fleet-env reproduce: --max-steps must be >= 1, got {args.max_steps}", file=sys.stderr)
+        return 2
     result, paths = reproduce(args.out, args.max_steps)
     width = max(len(c["claim"]) for c in result)
     for c in result:
@@ -224,7 +229,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--version", action="version", version=f"fleet-env {__version__}")
     sub = parser.add_subparsers(dest="command")
     demo = sub.add_parser("demo", help="run the expert on a scenario: metrics table, GIF and JSON")
-    demo.add_argument("--scenario", default="paper", help="scenario name: paper or random (default paper)")
+    from fleet_env.scenarios import SCENARIOS
+
+    demo.add_argument("--scenario", default="paper", help=f"scenario name: {', '.join(SCENARIOS)} (default paper)")
     demo.add_argument("--seed", type=int, default=0, help="reset seed (default 0)")
     demo.add_argument("--followers", type=int, default=None, help="number of followers (random scenario)")
     demo.add_argument("--perception", choices=["oracle", "lidar"], default="oracle", help="expert perception")
@@ -238,7 +245,9 @@ def main(argv: list[str] | None = None) -> int:
     from fleet_env.rollout import policy_names
 
     bench.add_argument("--policy", action="append", required=True, help=f"policy name (repeatable): {', '.join(policy_names())}")
-    bench.add_argument("--suite", default="standard", help="suite: standard or tiny (default standard)")
+    from fleet_env.suites import SUITES
+
+    bench.add_argument("--suite", default="standard", help=f"suite: {', '.join(SUITES)} (tiny: a smoke test of the machinery, too short to compare policies; default standard)")
     bench.add_argument("--scenario", action="append", default=None, help="run only this cell of the suite (label such as 'random N=4', or scenario name; repeatable)")
     bench.add_argument("--episodes", type=int, default=3, help="episodes per policy x scenario x condition (default 3)")
     bench.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")

@@ -5,7 +5,9 @@ and ``act(observations, infos)`` over the parallel env; default: the expert cont
 :mod:`fleet_env.control.expert`, oracle perception), made as ``others(parallel_env)`` if it is a class. The
 observation and action spaces are follower_0's; the reward is its reward; the episode ends when the
 ParallelEnv's does: terminated when follower_0 is in the contact that ends it, truncated when another
-vehicle's contact or the horizon ends it. Keyword arguments go to :func:`fleet_env.parallel_env`
+vehicle's contact or the horizon ends it. ``info["expert_action"]`` is the expert's action for the
+observation returned with it (oracle perception; absent on the last step), for imitation learning.
+Keyword arguments go to :func:`fleet_env.parallel_env`
 (``scenario``, ``scenario_options``, ``reward``, ...).
 
 Version history: v2 with the env's v2 (target path in the observation, actuator limits, the reworked
@@ -35,7 +37,22 @@ class FollowerEnv(gym.Env):
         self.expert = others(self.par) if isinstance(others, type) else others
         if not (callable(getattr(self.expert, "act", None)) and callable(getattr(self.expert, "reset", None))):
             raise ValueError(f"others must be a policy with reset() and act(observations, infos), got {type(self.expert).__name__}")
+        # the expert's action for the learner's current observation, in info["expert_action"] (imitation
+        # data); the other followers' expert labels it when it is the expert, else an expert of its own
+        self.labeler = self.expert if isinstance(self.expert, ExpertPolicy) else ExpertPolicy(self.par)
         self._obs = self._infos = None
+        self._next = {}
+        self._ended = False
+
+    def _label(self, obs: dict, infos: dict) -> dict:
+        """infos[LEARNER] with ``expert_action``; keeps the others' actions for the next step."""
+        others = {a: o for a, o in obs.items() if a != LEARNER}
+        if self.labeler is self.expert:
+            self._next = self.expert.act(obs, infos)
+        else:
+            self._next = self.expert.act(others, infos) if others else {}
+            self._next[LEARNER] = self.labeler.act({LEARNER: obs[LEARNER]}, infos)[LEARNER]
+        return dict(infos[LEARNER], expert_action=self._next[LEARNER])
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -43,21 +60,25 @@ class FollowerEnv(gym.Env):
         if seed is not None or self.par._np_random is None:
             seed = int(self.np_random.integers(2**31 - 1)) if seed is None else seed
         self._obs, self._infos = self.par.reset(seed=seed, options=options)
+        self._ended = False
         self.expert.reset()
-        return self._obs[LEARNER], self._infos[LEARNER]
+        if self.labeler is not self.expert:
+            self.labeler.reset()
+        return self._obs[LEARNER], self._label(self._obs, self._infos)
 
     def step(self, action):
         if self._obs is None:
+            if self._ended:
+                raise RuntimeError("step() called after the episode ended (terminated or truncated); call reset() first")
             raise RuntimeError("step() called before reset()")
-        others = {a: o for a, o in self._obs.items() if a != LEARNER}
-        actions = self.expert.act(others, self._infos) if others else {}
+        actions = {a: act for a, act in self._next.items() if a != LEARNER}
         actions[LEARNER] = action
         obs, rewards, terms, truncs, infos = self.par.step(actions)
         self._obs, self._infos = obs, infos
-        out = (obs[LEARNER], rewards[LEARNER], terms[LEARNER], truncs[LEARNER], infos[LEARNER])
         if terms[LEARNER] or truncs[LEARNER]:
-            self._obs = None
-        return out
+            self._obs, self._ended = None, True
+            return obs[LEARNER], rewards[LEARNER], terms[LEARNER], truncs[LEARNER], infos[LEARNER]
+        return obs[LEARNER], rewards[LEARNER], terms[LEARNER], truncs[LEARNER], self._label(obs, infos)
 
     def render(self):
         return self.par.render()

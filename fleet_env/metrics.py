@@ -12,6 +12,7 @@ Use::
 | metric | meaning |
 |---|---|
 | mean_tracking_error, max_tracking_error | distance to the virtual target [m] |
+| max_tracking_error_after_start | the largest after the first ``AFTER_START`` = 10 s (NaN if shorter): without the start offset |
 | min_vehicle_distance | closest centre-to-centre distance to any vehicle [m] |
 | collisions | steps with a contact |
 | smoothness | mean squared step change of the normalised command ((dv/v_max)^2 + (dgamma/gamma_max)^2) |
@@ -65,6 +66,7 @@ class EpisodeRecorder:
     def summary(self) -> dict:
         p = self.env.params
         dt = self.env.dt
+        start = int(round(AFTER_START / dt))
         followers = {}
         for agent, row in self.rows.items():
             cmd = np.asarray(row["cmd"])
@@ -74,6 +76,7 @@ class EpisodeRecorder:
             followers[agent] = {
                 "mean_tracking_error": float(np.mean(row["err"])),
                 "max_tracking_error": float(np.max(row["err"])),
+                "max_tracking_error_after_start": float(np.max(row["err"][start:])) if len(row["err"]) > start else math.nan,
                 "min_vehicle_distance": float(np.min(row["near"])),
                 "collisions": int(np.sum(row["coll"])),
                 "smoothness": smooth,
@@ -107,6 +110,7 @@ class EpisodeRecorder:
             "steps": self.steps,
             "mean_tracking_error": float(np.mean([f["mean_tracking_error"] for f in followers.values()])) if followers else math.nan,
             "max_tracking_error": float(np.max([f["max_tracking_error"] for f in followers.values()])) if followers else math.nan,
+            "max_tracking_error_after_start": float(np.max([f["max_tracking_error_after_start"] for f in followers.values()])) if followers else math.nan,
             "min_vehicle_distance": float(np.min([f["min_vehicle_distance"] for f in followers.values()])) if followers else math.nan,
             "collisions": int(np.sum([f["collisions"] for f in followers.values()])),
             "collision_free": all(f["collisions"] == 0 for f in followers.values()) and not leader_contact,
@@ -119,10 +123,31 @@ class EpisodeRecorder:
         return {"followers": followers, "fleet": fleet}
 
 
+def json_ready(x):
+    """``x`` for ``json.dumps(..., allow_nan=False)``: NaN as None (JSON ``null``), numpy scalars and arrays as
+    Python numbers and lists."""
+    if isinstance(x, np.ndarray):
+        return json_ready(x.tolist())
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        x = x.item()
+    if isinstance(x, float) and math.isnan(x):
+        return None
+    if isinstance(x, dict):
+        return {k: json_ready(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_ready(v) for v in x]
+    return x
+
+
+#: The table's "max err" reads the largest tracking error after this long [s]: the followers start off
+#: their targets (the start offset), which would otherwise be every follower's maximum.
+AFTER_START = 10.0
+
+
 def format_table(summary: dict) -> str:
     """The summary as a plain-text table."""
-    cols = ["mean_tracking_error", "max_tracking_error", "min_vehicle_distance", "collisions", "smoothness", "saturation"]
-    head = ["agent", "mean err [m]", "max err [m]", "min dist [m]", "collisions", "smoothness", "saturation"]
+    cols = ["mean_tracking_error", "max_tracking_error_after_start", "min_vehicle_distance", "collisions", "smoothness", "saturation"]
+    head = ["agent", "mean err [m]", f"max err after {AFTER_START:.0f} s [m]", "min dist [m]", "collisions", "smoothness", "saturation"]
     rows = [head]
     for agent, m in summary["followers"].items():
         rows.append([agent] + [f"{m[c]:.3f}" if isinstance(m[c], float) else str(m[c]) for c in cols])

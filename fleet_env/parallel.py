@@ -225,6 +225,8 @@ class FleetParallelEnv(ParallelEnv):
     def render(self):
         if self.render_mode is None:
             return None
+        if self.engine.copies[0] is None:
+            raise RuntimeError("render() called before reset(): there is no state to draw yet; call reset() first")
         if self._renderer is None:
             from fleet_env.render import Renderer
 

@@ -111,3 +111,51 @@ def test_render_none_returns_none_and_pygame_is_lazy():
     env.reset(seed=0)
     assert env.render() is None
     assert "fleet_env.render" not in sys.modules or "pygame" in sys.modules
+
+
+def test_follower_env_gives_the_experts_action_and_says_when_it_ended():
+    import gymnasium as gym
+
+    from fleet_env.control.expert import ExpertPolicy
+
+    env = gym.make("fleet_env/Follower-v2", max_steps=5)
+    obs, info = env.reset(seed=0)
+    twin = fleet_env.parallel_env("paper", max_steps=5)
+    expert = ExpertPolicy(twin)
+    o, i = twin.reset(seed=0)
+    for _ in range(5):
+        want = expert.act(o, i)
+        np.testing.assert_array_equal(info["expert_action"], want["follower_0"])
+        obs, _, term, trunc, info = env.step(info["expert_action"])
+        o, _, _, _, i = twin.step(want)
+        np.testing.assert_array_equal(obs, o["follower_0"])
+    assert trunc
+    with pytest.raises(RuntimeError, match="ended"):
+        env.unwrapped.step(np.zeros(2, dtype=np.float32))
+
+
+def test_render_before_reset_is_a_clear_error():
+    env = fleet_env.parallel_env("paper", render_mode="rgb_array")
+    with pytest.raises(RuntimeError, match="before reset"):
+        env.render()
+
+
+def test_demo_reports_the_gifs_frames_and_writes_strict_json(tmp_path, capsys):
+    pytest.importorskip("PIL")
+    from PIL import Image
+
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    assert main(["demo", "--max-steps", "40", "--gif-every", "1", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    with Image.open(tmp_path / "episode.gif") as gif:
+        assert f"({gif.n_frames} frames)" in out
+    def no_nan(name):
+        raise AssertionError(f"{name} in metrics.json")
+    summary = json.loads((tmp_path / "metrics.json").read_text(), parse_constant=no_nan)
+    assert summary["fleet"]["max_tracking_error_after_start"] is None  # 4 s: nothing after the first 10 s
+    assert "max err after 10 s" in out
+
+
+def test_reproduce_rejects_a_non_positive_horizon(capsys):
+    assert main(["reproduce", "--max-steps", "0"]) == 2
+    assert "--max-steps" in capsys.readouterr().err
