@@ -77,6 +77,10 @@ class Engine:
         self.sensors = [self.lidar]
         self.layout = terms.layout(oc)
         self.obs_low, self.obs_high = terms.bounds(vm.VehicleParams(), oc)
+        from fleet_env.state import state_bounds, state_layout
+
+        self.state_layout = state_layout(self.spec.n_followers)
+        self.state_low, self.state_high = state_bounds(vm.VehicleParams(), 2.0 * oc.max_vehicle_distance, self.spec.n_followers)
         K, N = self.n_copies, self.n_followers
         V = N + 1
         self.rngs: list[np.random.Generator | None] = [None] * K
@@ -158,6 +162,12 @@ class Engine:
         tg, preview = fm.batch_targets(self.trajectories, idx, v_leader, F, rate, accel, (goal, self.config.observation.preview_times))
         sel = slice(None) if idx is None else idx
         self.target_pose[sel], self.target_v[sel], self.target_omega[sel], self.preview[sel] = tg.pose, tg.v, tg.omega, preview
+
+    def state(self, idx=None) -> np.ndarray:
+        """The global state (k, D) of the copies ``idx`` (None: all): :mod:`fleet_env.state`."""
+        from fleet_env.state import global_state
+
+        return global_state(self, idx)
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> StepOutput:

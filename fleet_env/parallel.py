@@ -59,6 +59,13 @@ Defaults: w_tracking 1, tracking_clip 5 m, w_heading 0.2, w_smoothness 0.1, coll
   colliders are held at their last free pose and the episode goes on;
 * truncated (all agents): after ``max_steps`` steps (default: the scenario's horizon).
 
+## State
+
+``env.state()`` (``env.state_space``, ``env.state_layout``): the global state for centralised critics,
+6 + 14 N values in the leader's frame (every vehicle's pose and command, every target's pose and
+velocity, the formation, whether it is changing, the route progress); :mod:`fleet_env.state` lists the
+terms and bounds.
+
 ## Conditions
 
 ``conditions`` (:class:`fleet_env.conditions.ConditionsConfig`, all off by default): the target entries of
@@ -136,6 +143,9 @@ class FleetParallelEnv(ParallelEnv):
         # each agent its own space objects (seeding one does not re-seed the others)
         self._obs_spaces = {a: spaces.Box(low, high, dtype=np.float32) for a in self.possible_agents}
         self._act_spaces = {a: spaces.Box(-1.0, 1.0, (2,), dtype=np.float32) for a in self.possible_agents}
+        # the global state for centralised critics (fleet_env.state: every vehicle, target and the phase)
+        self.state_space = spaces.Box(self.engine.state_low, self.engine.state_high, dtype=np.float32)
+        self.state_layout = self.engine.state_layout
         self._renderer = None
         self.metadata = dict(self.metadata, render_fps=int(round(1.0 / self.engine.dt)))
 
@@ -147,6 +157,11 @@ class FleetParallelEnv(ParallelEnv):
     def action_space(self, agent: str) -> spaces.Box:
         self._check_agent(agent)
         return self._act_spaces[agent]
+
+    def state(self) -> np.ndarray:
+        """The global state (``state_space``; its terms and bounds: :mod:`fleet_env.state`)."""
+        self._copy()
+        return self.engine.state(None)[0]
 
     def _check_agent(self, agent) -> None:
         if agent not in self.possible_agents:

@@ -57,6 +57,7 @@ class FleetVectorEnv:
         shape = (self.num_envs, self.n_followers)
         self.observation_space = spaces.Box(np.broadcast_to(low, shape + low.shape), np.broadcast_to(high, shape + high.shape), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape + (2,), dtype=np.float32)
+        self.single_state_space = spaces.Box(self.engine.state_low, self.engine.state_high, dtype=np.float32)
         self.done = np.ones(self.num_envs, dtype=bool)  # every copy waits for its first reset
         self.episode = np.zeros(self.num_envs, dtype=int)  # episodes started per copy
         self._last = None  # (obs, infos) of the last step or reset
@@ -129,6 +130,10 @@ class FleetVectorEnv:
             obs, infos = self.reset_copies(ended)
             infos = dict(infos, **final)
         return obs, out.reward, out.terminated, out.truncated, infos
+
+    def state(self) -> np.ndarray:
+        """Every copy's global state (num_envs, D) (:mod:`fleet_env.state`)."""
+        return self.engine.state(None)
 
     def copy_view(self, c: int) -> "CopyView":
         """Copy ``c`` seen as one env (read-only: ``leader``, ``world``, ``scenario``, ``params``, ``dt``,

@@ -512,3 +512,34 @@ def test_seeding_one_agents_space_leaves_the_others_alone():
     one.action_space("follower_0").seed(1)  # only in the first env
     assert one.action_space("follower_1").sample().tolist() == two.action_space("follower_1").sample().tolist()
     assert one.observation_space("follower_0") is not one.observation_space("follower_1")
+
+
+def test_the_global_state_is_bounded_and_says_what_its_layout_says():
+    env = fleet_env.parallel_env("random", scenario_options={"n_followers": 3})
+    env.reset(seed=2)
+    rng = np.random.default_rng(0)
+    L = env.state_layout
+    assert env.state_space.shape == (6 + 14 * 3,) and np.isfinite(env.state_space.low).all()
+    for _ in range(30):
+        if not env.agents:
+            break
+        env.step(_random_actions(env, rng))
+        s = env.state()
+        assert env.state_space.contains(s)
+        # follower 1's position in the leader's frame, from the world's poses
+        (xL, yL, thL), (x, y, _) = env.world.pose[0], env.world.pose[2]
+        c, si = np.cos(thL), np.sin(thL)
+        np.testing.assert_allclose(s[L["follower_position"]][2:4], [c * (x - xL) + si * (y - yL), -si * (x - xL) + c * (y - yL)], atol=1e-4)
+        np.testing.assert_allclose(s[L["formation"]].reshape(-1, 2), env.leader.formation, atol=1e-5)
+    aec = fleet_env.env("paper")
+    aec.reset(seed=0)
+    assert aec.state().shape == aec.state_space.shape == (34,)
+    venv = fleet_env.vector_env(2, "paper")
+    venv.reset(seed=0)
+    np.testing.assert_array_equal(venv.state()[0], _state_after_reset())
+
+
+def _state_after_reset():
+    env = fleet_env.parallel_env("paper")
+    env.reset(seed=0)
+    return env.state()
