@@ -66,7 +66,7 @@ def env_config(scenario, overrides: dict, caller: str = "parallel_env") -> "EnvC
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Per-follower reward (env v1), each term reported in ``infos[agent]["reward_terms"]``.
+    """Per-follower reward (env v1), each term reported in ``infos[agent]["reward_<term>"]``.
 
     With the proximity p = 1 - min(d, tracking_clip) / tracking_clip in [0, 1] (d: distance to the target)::
 

@@ -96,7 +96,9 @@ class Engine:
         self.hit = np.zeros((K, V), dtype=bool)
         # the obstacles' enclosing ellipses, padded to the most of any copy (NaN rows: padding)
         self.n_obstacles = np.zeros(K, dtype=int)
-        self._ell_centre, self._ell_shape = np.zeros((K, 0), dtype=complex), np.zeros((K, 0, 3))
+        # rows for the most obstacles a layout of this spec can hold, so the infos keep one shape
+        cap = len(self.fixed.scene.obstacles) if self.fixed is not None else int(getattr(self.spec, "max_obstacles", 0))
+        self._ell_centre, self._ell_shape = np.full((K, cap), np.nan, dtype=complex), np.full((K, cap, 3), np.nan)
         self._bound_params = None
         self.dt = vm.T_S
         self.trajectories = fm.Trajectories(K)  # the leaders' recorded paths, one row per copy
@@ -322,13 +324,14 @@ class Engine:
         return terminated, truncated, end | time_up
 
     def _infos(self, idx, view: terms.View, reward_terms: dict) -> dict:
-        """Numeric infos with a copy axis (see the env docstring's table)."""
+        """Numeric infos with a copy axis, one level of named arrays (see the env docstring's table)."""
         sel = slice(None) if idx is None else idx
         ids = self._copy_ids(idx)
         leaders = [self.copies[c].leader for c in ids]
         pose = self.pose[sel]
         k, V = pose.shape[:2]
         ellipses = frames_batch(self._ell_centre[sel], self._ell_shape[sel], pose[:, 1:, 0] + 1j * pose[:, 1:, 1], pose[:, 1:, 2])
+        np.nan_to_num(ellipses, copy=False, nan=0.0)  # rows past a copy's obstacles: zeros (equality checks see NaN != NaN)
         tv = np.empty((k, V - 1, 2))
         tv[..., 0], tv[..., 1] = self.target_v[sel], self.target_omega[sel]
         cmd = np.empty((k, V - 1, 2))
@@ -340,7 +343,7 @@ class Engine:
             "nearest_vehicle_distance": self._nearest,
             "collision": view.collided.copy(),
             "command": cmd,
-            "reward_terms": reward_terms,
+            **{f"reward_{name}": value for name, value in reward_terms.items()},
             "broadcast_age": np.array([self.copies[c].channel.age for c in ids]),
             "step": self.step_count[sel].copy(),
             "formation": np.array([L.formation for L in leaders]),

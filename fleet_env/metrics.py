@@ -46,7 +46,7 @@ class EpisodeRecorder:
         self.progress = 0.0
         self.steps = 0
         if infos:
-            self.formations.append(next(iter(infos.values()))["fleet"]["formation"])
+            self.formations.append(next(iter(infos.values()))["formation"])
 
     def record(self, infos: dict, rewards: dict | None = None) -> None:
         self.steps += 1
@@ -58,7 +58,7 @@ class EpisodeRecorder:
             row["cmd"].append(np.asarray(info["command"], dtype=float))
             row["rew"].append(0.0 if rewards is None else float(rewards.get(agent, 0.0)))
         if infos:
-            fleet = next(iter(infos.values()))["fleet"]
+            fleet = next(iter(infos.values()))  # the fleet's entries are the same in every agent's info
             self.formations.append(fleet["formation"])
             self.reconfiguring.append(bool(fleet["reconfiguring"]))
             self.progress = float(fleet["route_progress"])

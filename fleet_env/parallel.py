@@ -36,7 +36,7 @@ Missing neighbours (fewer than k other vehicles) read (max_vehicle_distance, 0, 
 
 Per follower, the sum of the terms of :data:`fleet_env.terms.REWARD`, each weighted by the
 ``RewardConfig`` weight of the same name (:func:`fleet_env.terms.reward_weights`) and reported in
-``infos[agent]["reward_terms"]``. Every step
+``infos[agent]["reward_<term>"]``. Every step
 without a contact earns >= 0, so no policy gains by ending an episode early; the shaping terms live inside
 the proximity p = 1 - min(d, tracking_clip) / tracking_clip (d: distance to the target), so a follower far
 from its target earns nothing from them:
@@ -75,13 +75,20 @@ Rewards, infos and metrics always use the true targets and poses.
 
 ## Infos
 
-``infos[agent]``: ``target_pose`` (3,), ``target_velocity`` (v_T, omega_T), ``tracking_error`` [m],
-``nearest_vehicle_distance`` [m, centre to centre], ``collision`` (bool, this step, any contact of this
-follower), ``command`` (v, gamma) applied, ``reward_terms``, ``broadcast_age`` (steps since the target broadcast this
-follower holds was sent; 0 on the ideal link), ``fleet`` (shared: step, formation (N, 2),
-reconfiguring, route_progress [0, 1], leader_done) and ``privileged`` = {``obstacle_ellipses``: (M, 5)
-enclosing ellipses (cx, cy, A, B, Omega) in the follower's frame} (true shapes; a policy that uses them is
-not sensor-only).
+``infos[agent]`` is one level of numbers and fixed-shape arrays (what TorchRL and other clients can spec):
+
+| key | meaning |
+|---|---|
+| target_pose (3,), target_velocity (2,) | the virtual target (x_T, y_T, theta_T) and (v_T, omega_T) |
+| tracking_error | distance to the target [m] |
+| nearest_vehicle_distance | to the nearest other vehicle [m, centre to centre] |
+| collision | bool: a contact of this follower this step |
+| command (2,) | (v, gamma) applied |
+| reward_tracking, reward_heading, reward_smoothness, reward_collision | the weighted reward terms |
+| broadcast_age | steps since the target broadcast this follower holds was sent (0 on the ideal link) |
+| obstacle_ellipses (M, 5) | privileged: the obstacles' enclosing ellipses (cx, cy, A, B, Omega) in the follower's frame (true shapes: a policy that uses them is not sensor-only); M is the most obstacles the scenario can hold, rows past ``n_obstacles`` are zeros |
+| n_obstacles | how many of those rows are obstacles |
+| step, formation (N, 2), reconfiguring, route_progress [0, 1], leader_done, leader_pose (3,) | the fleet's (the same in every agent's info) |
 
 ## Arguments
 
@@ -93,6 +100,9 @@ ValueError, each listing the valid ones.
 
 ## Version history
 
+* v2 (issue 13): infos one level of numbers and fixed-shape arrays (``reward_<term>`` for
+  ``reward_terms``, the ``fleet`` and ``privileged`` entries at the top level, obstacle rows padded to a
+  fixed count); a global ``state()``; observations, rewards and dynamics unchanged.
 * v2 (issue 12): the same env on the batched engine (:mod:`fleet_env.engine`; :func:`fleet_env.vector_env`
   steps many copies at once); observations, rewards and infos unchanged (checked against outputs recorded
   before it), so v2 models carry over.

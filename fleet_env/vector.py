@@ -3,9 +3,9 @@
 Arrays throughout, copies first: ``reset(seed)`` -> ``(obs, infos)`` with ``obs`` of shape (num_envs, N, D);
 ``step(actions)`` with ``actions`` (num_envs, N, 2) -> ``(obs, rewards, terminations, truncations, infos)``,
 the last four (num_envs, N) arrays and ``infos`` a dict of arrays with the copy axis first (the
-single env's info leaves: ``target_pose`` (num_envs, N, 3), ``tracking_error`` (num_envs, N), ``reward_terms``
-{name: (num_envs, N)}, ``formation`` (num_envs, N, 2), ``obstacle_ellipses`` (num_envs, N, M, 5) padded
-with NaN rows to the most obstacles of any copy, ``n_obstacles`` (num_envs,), ...).
+single env's info names: ``target_pose`` (num_envs, N, 3), ``tracking_error`` (num_envs, N),
+``reward_tracking`` (num_envs, N), ..., ``formation`` (num_envs, N, 2), ``obstacle_ellipses``
+(num_envs, N, M, 5) with zero rows beyond each copy's ``n_obstacles`` (num_envs,), ...).
 
 * Seeding: ``reset(seed=s)`` seeds copy k with ``s + k``; copy k then behaves exactly as
   ``fleet_env.parallel_env`` reset with ``seed=s + k`` (same observations, rewards, ends and infos) until
@@ -159,49 +159,18 @@ class CopyView:
     agents = property(lambda self: [] if self._venv.done[self._c] else list(self._venv.possible_agents))
 
 
+#: Infos shared by the fleet (the same for every agent of a copy): copy-level arrays in the batch.
+FLEET_KEYS = ("step", "reconfiguring", "route_progress", "leader_done", "leader_pose", "formation", "n_obstacles")
+
+
 def agent_infos(b: dict, c: int, agents) -> dict:
-    """Copy ``c``'s infos as the single env gives them ({agent: {...}}) from a batch of numeric infos."""
-    m = int(b["n_obstacles"][c])
-    fleet = {
-        "step": int(b["step"][c]),
-        "formation": b["formation"][c],
-        "reconfiguring": bool(b["reconfiguring"][c]),
-        "route_progress": float(b["route_progress"][c]),
-        "leader_done": bool(b["leader_done"][c]),
-        "leader_pose": b["leader_pose"][c],
-    }
-    err, near, hit = b["tracking_error"][c].tolist(), b["nearest_vehicle_distance"][c].tolist(), b["collision"][c].tolist()
-    age = b["broadcast_age"][c].tolist()
-    rt = {name: v[c].tolist() for name, v in b["reward_terms"].items()}
+    """Copy ``c``'s infos as the single env gives them, {agent: {name: number or fixed-shape array}}, from
+    a batch of numeric infos (the fleet's entries repeated for every agent)."""
+    fleet = {k: b[k][c] for k in FLEET_KEYS}
+    fleet = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in fleet.items()}
+    per = {k: v[c] for k, v in b.items() if k not in FLEET_KEYS}
+    lists = {k: v.tolist() for k, v in per.items() if v.ndim == 1}  # one number per agent
     return {
-        a: {
-            "target_pose": b["target_pose"][c, i],
-            "target_velocity": b["target_velocity"][c, i],
-            "tracking_error": err[i],
-            "nearest_vehicle_distance": near[i],
-            "collision": hit[i],
-            "command": b["command"][c, i],
-            "reward_terms": {name: v[i] for name, v in rt.items()},
-            "broadcast_age": age[i],
-            "fleet": fleet,
-            "privileged": {"obstacle_ellipses": b["obstacle_ellipses"][c, i, :m]},
-        }
+        a: {**{k: (lists[k][i] if k in lists else per[k][i]) for k in per}, **fleet}
         for i, a in enumerate(agents)
     }
-
-
-def _merge_rows(dst: dict, src: dict, rows: np.ndarray) -> dict:
-    """``dst``'s arrays with ``rows`` replaced by ``src``'s (a new dict; padded obstacle axes widened)."""
-    out = {}
-    for key, value in dst.items():
-        if isinstance(value, dict):
-            out[key] = _merge_rows(value, src[key], rows)
-            continue
-        new = src[key]
-        if value.shape[1:] != new.shape[1:]:  # obstacle_ellipses: pad both to the wider obstacle axis
-            m = max(value.shape[2], new.shape[2])
-            value, new = (np.pad(a, ((0, 0), (0, 0), (0, m - a.shape[2]), (0, 0)), constant_values=np.nan) for a in (value, new))
-        value = value.copy()
-        value[rows] = new
-        out[key] = value
-    return out

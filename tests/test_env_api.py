@@ -130,10 +130,11 @@ def test_action_mapping_and_infos():
     np.testing.assert_allclose(infos["follower_0"]["command"], [p.v_max, -p.gamma_max])
     np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.5 * p.gamma_max])
     info = infos["follower_0"]
-    for key in ("target_pose", "target_velocity", "tracking_error", "nearest_vehicle_distance", "collision", "reward_terms", "privileged"):
+    for key in ("target_pose", "target_velocity", "tracking_error", "nearest_vehicle_distance", "collision", "obstacle_ellipses"):
         assert key in info
-    assert rewards["follower_0"] == pytest.approx(sum(info["reward_terms"].values()))
-    assert info["privileged"]["obstacle_ellipses"].shape == (1, 5)
+    assert rewards["follower_0"] == pytest.approx(sum(info[f"reward_{k}"] for k in ("tracking", "heading", "smoothness", "collision")))
+    assert info["obstacle_ellipses"].shape == (1, 5) and info["n_obstacles"] == 1
+    assert all(not isinstance(v, dict) for v in info.values())  # one level: numbers and arrays
 
 
 def test_privileged_ellipses_are_the_scene_ellipses_in_each_followers_frame():
@@ -150,7 +151,10 @@ def test_privileged_ellipses_are_the_scene_ellipses_in_each_followers_frame():
         _, _, _, _, infos = env.step(_random_actions(env, rng))
         frames = to_frames(world, env.world.pose[1:])
         for i, agent in enumerate(env.possible_agents):
-            ell = infos[agent]["privileged"]["obstacle_ellipses"]
+            full = infos[agent]["obstacle_ellipses"]
+            m = infos[agent]["n_obstacles"]
+            assert m == len(world) and (full[m:] == 0).all() and len(full) == env.spec_.max_obstacles
+            ell = full[:m]
             np.testing.assert_allclose(ell, frames[i], rtol=0, atol=1e-12)
             x, y, th = env.world.pose[i + 1]
             c, s = np.cos(th), np.sin(th)
@@ -225,10 +229,10 @@ def test_rewards_are_never_negative_without_a_contact():
             for a, r in rewards.items():
                 if infos[a]["collision"]:
                     contact += 1
-                    assert r < 0, (seed, a, infos[a]["reward_terms"])
+                    assert r < 0, (seed, a, infos[a])
                 else:
                     free += 1
-                    assert 0.0 <= r <= 1.3 + 1e-12, (seed, a, infos[a]["reward_terms"])
+                    assert 0.0 <= r <= 1.3 + 1e-12, (seed, a, infos[a])
     assert free > 1000 and contact > 10  # both kinds of step were seen
 
 
@@ -410,7 +414,8 @@ def test_reward_terms_follow_their_formulas():
     for _ in range(30):
         obs, rewards, _, _, infos = env.step(_random_actions(env, rng))
         for a in env.possible_agents:
-            info, terms = infos[a], infos[a]["reward_terms"]
+            info = infos[a]
+            terms = {k: info[f"reward_{k}"] for k in ("tracking", "heading", "smoothness", "collision")}
             near = 1.0 - min(info["tracking_error"], rc.tracking_clip) / rc.tracking_clip
             seen_near |= near > 0.1
             assert terms["tracking"] == pytest.approx(rc.w_tracking * near)

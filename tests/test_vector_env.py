@@ -25,8 +25,9 @@ def _single_infos(env, infos):
         "tracking_error": np.array([infos[x]["tracking_error"] for x in a]),
         "command": np.stack([infos[x]["command"] for x in a]),
         "collision": np.array([infos[x]["collision"] for x in a]),
-        "formation": infos[a[0]]["fleet"]["formation"],
-        "leader_pose": infos[a[0]]["fleet"]["leader_pose"],
+        "formation": infos[a[0]]["formation"],
+        "leader_pose": infos[a[0]]["leader_pose"],
+        "obstacle_ellipses": np.stack([infos[x]["obstacle_ellipses"] for x in a]),
     }
 
 

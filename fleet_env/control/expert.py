@@ -12,7 +12,8 @@ Everything is computed in each follower's own frame from its observation:
 * anticipatory avoidance: an obstacle counts once it cuts the polyline follower -> target -> the target's
   previewed path (the observation's ``target_path``), with the selector's release hysteresis
   (:class:`fleet_env.control.limit_cycle.AvoidanceSelector`);
-* obstacles: ``"oracle"`` reads the true enclosing ellipses from ``infos[agent]["privileged"]``;
+* obstacles: ``"oracle"`` reads the true enclosing ellipses from ``infos[agent]["obstacle_ellipses"]`` (the
+  first ``n_obstacles`` rows);
   ``"lidar"`` uses only the observation: it clusters the scan, drops the points on the observed
   neighbours, and fits ellipses (SPEC 6's substitute). Its avoidance memory is carried between steps by
   dead reckoning with the follower's own (v, gamma) and the shared kinematics (:func:`fleet_env.vehicle.arc_pose`).
@@ -78,7 +79,7 @@ class ExpertPolicy:
                 raise ValueError("ExpertPolicy(perception='oracle') needs the env's infos (privileged obstacle ellipses)")
             obs = np.stack([np.asarray(observations[a]) for a in agents])[None]
             rows = [(0, self.agents.index(a)) for a in agents]
-            ell = None if self.perception != "oracle" else [[infos[a]["privileged"]["obstacle_ellipses"] for a in agents]]
+            ell = None if self.perception != "oracle" else [[infos[a]["obstacle_ellipses"][: infos[a]["n_obstacles"]] for a in agents]]
             actions = self._act(obs, rows, ell)[0]
             return {a: actions[j] for j, a in enumerate(agents)}
         obs = np.asarray(observations)

@@ -175,6 +175,11 @@ class RandomSpec:
         if not (_real(self.corridor_probability) and 0.0 <= self.corridor_probability <= 1.0):
             raise ValueError(f"corridor_probability must lie in [0, 1], got {self.corridor_probability!r}")
 
+    @property
+    def max_obstacles(self) -> int:
+        """The most obstacles a layout can hold (the infos' obstacle rows are padded to it)."""
+        return self.route_obstacles + self.field_obstacles + self.lane_obstacles
+
     # ------------------------------------------------------------------ pieces
     def _formation(self, rng, vehicle: VehicleParams, d_min: float):
         n = self.n_followers

@@ -41,12 +41,17 @@ def cases():
 
 def flat_info(info: dict) -> np.ndarray:
     """Every numeric leaf of one agent's info, in a fixed order, as float64."""
-    fleet = info["fleet"]
+    if "fleet" in info:  # the layout before issue 13: nested fleet, privileged and reward_terms entries
+        fleet, ellipses = info["fleet"], info["privileged"]["obstacle_ellipses"]
+        rewards = [info["reward_terms"][k] for k in ("tracking", "heading", "smoothness", "collision")]
+    else:
+        fleet, ellipses = info, info["obstacle_ellipses"][: info["n_obstacles"]]
+        rewards = [info[f"reward_{k}"] for k in ("tracking", "heading", "smoothness", "collision")]
     parts = [
         info["target_pose"], info["target_velocity"], [info["tracking_error"], info["nearest_vehicle_distance"]],
-        [float(info["collision"])], info["command"], [info["reward_terms"][k] for k in ("tracking", "heading", "smoothness", "collision")],
+        [float(info["collision"])], info["command"], rewards,
         [info["broadcast_age"], fleet["step"], float(fleet["reconfiguring"]), fleet["route_progress"], float(fleet["leader_done"])],
-        np.ravel(fleet["formation"]), fleet["leader_pose"], np.ravel(info["privileged"]["obstacle_ellipses"]),
+        np.ravel(fleet["formation"]), fleet["leader_pose"], np.ravel(ellipses),
     ]
     return np.concatenate([np.asarray(p, dtype=float).ravel() for p in parts])
 
