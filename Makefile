@@ -25,6 +25,7 @@ demo: $(VENV)/.demo
 	SDL_VIDEODRIVER=$${SDL_VIDEODRIVER:-dummy} $(BIN)/fleet-env demo --out out/demo
 
 test: $(VENV)/.installed
+	$(BIN)/python -m ruff check fleet_env baselines training tests benchmarks
 	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest -n 2
 
 # the benchmarks run in their own venv: the peers (VMAS, MPE2) pull packages that clash with the render extra

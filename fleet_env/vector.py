@@ -174,3 +174,18 @@ def agent_infos(b: dict, c: int, agents) -> dict:
         a: {**{k: (lists[k][i] if k in lists else per[k][i]) for k in per}, **fleet}
         for i, a in enumerate(agents)
     }
+
+
+def _merge_rows(dst: dict, src: dict, rows: np.ndarray) -> dict:
+    """``dst``'s arrays with ``rows`` replaced by ``src``'s (a new dict; a wider obstacle axis, from a
+    scenario whose layouts grew past their declared most, pads both with zero rows)."""
+    out = {}
+    for key, value in dst.items():
+        new = src[key]
+        if value.shape[1:] != new.shape[1:]:  # obstacle_ellipses only
+            m = max(value.shape[2], new.shape[2])
+            value, new = (np.pad(a, ((0, 0), (0, 0), (0, m - a.shape[2]), (0, 0))) for a in (value, new))
+        value = value.copy()
+        value[rows] = new
+        out[key] = value
+    return out

@@ -136,3 +136,29 @@ print(h.hexdigest())
 def test_the_same_seed_gives_the_same_run_in_other_processes():
     runs = {subprocess.run([sys.executable, "-c", _SCRIPT], capture_output=True, text=True, check=True).stdout for _ in range(2)}
     assert len(runs) == 1
+
+
+def test_copies_that_end_at_different_steps_reset_on_their_own():
+    """Copy 1 drives follower_1 into follower_0 and ends early; copy 0 goes on: the partial auto-reset
+    leaves copy 0's rows alone and gives copy 1 the single env's next episode."""
+    venv = fleet_env.vector_env(2, "paper", max_steps=300)
+    singles = [fleet_env.parallel_env("paper", max_steps=300) for _ in range(2)]
+    obs, _ = venv.reset(seed=5)
+    for k, e in enumerate(singles):
+        e.reset(seed=5 + k)
+    crash = np.array([[-1.0, 0.0], [1.0, -1.0]])
+    ended_at = None
+    for t in range(120):
+        acts = np.stack([np.zeros((2, 2)), crash])
+        obs, rew, term, trunc, infos = venv.step(acts)
+        for k, e in enumerate(singles):
+            o, r, *_ = e.step({a: acts[k, j] for j, a in enumerate(e.possible_agents)})
+            if not e.agents:
+                assert k == 1 and infos["_final_obs"].tolist() == [False, True]
+                ended_at = t
+                np.testing.assert_array_equal(infos["final_obs"][1], np.stack([o[a] for a in e.possible_agents]))
+                o, _ = e.reset()
+            np.testing.assert_array_equal(obs[k], np.stack([o[a] for a in e.possible_agents]))
+        if ended_at is not None and t > ended_at + 3:
+            break
+    assert ended_at is not None and not venv.done.any()
