@@ -161,13 +161,25 @@ def _train(args) -> int:
 
             config = train_bc(args.scenario, args.episodes, args.out, args.epochs, args.dagger, args.dagger_episodes,
                               seed=args.seed, batch_size=args.batch_size, learning_rate=args.lr, workers=args.workers,
-                              max_steps=args.max_steps)
+                              max_steps=args.max_steps, dataset=args.dataset)
             config.pop("losses", None)
     except UsageError as exc:
         print(f"fleet-env train {args.algo}: {exc}", file=sys.stderr)
         return 2
     print(json.dumps(config, indent=2, default=str))
     print(f"saved {args.out}")
+    return 0
+
+
+def _record(args) -> int:
+    from training.datasets import record_minari
+
+    try:
+        ds = record_minari(args.dataset_id, args.scenario, args.episodes, args.seed, args.max_steps)
+    except UsageError as exc:
+        print(f"fleet-env record: {exc}", file=sys.stderr)
+        return 2
+    print(f"recorded {ds.total_episodes} episodes, {ds.total_steps} steps as the Minari dataset {args.dataset_id!r}")
     return 0
 
 
@@ -282,7 +294,14 @@ def main(argv: list[str] | None = None) -> int:
     bc.add_argument("--lr", type=float, default=1e-3, help="learning rate (cosine decay over each round)")
     bc.add_argument("--workers", type=int, default=1, help="processes recording episodes")
     bc.add_argument("--seed", type=int, default=0, help="seed of the network and of the training seeds")
+    bc.add_argument("--dataset", default=None, help="a Minari dataset id (fleet-env record) to learn from instead of recording")
     _train_options(bc, "models/bc")
+    rec = sub.add_parser("record", help="record expert demonstrations as a Minari dataset (needs the minari extra)")
+    rec.add_argument("--dataset-id", required=True, help="Minari dataset id, namespace/name-vN (e.g. fleet/paper-expert-v0)")
+    rec.add_argument("--scenario", default="paper", help="scenario name (default paper)")
+    rec.add_argument("--episodes", type=int, default=10, help="episodes (reset seeds seed, seed + 1, ...; default 10)")
+    rec.add_argument("--seed", type=int, default=0, help="first reset seed (default 0)")
+    rec.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps")
     rep = sub.add_parser("reproduce", help="the paper's Sec. VI experiment: figures and checked claims")
     rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     rep.add_argument("--max-steps", type=int, default=None, help="cut the episode (default: the full scenario)")
@@ -299,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
         return bench_main(args)
     if args.command == "reproduce":
         return _reproduce(args)
+    if args.command == "record":
+        return _record(args)
     if args.command == "paper-numbers":
         if not (math.isfinite(args.seconds) and args.seconds > 0):
             parser.error("--seconds must be positive")

@@ -2,6 +2,7 @@
 
 import warnings
 
+import numpy as np
 import pytest
 
 import fleet_env
@@ -23,3 +24,29 @@ def test_torchrl_wraps_the_env_checks_its_specs_and_rolls_out(scenario, kwargs):
     assert td["state"].shape == (45,) + plain.state_space.shape
     assert td["follower", "observation"].shape == (45, plain.n_followers) + plain.observation_space("follower_0").shape
     assert td["next", "follower", "info", "tracking_error"].shape == (45, plain.n_followers)
+
+
+def test_record_writes_a_minari_dataset_that_train_bc_reads(tmp_path, monkeypatch):
+    pytest.importorskip("minari")
+    pytest.importorskip("stable_baselines3")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    from fleet_env.cli import main
+    from training.bc import train_bc
+    from training.datasets import load_minari
+
+    assert main(["record", "--dataset-id", "fleet/paper-test-v0", "--episodes", "2", "--max-steps", "40"]) == 0
+    data = load_minari("fleet/paper-test-v0")
+    assert data["obs"].shape == (80, 41) and data["actions"].shape == (80, 2)
+    # the actions are the expert's for those observations
+    from fleet_env.control.expert import ExpertPolicy
+
+    env = fleet_env.parallel_env("paper", max_steps=40)
+    expert = ExpertPolicy(env)
+    obs, infos = env.reset(seed=0)
+    for t in range(40):
+        act = expert.act(obs, infos)
+        np.testing.assert_array_equal(data["actions"][t], act["follower_0"])
+        obs, _, _, _, infos = env.step(act)
+    config = train_bc("paper", out=tmp_path / "bc", epochs=2, dataset="fleet/paper-test-v0", max_steps=40, progress=False)
+    assert config["samples"] == 80 and (tmp_path / "bc" / "model.zip").exists()
+    assert main(["record", "--dataset-id", "fleet/paper-test-v0", "--episodes", "1"]) == 2  # it exists already

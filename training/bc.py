@@ -149,10 +149,13 @@ def train_bc(
     max_steps: int | None = None,
     workers: int = 1,
     progress: bool = True,
+    dataset: str | None = None,
     **env_kwargs,
 ) -> dict:
     """BC (+ ``dagger`` DAgger rounds) on ``scenario`` (one name or a mixture, :mod:`training.mixture`);
-    returns the run's config, also saved as ``config.json`` beside the model."""
+    returns the run's config, also saved as ``config.json`` beside the model. With ``dataset`` (a Minari
+    dataset id, :mod:`training.datasets`) the first round's samples come from it instead of recording;
+    ``scenario`` still gives the spaces and any DAgger rounds."""
     import torch
     from stable_baselines3 import PPO
 
@@ -171,8 +174,15 @@ def train_bc(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    data = record(parts, episodes, seed, workers=workers, progress=progress)
+    if dataset is not None:
+        from training.datasets import load_minari
+
+        data = load_minari(dataset)
+    else:
+        data = record(parts, episodes, seed, workers=workers, progress=progress)
     vec = make_vec_env(scenario, len(parts), **env_kwargs)  # for the spaces and the scaling statistics
+    if data["obs"].shape[1:] != vec.observation_space.shape:
+        raise UsageError(f"the dataset's observations have shape {data['obs'].shape[1:]}, the scenario's {vec.observation_space.shape}")
     vec.obs_rms.mean = data["obs"].mean(axis=0).astype(np.float64)
     vec.obs_rms.var = data["obs"].var(axis=0).astype(np.float64)
     vec.obs_rms.count = len(data["obs"])
@@ -190,7 +200,7 @@ def train_bc(
         data = {k: np.concatenate([data[k], more[k]]) for k in data}
         rounds.append(fit(r))
     np.savez_compressed(out / "demos.npz", **data)
-    config = {"algo": "bc", "scenario": mixture.label(parts), "episodes": episodes, "epochs": epochs, "dagger": dagger,
+    config = {"algo": "bc", "scenario": mixture.label(parts), "dataset": dataset, "episodes": episodes, "epochs": epochs, "dagger": dagger,
               "dagger_episodes": dagger_episodes, "seed": seed, "samples": int(len(data["obs"])),
               "loss_first": rounds[0][0], "loss_last": rounds[-1][-1], "losses": rounds,
               "env_kwargs": env_kwargs, "seconds": time.perf_counter() - t0}
