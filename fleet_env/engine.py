@@ -34,6 +34,7 @@ from fleet_env.control.ellipses import frames_batch, scene_ellipses
 from fleet_env.leader import Leader
 from fleet_env.scenarios import make_spec
 from fleet_env.sensors import Lidar
+from fleet_env.state import global_state, state_bounds, state_layout
 from fleet_env.world import World
 
 
@@ -77,8 +78,6 @@ class Engine:
         self.sensors = [self.lidar]
         self.layout = terms.layout(oc)
         self.obs_low, self.obs_high = terms.bounds(vm.VehicleParams(), oc)
-        from fleet_env.state import state_bounds, state_layout
-
         self.state_layout = state_layout(self.spec.n_followers)
         self.state_low, self.state_high = state_bounds(vm.VehicleParams(), 2.0 * oc.max_vehicle_distance, self.spec.n_followers)
         K, N = self.n_copies, self.n_followers
@@ -167,8 +166,6 @@ class Engine:
 
     def state(self, idx=None) -> np.ndarray:
         """The global state (k, D) of the copies ``idx`` (None: all): :mod:`fleet_env.state`."""
-        from fleet_env.state import global_state
-
         return global_state(self, idx)
 
     # ------------------------------------------------------------------ step

@@ -225,10 +225,8 @@ class _Bound:
 
     def __init__(self, n_copies: int, params, n_vehicles: int, sensors: np.ndarray, corners: np.ndarray):
         self.n_copies, self.params, self.n_vehicles, self.sensors, self.corners = n_copies, params, n_vehicles, sensors, corners
-        S = len(sensors)
         owner = np.repeat(np.arange(n_vehicles), 4)
         self.own_vehicle = np.where(owner[:, None] == sensors[None, :], np.nan, 0.0)  # (4V, S)
-        self.zero_s = np.zeros(S)
         self.seg_start = np.zeros((n_copies, 0), dtype=complex)
         self.seg_end = np.zeros((n_copies, 0), dtype=complex)
         self.seg_pad = np.zeros((n_copies, 0))
