@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test bench clean
+.PHONY: demo test test-rllib bench clean
 
 $(VENV)/.created:
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,18 @@ test: $(VENV)/.installed
 	$(BIN)/python -m ruff check fleet_env baselines training tests benchmarks
 	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest -n 2
 
+# RLlib pins its own gymnasium (1.2): its test runs in a venv of its own
+RLLIB := .venv-rllib
+$(RLLIB)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(RLLIB)
+	$(RLLIB)/bin/python -m pip install --quiet --upgrade pip
+	$(RLLIB)/bin/python -m pip install --quiet "torch==2.13.0"
+	$(RLLIB)/bin/python -m pip install --quiet -e ".[rllib,render,test]"
+	touch $@
+
+test-rllib: $(RLLIB)/.installed
+	SDL_VIDEODRIVER=dummy $(RLLIB)/bin/python -m pytest -p no:cacheprovider tests/test_rllib.py
+
 # the benchmarks run in their own venv: the peers (VMAS, MPE2) pull packages that clash with the render extra
 BENCH := .venv-bench
 $(BENCH)/.installed: pyproject.toml
@@ -42,4 +54,4 @@ bench: $(BENCH)/.installed
 	$(BENCH)/bin/python benchmarks/env_speed.py
 
 clean:
-	rm -rf $(VENV) $(BENCH) .pytest_cache .hypothesis out
+	rm -rf $(VENV) $(BENCH) $(RLLIB) .pytest_cache .hypothesis out

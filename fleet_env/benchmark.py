@@ -139,9 +139,12 @@ def benchmark(policies, suite: str = "standard", episodes: int = 3, workers: int
     bad = [p for p in policies if p not in known and not (p.partition(":")[0] in families and p.partition(":")[2])]
     if bad:
         raise ValueError(f"unknown policy {bad[0]!r}; valid policies: {known}")
-    missing = [p for p in policies if ":" in p and not (Path(p.partition(":")[2]) / "model.zip").exists()]
+    missing = [p for p in policies if p.partition(":")[0] in ("bc", "ppo") and not (Path(p.partition(":")[2]) / "model.zip").exists()]
     if missing:
         raise ValueError(f"no trained model for policy {missing[0]!r} (expected {Path(missing[0].partition(':')[2]) / 'model.zip'})")
+    missing = [p for p in policies if p.partition(":")[0] == "rllib" and not Path(p.partition(":")[2]).exists()]
+    if missing:
+        raise ValueError(f"no RLlib run for policy {missing[0]!r}")
     if episodes < 1 or workers < 1:
         raise ValueError("episodes and workers must be >= 1")
     cells, conditions = select_cells(suite, scenarios), SUITES[suite][1]

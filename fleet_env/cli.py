@@ -133,8 +133,26 @@ def _demo(args) -> int:
     return 0
 
 
+def _train_rllib(args) -> int:
+    import json
+
+    from training.rllib import train_rllib
+
+    try:
+        config = train_rllib(args.scenario, args.iterations, args.out, args.env_runners, args.address, args.seed, args.train_batch, args.max_steps)
+    except UsageError as exc:
+        print(f"fleet-env train rllib: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(config, indent=2, default=str))
+    print(f"saved {args.out} (benchmark it as rllib:{args.out})")
+    return 0
+
+
 def _train(args) -> int:
     import json
+
+    if args.algo == "rllib":
+        return _train_rllib(args)
 
     try:
         import stable_baselines3  # noqa: F401
@@ -296,6 +314,15 @@ def main(argv: list[str] | None = None) -> int:
     bc.add_argument("--seed", type=int, default=0, help="seed of the network and of the training seeds")
     bc.add_argument("--dataset", default=None, help="a Minari dataset id (fleet-env record) to learn from instead of recording")
     _train_options(bc, "models/bc")
+    rl = algos.add_parser("rllib", help="RLlib PPO, one shared policy, on one machine or a Ray cluster (needs the rllib extra)", formatter_class=fmt)
+    rl.add_argument("--scenario", default="paper", help="scenario name")
+    rl.add_argument("--iterations", type=int, default=10, help="PPO iterations")
+    rl.add_argument("--env-runners", type=int, default=0, help="sampling processes (0: in the driver); on a cluster they spread over its nodes")
+    rl.add_argument("--address", default=None, help="an existing Ray cluster ('auto' or HEAD:6379; default: a local Ray)")
+    rl.add_argument("--train-batch", type=int, default=2000, help="transitions per iteration")
+    rl.add_argument("--seed", type=int, default=0, help="seed")
+    rl.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: the scenario's horizon)")
+    rl.add_argument("--out", default="models/rllib", help="run folder")
     rec = sub.add_parser("record", help="record expert demonstrations as a Minari dataset (needs the minari extra)")
     rec.add_argument("--dataset-id", required=True, help="Minari dataset id, namespace/name-vN (e.g. fleet/paper-expert-v0)")
     rec.add_argument("--scenario", default="paper", help="scenario name (default paper)")

@@ -247,7 +247,12 @@ class FleetParallelEnv(ParallelEnv):
         return agent_infos(b, 0, self.possible_agents)
 
     # ------------------------------------------------------------------ rendering
-    def render(self):
+    def render(self, mode: str | None = None):
+        """The current frame (``rgb_array``: (H, W, 3) uint8) or a window update (``human``); None without a
+        render mode. ``mode`` is accepted for clients that pass the env's own ``render_mode`` (RLlib's
+        ``ParallelPettingZooEnv``); another mode than the env's is an error."""
+        if mode is not None and mode != self.render_mode:
+            raise ValueError(f"render(mode={mode!r}): this env renders in its own render_mode {self.render_mode!r}, set at construction")
         if self.render_mode is None:
             return None
         if self.engine.copies[0] is None:

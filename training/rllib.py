@@ -1,0 +1,123 @@
+"""RLlib PPO with one policy shared by every follower: the path beyond one machine (``fleet-env train rllib``).
+
+Needs the ``rllib`` extra (``pip install torch==2.13.0 'fleet-env[rllib]'``). Ray pins its own Gymnasium
+(1.2), so this extra lives in its own virtual environment, not in ``all``; ``.ci/run`` gives its test one.
+
+* The env is :func:`fleet_env.parallel_env` behind RLlib's ``ParallelPettingZooEnv``, registered as
+  ``fleet_env``; every ``follower_i`` maps to the policy ``shared`` (parameter sharing, as the SB3 path).
+* ``env_runners`` sampling processes (0: sample in the driver); ``address`` an existing Ray cluster
+  (``ray start --head`` on one machine, ``ray start --address=HEAD:6379`` on the others, then
+  ``--address auto`` or ``HEAD:6379`` here): the env runners spread over its nodes.
+* Checkpoints: ``OUT/checkpoint`` (``Algorithm.save_to_path``); ``rllib:OUT`` is then a policy for the
+  benchmark (:class:`RLlibPolicy`: the shared module's mean action, deterministic).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fleet_env._validate import UsageError
+
+POLICY = "shared"
+
+
+def _env_creator(config: dict):
+    import fleet_env
+    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+
+    return ParallelPettingZooEnv(fleet_env.parallel_env(**config))
+
+
+def build_config(scenario: str = "paper", env_runners: int = 0, train_batch: int = 2000, minibatch: int = 500, epochs: int = 5,
+                 lr: float = 3e-4, seed: int = 0, **env_kwargs):
+    """The PPOConfig: the env registered as ``fleet_env``, one shared policy."""
+    from ray.rllib.algorithms.ppo import PPOConfig
+    from ray.tune.registry import register_env
+
+    register_env("fleet_env", _env_creator)
+    return (
+        PPOConfig()
+        .environment("fleet_env", env_config={"scenario": scenario, **env_kwargs})
+        .multi_agent(policies={POLICY}, policy_mapping_fn=lambda agent_id, episode, **kw: POLICY)
+        .env_runners(num_env_runners=env_runners)
+        .training(train_batch_size_per_learner=train_batch, minibatch_size=minibatch, num_epochs=epochs, lr=lr)
+        .debugging(seed=seed)
+    )
+
+
+def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path = "models/rllib", env_runners: int = 0,
+                address: str | None = None, seed: int = 0, train_batch: int = 2000, max_steps: int | None = None) -> dict:
+    """``iterations`` PPO iterations; saves ``OUT/checkpoint`` and ``OUT/config.json``; returns the config."""
+    try:
+        import ray
+    except ImportError:
+        raise UsageError("RLlib training needs the rllib extra: pip install torch==2.13.0 'fleet-env[rllib]'") from None
+    for name, value in (("iterations", iterations), ("train_batch", train_batch)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise UsageError(f"{name} must be a positive integer, got {value!r}")
+    if isinstance(env_runners, bool) or not isinstance(env_runners, int) or env_runners < 0:
+        raise UsageError(f"env_runners must be an integer >= 0, got {env_runners!r}")
+    env_kwargs = {"max_steps": max_steps} if max_steps else {}
+    try:
+        import fleet_env
+
+        fleet_env.parallel_env(scenario, **env_kwargs)  # a bad scenario or option fails here, in one line
+    except (TypeError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    ray.init(address=address, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
+    t0 = time.perf_counter()
+    algo = build_config(scenario, env_runners, train_batch, min(train_batch, 500), seed=seed, **env_kwargs).build_algo()
+    returns = []
+    for _ in range(iterations):
+        result = algo.train()
+        returns.append(float(result.get("env_runners", {}).get("episode_return_mean", float("nan"))))
+    path = algo.save_to_path(str((out / "checkpoint").resolve()))
+    algo.stop()
+    config = {"algo": "rllib-ppo", "scenario": scenario, "iterations": iterations, "env_runners": env_runners, "address": address,
+              "seed": seed, "train_batch": train_batch, "max_steps": max_steps, "episode_return_mean": returns,
+              "checkpoint": str(path), "seconds": time.perf_counter() - t0}
+    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    return config
+
+
+class RLlibPolicy:
+    """A follower trained by :func:`train_rllib` (its run folder or checkpoint) behind the common policy
+    interface: the shared module's mean action for each observation."""
+
+    def __init__(self, env, path: str | Path):
+        try:
+            from ray.rllib.core.rl_module.rl_module import RLModule
+        except ImportError:
+            raise UsageError("rllib:PATH policies need the rllib extra: pip install torch==2.13.0 'fleet-env[rllib]'") from None
+        path = Path(path)
+        ckpt = path / "checkpoint" if (path / "checkpoint").exists() else path
+        module_dir = ckpt / "learner_group" / "learner" / "rl_module" / POLICY
+        if not module_dir.exists():
+            raise UsageError(f"no RLlib module at {module_dir} (a run folder of `fleet-env train rllib`, or its checkpoint)")
+        self.module = RLModule.from_checkpoint(str(module_dir))
+
+    def reset(self, seed=None) -> None:
+        pass
+
+    def act(self, observations, infos=None):
+
+        if isinstance(observations, dict):
+            agents = list(observations)
+            actions = self._mean(np.stack([observations[a] for a in agents]))
+            return {a: actions[i] for i, a in enumerate(agents)}
+        obs = np.asarray(observations)
+        return self._mean(obs.reshape(-1, obs.shape[-1])).reshape(obs.shape[:-1] + (2,))
+
+    def _mean(self, obs: np.ndarray) -> np.ndarray:
+        import torch
+
+        with torch.no_grad():
+            out = self.module.forward_inference({"obs": torch.as_tensor(obs, dtype=torch.float32)})
+        mean = out["action_dist_inputs"][:, :2].numpy()  # (mean, log std) of the diagonal Gaussian
+        return np.clip(mean, -1.0, 1.0).astype(np.float32)
