@@ -42,7 +42,10 @@ def merge(cfg, overrides: dict[str, Any] | None, path: str = ""):
     try:
         return dataclasses.replace(cfg, **changes)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"bad value in config {path or 'overrides'}: {exc}") from None
+        message = str(exc)
+        if path and path.split("[")[0] in message:  # the field's own check already names it
+            raise ValueError(message) from None
+        raise ValueError(f"bad value in config {path or 'overrides'}: {message}") from None
 
 
 def env_config(scenario, overrides: dict, caller: str = "parallel_env") -> "EnvConfig":
