@@ -159,3 +159,11 @@ def test_demo_reports_the_gifs_frames_and_writes_strict_json(tmp_path, capsys):
 def test_reproduce_rejects_a_non_positive_horizon(capsys):
     assert main(["reproduce", "--max-steps", "0"]) == 2
     assert "--max-steps" in capsys.readouterr().err
+
+
+def test_the_spec_is_one_help_away_after_import_fleet_env():
+    import subprocess
+    import sys
+
+    code = "import fleet_env; d = fleet_env.parallel.FleetParallelEnv.__doc__; print('## Observation space' in d and '| 6 .. 13 | target_path' in d)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "True"

@@ -165,12 +165,17 @@ def test_trained_policies_in_the_benchmark(bc_run):
         (["train", "bc", "--scenario", "papr"], "fleet-env train bc: mixture part 'papr': unknown scenario 'papr'"),
         (["train", "ppo", "--scenario", "paper", "--init-from", "/nonexistent"], "fleet-env train ppo: no trained model at /nonexistent"),
         (["benchmark", "--policy", "bc:/nonexistent", "--suite", "tiny"], "no trained model for policy 'bc:/nonexistent'"),
+        (["benchmark", "--policy", "pid", "--suite", "tiny"], "unknown policy 'pid'"),
+        (["benchmark", "--policy", "expert", "--suite", "huge"], "unknown suite 'huge'"),
+        (["demo", "--scenario", "papr", "--no-gif"], "fleet-env demo: unknown scenario 'papr'"),
+        (["train", "bc", "--scenario", "paper", "--dataset", "fleet/none-v0"], "fleet-env train bc:"),
+        (["record", "--dataset-id", "fleet/x-v0", "--scenario", "papr", "--episodes", "1"], "fleet-env record:"),
     ],
 )
 def test_training_user_errors_are_one_line(argv, message, capsys, tmp_path):
     from fleet_env.cli import main
 
-    assert main(argv + ["--out", str(tmp_path)]) == 2
+    assert main(argv + ([] if argv[0] == "record" else ["--out", str(tmp_path)])) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
 
