@@ -133,33 +133,16 @@ def _demo(args) -> int:
     return 0
 
 
-def _train_rllib(args) -> int:
-    import json
-
-    from training.rllib import train_rllib
-
-    try:
-        config = train_rllib(args.scenario, args.iterations, args.out, args.env_runners, args.address, args.seed, args.train_batch, args.max_steps)
-    except UsageError as exc:
-        print(f"fleet-env train rllib: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps(config, indent=2, default=str))
-    print(f"saved {args.out} (benchmark it as rllib:{args.out})")
-    return 0
-
-
 def _train(args) -> int:
     import json
 
-    if args.algo == "rllib":
-        return _train_rllib(args)
-
     try:
-        import stable_baselines3  # noqa: F401
+        if args.algo != "rllib":  # RLlib brings its own learner (and venv: the rllib extra)
+            import stable_baselines3  # noqa: F401
     except ImportError:
         print("training needs the train extra: pip install torch==2.13.0 'fleet-env[train]'", file=sys.stderr)
         return 2
-    if args.threads is not None:
+    if getattr(args, "threads", None) is not None:
         if args.threads < 1:
             print(f"fleet-env train {args.algo}: --threads must be >= 1, got {args.threads}", file=sys.stderr)
             return 2
@@ -167,7 +150,12 @@ def _train(args) -> int:
 
         torch.set_num_threads(args.threads)
     try:
-        if args.algo == "ppo":
+        if args.algo == "rllib":
+            from training.rllib import train_rllib
+
+            config = train_rllib(args.scenario, args.iterations, args.out, args.env_runners, args.address, args.seed,
+                                 args.train_batch, args.max_steps)
+        elif args.algo == "ppo":
             from training.ppo import train_ppo
 
             config = train_ppo(args.scenario, args.timesteps, args.out, args.copies, args.workers, args.seed, args.init_from,
@@ -185,7 +173,7 @@ def _train(args) -> int:
         print(f"fleet-env train {args.algo}: {exc}", file=sys.stderr)
         return 2
     print(json.dumps(config, indent=2, default=str))
-    print(f"saved {args.out}")
+    print(f"saved {args.out}" + (f" (benchmark it as rllib:{args.out})" if args.algo == "rllib" else ""))
     return 0
 
 
