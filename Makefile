@@ -28,26 +28,29 @@ test: $(VENV)/.installed
 	$(BIN)/python -m ruff check fleet_env baselines training tests benchmarks
 	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest -n 2
 
+# A venv of its own with the pinned torch first, then the project with the extras $(2): $(call side_venv,DIR,EXTRAS)
+define side_venv
+	$(PYTHON) -m venv $(1)
+	$(1)/bin/python -m pip install --quiet --upgrade pip
+	$(1)/bin/python -m pip install --quiet "torch==2.13.0"
+	$(1)/bin/python -m pip install --quiet -e ".[$(2)]"
+	touch $@
+endef
+
 # RLlib pins its own gymnasium (1.2): its test runs in a venv of its own
 RLLIB := .venv-rllib
+RLLIB_EXTRAS := rllib,render,test
 $(RLLIB)/.installed: pyproject.toml
-	$(PYTHON) -m venv $(RLLIB)
-	$(RLLIB)/bin/python -m pip install --quiet --upgrade pip
-	$(RLLIB)/bin/python -m pip install --quiet "torch==2.13.0"
-	$(RLLIB)/bin/python -m pip install --quiet -e ".[rllib,render,test]"
-	touch $@
+	$(call side_venv,$(RLLIB),$(RLLIB_EXTRAS))
 
 test-rllib: $(RLLIB)/.installed
 	SDL_VIDEODRIVER=dummy $(RLLIB)/bin/python -m pytest -p no:cacheprovider tests/test_rllib.py
 
 # the benchmarks run in their own venv: the peers (VMAS, MPE2) pull packages that clash with the render extra
 BENCH := .venv-bench
+BENCH_EXTRAS := train,bench
 $(BENCH)/.installed: pyproject.toml
-	$(PYTHON) -m venv $(BENCH)
-	$(BENCH)/bin/python -m pip install --quiet --upgrade pip
-	$(BENCH)/bin/python -m pip install --quiet "torch==2.13.0"
-	$(BENCH)/bin/python -m pip install --quiet -e ".[train,bench]"
-	touch $@
+	$(call side_venv,$(BENCH),$(BENCH_EXTRAS))
 
 bench: $(BENCH)/.installed
 	$(BENCH)/bin/python benchmarks/physics_speed.py

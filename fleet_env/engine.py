@@ -93,9 +93,9 @@ class Engine:
         self.step_count = np.zeros(K, dtype=int)
         self.max_steps = np.ones(K, dtype=int)
         self.hit = np.zeros((K, V), dtype=bool)
-        # the obstacles' enclosing ellipses, padded to the most of any copy (NaN rows: padding)
+        # the obstacles' enclosing ellipses, rows for the most obstacles a layout of this spec can hold (so
+        # the infos keep one shape; NaN rows: padding, zeros in the infos)
         self.n_obstacles = np.zeros(K, dtype=int)
-        # rows for the most obstacles a layout of this spec can hold, so the infos keep one shape
         cap = len(self.fixed.scene.obstacles) if self.fixed is not None else int(getattr(self.spec, "max_obstacles", 0))
         self._ell_centre, self._ell_shape = np.full((K, cap), np.nan, dtype=complex), np.full((K, cap, 3), np.nan)
         self._bound_params = None

@@ -66,13 +66,10 @@ class Sensor(Protocol):
     reset, then ``measure(z, u, copies, rngs)`` every step: readings (k, S, size) for the k copies
     ``copies`` (index array) from the vehicles ``sensors``, with vehicles given as complex rear-axle
     positions ``z`` (k, V) and headings ``u`` = exp(i theta) (k, V); ``rngs`` the copies' generators (noise).
-    ``low`` / ``high`` (size,) are the reading's bounds.
     """
 
     name: str
     size: int
-
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]: ...
 
     def bind(self, n_copies: int, params: vm.VehicleParams, n_vehicles: int, sensors: Sequence[int]) -> None: ...
 
@@ -153,9 +150,6 @@ class Lidar:
     @property
     def bearings(self) -> np.ndarray:
         return self._bearings
-
-    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        return np.zeros(self.size), np.full(self.size, self.config.max_range)
 
     def rays(self, pose, params: vm.VehicleParams) -> tuple[np.ndarray, np.ndarray]:
         """World-frame origins (N, 2) and unit beam directions (N, n_beams, 2) for (N, 3) poses."""
