@@ -35,7 +35,7 @@ from fleet_env.leader import Leader
 from fleet_env.scenarios import make_spec
 from fleet_env.sensors import Lidar
 from fleet_env.state import global_state, state_bounds, state_layout
-from fleet_env.world import World
+from fleet_env.world import SharedSpace, World
 
 
 @dataclass
@@ -101,6 +101,7 @@ class Engine:
         self._bound_params = None
         self.dt = vm.T_S
         self.trajectories = fm.Trajectories(K)  # the leaders' recorded paths, one row per copy
+        self.spaces: list[SharedSpace | None] = [None] * -(-K // SharedSpace.SLOTS)  # the copies' pymunk Spaces
 
     # ------------------------------------------------------------------ reset
     def reset_copy(self, c: int, seed: int | None) -> None:
@@ -115,7 +116,13 @@ class Engine:
             raise ValueError(f"scenario built {sc.n_followers} followers, the env has {self.n_followers}")
         self._bind(sc.vehicle, sc.dt, c)
         max_steps = self.config.max_steps or sc.horizon
-        world = World(sc.scene, sc.vehicle, sc.dt)
+        shared = None
+        if self.n_copies > 1:  # copies share pymunk Spaces, SharedSpace.SLOTS to each (a single env: its own)
+            g, slot = divmod(c, SharedSpace.SLOTS)
+            if self.spaces[g] is None:
+                self.spaces[g] = SharedSpace(sc.dt)
+            shared = self.spaces[g]
+        world = World(sc.scene, sc.vehicle, sc.dt, shared=shared, slot=c % SharedSpace.SLOTS)
         world.reset(sc.start_poses())
         ctrl = self.config.control
         leader = Leader(sc, ctrl.gains, ctrl.limit_cycle, deadline=max_steps, store=self.trajectories, copy=c)
@@ -195,13 +202,18 @@ class Engine:
         pose, v, gamma = vm.step(self.pose.reshape(-1, 3), self.v.ravel(), self.gamma.ravel(), v_cmd.ravel(), g_cmd.ravel(), p, dt)
         pose, v, gamma = pose.reshape(K, V, 3), v.reshape(K, V), gamma.reshape(K, V)
         self.hit = np.zeros((K, V), dtype=bool)
-        for c, cp in enumerate(self.copies):
-            result = cp.world.move(pose[c], v[c], gamma[c])
+        if K == 1:
+            results = [self.copies[0].world.move(pose[0], v[0], gamma[0])]
+        else:
+            S = SharedSpace.SLOTS
+            results = [r for g, sp in enumerate(self.spaces) for r in sp.move(pose[g * S : (g + 1) * S], v[g * S : (g + 1) * S], gamma[g * S : (g + 1) * S])]
+        for c, result in enumerate(results):
             if result.contacts:  # held vehicles are back at their last free pose, with v = gamma = 0
-                pose[c], v[c], gamma[c] = cp.world.pose, cp.world.v, cp.world.gamma
+                world = self.copies[c].world
+                pose[c], v[c], gamma[c] = world.pose, world.v, world.gamma
                 for contact in result.contacts:
                     self.hit[c, contact.vehicle] = True
-                cp.world.pose, cp.world.v, cp.world.gamma = pose[c], v[c], gamma[c]
+                world.pose, world.v, world.gamma = pose[c], v[c], gamma[c]
         self.pose, self.v, self.gamma = pose, v, gamma
         self.step_count += 1
         self.first[:] = False

@@ -118,6 +118,7 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
 
 
 _CULL_FROM = 24  # scene segments (or circles) beyond this many are culled by distance before the ray casts
+_CHUNK = 64  # copies cast together (measured on 256 copies: 64 at a time took a third of all at once)
 
 
 def _near_circles(circles: np.ndarray, origins: np.ndarray, max_range: float) -> np.ndarray:
@@ -173,32 +174,43 @@ class Lidar:
 
     def measure(self, z, u, copies, rngs) -> np.ndarray:
         """Ranges (k, S, n_beams) [m] in the copies ``copies`` (see :class:`Sensor`). Every vehicle's
-        footprint is an obstacle to the others' beams; noise draws from each copy's generator in turn."""
+        footprint is an obstacle to the others' beams; noise draws from each copy's generator in turn.
+        Copies are cast ``_CHUNK`` at a time (the temporaries stay small: on 256 copies at once their
+        fresh pages cost more than the arithmetic)."""
         bd = self._bound
         k, V = z.shape
         if V != bd.n_vehicles:
             raise ValueError(f"the lidar was bound to {bd.n_vehicles} vehicles, got {V}")
+        ids = np.arange(bd.n_copies) if copies is None else np.asarray(copies).reshape(-1)
+        out = np.empty((k, len(bd.sensors), self.size))
+        for s in range(0, k, _CHUNK):
+            part = slice(s, s + _CHUNK)
+            out[part] = self._cast(z[part], u[part], part if copies is None else ids[part])
+        c = self.config
+        if c.noise_std > 0.0:
+            for j, copy in enumerate(ids.tolist()):
+                rng = rngs[copy] if rngs is not None else None
+                if rng is None:
+                    raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")
+                out[j] = np.clip(out[j] + rng.normal(0.0, c.noise_std, out[j].shape), 0.0, c.max_range)
+        return out
+
+    def _cast(self, z, u, rows) -> np.ndarray:
+        """Noise-free ranges of the copies ``rows`` (a slice of all copies, or an index array)."""
+        bd, c = self._bound, self.config
         us = u[:, bd.sensors]
         origins = z[:, bd.sensors] + bd.params.center_offset * us  # footprint centres of the sensing vehicles
-        c = self.config
-        circles = bd.circles if copies is None else bd.circles[copies]
+        circles = bd.circles[rows]
         if bd.seg_start.shape[1] > _CULL_FROM:  # many scene segments: keep those within range of a sensor
-            ends, own = bd.near_segments(origins, copies, c.max_range)
+            ends, own = bd.near_segments(origins, rows, c.max_range)
         else:
-            ends, own = bd.buffers(copies)
+            ends, own = bd.buffers(rows)
         # the vehicles' footprint edges (start and end corners) after each copy's scene segments, in place
         veh = bd.vehicle_view(ends)
         np.add(np.multiply(u[:, None, :, None], bd.corners[None], out=veh), z[:, None, :, None], out=veh)
         if circles.shape[1] > _CULL_FROM:
             circles = _near_circles(circles, origins, c.max_range)
-        ranges = _first_hits(ends, own, origins, us.conjugate(), self._beams, self._normals, circles, c.max_range)
-        if c.noise_std > 0.0:
-            for j, copy in enumerate(range(bd.n_copies) if copies is None else np.asarray(copies).reshape(-1).tolist()):
-                rng = rngs[copy] if rngs is not None else None
-                if rng is None:
-                    raise ValueError("lidar.noise_std > 0 needs a numpy.random.Generator (rng)")
-                ranges[j] = np.clip(ranges[j] + rng.normal(0.0, c.noise_std, ranges[j].shape), 0.0, c.max_range)
-        return ranges
+        return _first_hits(ends, own, origins, us.conjugate(), self._beams, self._normals, circles, c.max_range)
 
     # ------------------------------------------------------------------ one world
     def scan(self, pose, params: vm.VehicleParams, geometry: StaticGeometry, rng: np.random.Generator | None = None, sensors=None):
@@ -245,17 +257,18 @@ class _Bound:
         if self._all is not None:  # the all-copies buffers: this copy's rows
             self._fill(self._all[0][copy : copy + 1], self._all[1][copy : copy + 1], np.array([copy]))
 
-    def buffers(self, copies) -> tuple[np.ndarray, np.ndarray]:
-        """(ends (k, 2T) complex, own (k, T, S)) for the copies (None: all, kept between calls; the
-        vehicles' part of ``ends`` is the caller's to fill)."""
-        if copies is not None:
-            k, T = len(copies), self.seg_start.shape[1] + 4 * self.n_vehicles
-            ends, own = np.empty((k, 2 * T), dtype=complex), np.empty((k, T, len(self.sensors)))
-            self._fill(ends, own, copies)
-            return ends, own
-        if self._all is None:
-            self._all = self.buffers(np.arange(self.n_copies))
-        return self._all
+    def buffers(self, rows) -> tuple[np.ndarray, np.ndarray]:
+        """(ends (k, 2T) complex, own (k, T, S)) for the copies ``rows`` (a slice: views of buffers for
+        every copy, kept between calls; an index array: new ones). The vehicles' part of ``ends`` is the
+        caller's to fill."""
+        if isinstance(rows, slice):
+            if self._all is None:
+                self._all = self.buffers(np.arange(self.n_copies))
+            return self._all[0][rows], self._all[1][rows]
+        k, T = len(rows), self.seg_start.shape[1] + 4 * self.n_vehicles
+        ends, own = np.empty((k, 2 * T), dtype=complex), np.empty((k, T, len(self.sensors)))
+        self._fill(ends, own, rows)
+        return ends, own
 
     def _fill(self, ends, own, copies) -> None:
         M, T = self.seg_start.shape[1], self.seg_start.shape[1] + 4 * self.n_vehicles
@@ -263,12 +276,11 @@ class _Bound:
         own[:, :M] = self.seg_pad[copies][:, :, None]
         own[:, M:] = self.own_vehicle
 
-    def near_segments(self, origins: np.ndarray, copies, max_range: float) -> tuple[np.ndarray, np.ndarray]:
+    def near_segments(self, origins: np.ndarray, rows, max_range: float) -> tuple[np.ndarray, np.ndarray]:
         """(ends, own) as :meth:`buffers` gives, with only the scene segments that come within
         ``max_range`` of one of a copy's sensors at ``origins`` (k, S) (the others cannot be hit inside the
         range, so the ranges are the same), packed to the most of any copy (padding: NaN in ``own``)."""
-        sel = slice(None) if copies is None else copies
-        a, b, pad = self.seg_start[sel], self.seg_end[sel], self.seg_pad[sel]
+        a, b, pad = self.seg_start[rows], self.seg_end[rows], self.seg_pad[rows]
         ab = b - a
         rel = origins[:, None, :] - a[:, :, None]  # (k, M, S)
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -16,6 +16,11 @@ One physics step (:meth:`World.step`):
    old spot only for vehicles that are also held, so the check repeats until no held vehicle overlaps
    anything. A vehicle therefore never ends a step inside an obstacle or another vehicle.
 
+Many worlds can share one Space (:class:`SharedSpace`, up to 32: the batched engine's copies): each
+world's shapes carry its own collision category, so worlds never touch, and one batched velocity update
+(``pymunk.batch``) and one ``space.step`` move all of them. A world alone builds a fresh Space of its own
+at every reset.
+
 What a contact means for an episode (termination, penalty) is the caller's decision; the world only
 reports it.
 """
@@ -27,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pymunk
+import pymunk.batch as pmb
 
 from fleet_env import vehicle as vm
 from fleet_env._validate import all_finite, finite_floats
@@ -200,29 +206,44 @@ class World:
         scene: the static geometry.
         params: vehicle parameters (one model for every vehicle).
         dt: physics step [s] (the paper's T_s = 0.1 s by default).
+        shared: a :class:`SharedSpace` to live in (slot ``slot``), moved with the other worlds there by
+            :meth:`SharedSpace.move`; None: a Space of its own, rebuilt at every reset.
     """
 
-    def __init__(self, scene: Scene, params: vm.VehicleParams | None = None, dt: float = vm.T_S):
+    def __init__(self, scene: Scene, params: vm.VehicleParams | None = None, dt: float = vm.T_S,
+                 shared: "SharedSpace | None" = None, slot: int = 0):
         self.scene = scene
         self.params = params if params is not None else vm.VehicleParams()
         self.dt = _positive("dt", dt)
         self.geometry = StaticGeometry.from_scene(scene)
-        self.space: pymunk.Space | None = None
+        self._shared, self._slot = shared, int(slot)
+        self._home: SharedSpace | None = None  # the SharedSpace holding this world's shapes (after reset)
         self.pose = np.zeros((0, 3))
         self.v = np.zeros(0)
         self.gamma = np.zeros(0)
         self._bodies: list[pymunk.Body] = []
-        self._shapes: list[pymunk.Poly] = []
+        self._shapes: list[pymunk.Shape] = []
+        self._static: list[pymunk.Shape] = []
         self._contacts: list[Contact] = []
 
     @property
     def n_vehicles(self) -> int:
         return len(self.pose)
 
+    @property
+    def space(self) -> pymunk.Space | None:
+        """The pymunk Space holding this world (None before :meth:`reset`)."""
+        return None if self._home is None else self._home.space
+
     # ------------------------------------------------------------------ building
     def _build_space(self) -> None:
-        space = pymunk.Space()
-        static = space.static_body
+        if self._home is not None:
+            self._home.detach(self)
+        self._home = self._shared if self._shared is not None else SharedSpace(self.dt)
+        self._home.attach(self, self._slot)
+        space, static = self._home.space, self._home.space.static_body
+        category = pymunk.ShapeFilter(categories=1 << self._slot, mask=1 << self._slot)
+        shapes = []
         n_obs = len(self.scene.obstacles)
         for i, ob in enumerate(self.scene.obstacles):
             if isinstance(ob, Circle):
@@ -230,45 +251,39 @@ class World:
             else:
                 verts = ob.vertices() if isinstance(ob, Box) else np.asarray(ob.vertices)
                 shape = pymunk.Poly(static, [tuple(p) for p in verts])
-            shape.collision_type = _OBSTACLE
             shape.obstacle_id = i
-            space.add(shape)
+            shapes.append(shape)
         for k, seg in enumerate(self.scene.boundaries):
             shape = pymunk.Segment(static, seg.a, seg.b, seg.radius)
-            shape.collision_type = _OBSTACLE
             shape.obstacle_id = n_obs + k
-            space.add(shape)
+            shapes.append(shape)
+        for shape in shapes:
+            shape.collision_type, shape.filter = _OBSTACLE, category
         self._bodies, self._shapes = [], []
         local = [tuple(p) for p in self.params.footprint_local()]
         for i, (x, y, th) in enumerate(self.pose):
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
             body.position = (x, y)  # placement at build time only; steps move bodies by velocity
             body.angle = th
+            body.row = i  # this vehicle's row in the world's arrays
             shape = pymunk.Poly(body, local)
             shape.collision_type = _VEHICLE
-            shape.vehicle_id = i
-            shape.filter = pymunk.ShapeFilter(group=i + 1)  # lidar queries skip their own body
+            shape.vehicle_id, shape.world = i, self
+            shape.filter = pymunk.ShapeFilter(group=i + 1, categories=1 << self._slot, mask=1 << self._slot)  # not its own body
             space.add(body, shape)
             self._bodies.append(body)
             self._shapes.append(shape)
-        space.on_collision(_VEHICLE, _OBSTACLE, pre_solve=self._on_obstacle)
-        space.on_collision(_VEHICLE, _VEHICLE, pre_solve=self._on_vehicle)
-        self.space = space
+        space.add(*shapes)
+        self._static = shapes
+        self._home.changed()
 
-    def _on_obstacle(self, arbiter, space, data) -> None:
-        veh, obs = arbiter.shapes
-        if veh.collision_type != _VEHICLE:
-            veh, obs = obs, veh
-        self._contacts.append(Contact("obstacle", veh.vehicle_id, obs.obstacle_id, _arbiter_point(arbiter)))
-
-    def _on_vehicle(self, arbiter, space, data) -> None:
-        a, b = arbiter.shapes
-        point = _arbiter_point(arbiter)
-        self._contacts.append(Contact("vehicle", a.vehicle_id, b.vehicle_id, point))
-        self._contacts.append(Contact("vehicle", b.vehicle_id, a.vehicle_id, point))
+    def _parts(self) -> list:
+        """Everything this world added to its Space (to take it out again)."""
+        return [*self._static, *self._shapes, *self._bodies]
 
     def reset(self, pose, v=None, gamma=None) -> None:
-        """Place the vehicles at ``pose`` (N, 3) and rebuild the Space from the scene.
+        """Place the vehicles at ``pose`` (N, 3) and rebuild the world's part of its Space from the scene
+        (a Space of its own: a new one).
 
         Raises ValueError naming the vehicle if a start pose overlaps an obstacle or another vehicle.
         """
@@ -310,20 +325,17 @@ class World:
 
     def move(self, new_pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> StepResult:
         """Carry every vehicle to ``new_pose`` (N, 3), the end of its exact arc under the applied (v, gamma)
-        (N,) (:func:`fleet_env.vehicle.step`, which the caller has run, for many worlds at once): the
-        contacts, collision response, and the new state (``pose``, ``v``, ``gamma``)."""
-        old_pose = self.pose
-        # Velocities that carry each body from its pose to the exact arc end pose in one step. The body sits
-        # at ``old_pose`` up to pymunk's rounding of p + v dt (~1e-16 m per step, not compounding: each step
-        # aims at the exact pose again), so the pose arrays stand in for reading every body back.
-        inv_dt = 1.0 / self.dt
-        set_velocity, set_angular_velocity, wrap = _SET_VELOCITY, _SET_ANGULAR_VELOCITY, vm.wrap_angle
-        for body, (x0, y0, th0), (x1, y1, th1) in zip(self._bodies, old_pose.tolist(), new_pose.tolist()):
-            set_velocity(body, ((x1 - x0) * inv_dt, (y1 - y0) * inv_dt))
-            set_angular_velocity(body, wrap(th1 - th0) * inv_dt)
+        (N,) (:func:`fleet_env.vehicle.step`, which the caller has run): the contacts, collision response,
+        and the new state (``pose``, ``v``, ``gamma``). A world sharing its Space with others moves with
+        them (:meth:`SharedSpace.move`)."""
+        if self._home is None or self._home.worlds != {self._slot: self}:
+            raise RuntimeError("World.move() needs a world alone in its Space after reset(); worlds in one SharedSpace move together")
+        return self._home.move(new_pose[None], v[None], gamma[None])[0]
+
+    def _settle(self, new_pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> StepResult:
+        """After the Space's step: collision response from the contacts found, and the new state."""
+        old_pose, contacts = self.pose, self._contacts
         self._contacts = []
-        self.space.step(self.dt)
-        contacts = self._contacts
         held = np.zeros(len(old_pose), dtype=bool)
         if contacts:
             for c in contacts:
@@ -369,10 +381,95 @@ class World:
         return pymunk.ShapeFilter(group=i + 1)
 
 
-# pymunk's own property setters, called directly: ``body.velocity = v`` first goes through pymunk's
-# Python-level __setattr__ mixin, which doubled the cost of the six assignments of a step
-_SET_VELOCITY = pymunk.Body.velocity.fset
-_SET_ANGULAR_VELOCITY = pymunk.Body.angular_velocity.fset
+class SharedSpace:
+    """One pymunk Space for the worlds of up to :attr:`SLOTS` copies (slot ``j``: collision category bit
+    ``j``, so the worlds never touch), all with the same number of vehicles and the same step ``dt``.
+
+    :meth:`move` moves every world at once: one ``pymunk.batch`` velocity update and one ``space.step``,
+    then collision response in the worlds that had a contact. Contacts, collision response and poses are
+    exactly those of each world alone in a Space of its own (the same shapes at the same coordinates:
+    other worlds are filtered out before any narrow-phase test).
+    """
+
+    SLOTS = 32  # pymunk's collision categories: 32 bits
+    _FIELDS = pmb.BodyFields.VELOCITY | pmb.BodyFields.ANGULAR_VELOCITY
+
+    def __init__(self, dt: float):
+        self.dt = _positive("dt", dt)
+        self.space = pymunk.Space()
+        self.space.on_collision(_VEHICLE, _OBSTACLE, pre_solve=_on_obstacle)
+        self.space.on_collision(_VEHICLE, _VEHICLE, pre_solve=_on_vehicle)
+        self.worlds: dict[int, World] = {}
+        self._order = None  # the bodies' rows in move()'s (slot, vehicle) arrays, in the Space's own order
+
+    def attach(self, world: World, slot: int) -> None:
+        """Give ``world`` slot ``slot`` (a world already there is taken out)."""
+        if not (isinstance(slot, int) and 0 <= slot < self.SLOTS):
+            raise ValueError(f"slot must be an integer in [0, {self.SLOTS}), got {slot!r}")
+        if world.dt != self.dt:
+            raise ValueError(f"a world with dt = {world.dt} cannot share a Space stepped at dt = {self.dt}")
+        old = self.worlds.get(slot)
+        if old is not None and old is not world:
+            self.detach(old)
+        self.worlds[slot] = world
+
+    def detach(self, world: World) -> None:
+        """Take ``world``'s shapes and bodies out of the Space."""
+        if self.worlds.get(world._slot) is world:
+            self.space.remove(*world._parts())
+            del self.worlds[world._slot]
+            self._order = None
+
+    def changed(self) -> None:
+        self._order = None
+
+    def _rows(self, n_vehicles: int) -> np.ndarray:
+        if self._order is None:
+            buf = pmb.Buffer()
+            pmb.get_space_bodies(self.space, pmb.BodyFields.BODY_ID, buf)
+            row = {b.id: b.row + n_vehicles * w._slot for w in self.worlds.values() for b in w._bodies}
+            row[self.space.static_body.id] = n_vehicles * self.SLOTS  # the batch includes it: a row of zeros
+            self._order = np.array([row[i] for i in np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()], dtype=int)
+        return self._order
+
+    def move(self, new_pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> list[StepResult]:
+        """Carry the vehicles of slots 0 .. k - 1 (every slot in use) to ``new_pose`` (k, V, 3) with
+        ``v``, ``gamma`` (k, V) applied (see :meth:`World.move`); the worlds' results, by slot."""
+        k, V = new_pose.shape[:2]
+        worlds = [self.worlds[j] for j in range(k)]
+        old = np.stack([w.pose for w in worlds]) if k > 1 else worlds[0].pose[None]
+        # Velocities that carry each body from its pose to the exact arc end pose in one step. The body sits
+        # at the old pose up to pymunk's rounding of p + v dt (~1e-16 m per step, not compounding: each step
+        # aims at the exact pose again), so the pose arrays stand in for reading every body back.
+        inv_dt = 1.0 / self.dt
+        vel = np.zeros((self.SLOTS * V + 1, 3))
+        d = (new_pose - old).reshape(-1, 3)
+        vel[: k * V, :2] = d[:, :2] * inv_dt
+        vel[: k * V, 2] = vm.wrap_angle(d[:, 2]) * inv_dt
+        buf = pmb.Buffer()
+        buf.set_float_buf(np.ascontiguousarray(vel[self._rows(V)]).data.cast("B"))
+        pmb.set_space_bodies(self.space, self._FIELDS, buf)
+        self.space.step(self.dt)
+        return [w._settle(new_pose[j], v[j], gamma[j]) for j, w in enumerate(worlds)]
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_order"] = None  # body ids are addresses: found again after unpickling
+        return state
+
+
+def _on_obstacle(arbiter, space, data) -> None:
+    veh, obs = arbiter.shapes
+    if veh.collision_type != _VEHICLE:
+        veh, obs = obs, veh
+    veh.world._contacts.append(Contact("obstacle", veh.vehicle_id, obs.obstacle_id, _arbiter_point(arbiter)))
+
+
+def _on_vehicle(arbiter, space, data) -> None:
+    a, b = arbiter.shapes
+    point = _arbiter_point(arbiter)
+    a.world._contacts.append(Contact("vehicle", a.vehicle_id, b.vehicle_id, point))
+    a.world._contacts.append(Contact("vehicle", b.vehicle_id, a.vehicle_id, point))
 
 
 def _arbiter_point(arbiter) -> tuple[float, float]:

@@ -150,3 +150,24 @@ def test_one_lidar_over_moving_vehicles_equals_fresh_scans():
             lidar.scan(world.pose, P, world.geometry, sensors=sensors),
             Lidar(cfg).scan(world.pose, P, world.geometry, sensors=sensors),
         )
+
+
+def test_many_copies_at_once_equal_each_copy_alone():
+    """A Lidar bound to more copies than it casts together (several chunks, one partial), every copy with
+    its own scene and vehicles: all copies at once, and a scattered subset, give each copy's own scan."""
+    from fleet_env import sensors as sm
+
+    rng = np.random.default_rng(3)
+    K, n = 2 * sm._CHUNK + 5, 3
+    worlds = [_random_world(rng, n_vehicles=n) for _ in range(K)]
+    cfg = LidarConfig(n_beams=12, max_range=12.0)
+    lidar = Lidar(cfg)
+    lidar.bind(K, P, n, range(1, n))
+    for c, w in enumerate(worlds):
+        lidar.set_scene(c, w.geometry)
+    pose = np.stack([w.pose for w in worlds])
+    z, u = pose[..., 0] + 1j * pose[..., 1], np.exp(1j * pose[..., 2])
+    alone = np.stack([Lidar(cfg).scan(w.pose, P, w.geometry, sensors=range(1, n)) for w in worlds])
+    np.testing.assert_allclose(lidar.measure(z, u, None, None), alone, rtol=0, atol=1e-12)
+    some = np.array([K - 1, 0, sm._CHUNK, 7])
+    np.testing.assert_allclose(lidar.measure(z[some], u[some], some, None), alone[some], rtol=0, atol=1e-12)

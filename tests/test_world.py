@@ -204,3 +204,35 @@ def test_commands_as_lists_equal_commands_as_arrays_and_are_checked():
         b.step([1.0, math.nan, 1.0], [0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="could not convert"):
         b.step([1.0, "fast", 1.0], [0.0, 0.0, 0.0])
+
+
+def test_worlds_sharing_a_space_never_touch_and_move_as_alone():
+    """Worlds in one SharedSpace, at the same coordinates (one with a box in its way, one empty, one with
+    two vehicles driving into each other), give exactly the contacts and poses each gives alone; a world
+    reset in its slot replaces the old one's shapes."""
+    from fleet_env.world import SharedSpace
+
+    scenes = [Scene(obstacles=(Box((6.0, 0.0), (2.0, 4.0)),)), Scene(), Scene()]
+    starts = [[[0.0, 0.0, 0.0], [0.0, 6.0, 0.0]], [[0.0, 0.0, 0.0], [0.0, 6.0, 0.0]], [[0.0, 0.0, 0.0], [9.0, 0.5, math.pi]]]
+    shared = SharedSpace(vm.T_S)
+    together = [World(sc, P, shared=shared, slot=j) for j, sc in enumerate(scenes)]
+    alone = [World(sc, P) for sc in scenes]
+    for w, a, st in zip(together, alone, starts):
+        w.reset(st)
+        a.reset(st)
+    v, g = np.array([2.5, 2.0]), np.array([0.0, 0.1])
+    contacts = set()
+    for _ in range(40):
+        new = [vm.step(w.pose, w.v, w.gamma, v, g, P, w.dt) for w in together]
+        got = shared.move(*(np.stack([n[i] for n in new]) for i in range(3)))
+        for j, (w, a) in enumerate(zip(together, alone)):
+            want = a.step(v, g)
+            assert [(c.kind, c.vehicle, c.other) for c in got[j].contacts] == [(c.kind, c.vehicle, c.other) for c in want.contacts]
+            contacts |= {(j, c.kind) for c in want.contacts}
+            np.testing.assert_array_equal(w.pose, a.pose)
+    assert contacts == {(0, "obstacle"), (2, "vehicle")}  # the box and the head-on pair, nothing across worlds
+    with pytest.raises(RuntimeError, match="together"):
+        together[1].move(together[1].pose, together[1].v, together[1].gamma)
+    fresh = World(Scene(), P, shared=shared, slot=0)  # slot 0 anew: the box is gone
+    fresh.reset(starts[0])
+    assert len(shared.space.shapes) == 3 * 2 + 0  # three worlds' vehicles, no obstacle left
