@@ -333,10 +333,9 @@ class Leader:
         v_safe = min(lim.v_max, self._turn_speed_bound(lim))  # eq. (21), (29): hard bounds
         v_cap = min(sc.leader_speed, self._zone_speed_cap(), v_safe)  # with the plan's caps
         g_max = math.atan(p.wheelbase / lim.r_c_min)  # eq. (30)
-        avoid = self.selector.select(self.ellipses, self.ellipse_ids, pose, (wp.x, wp.y))
-        if avoid is not None:
-            ellipse, m = avoid
-            v, gamma = avoidance_command(ellipse, pose, v_cap, m, self.lc, p, gamma_max=g_max)
+        avoid, ellipse, m = self.selector.select(self.ellipses[None], np.array([pose]), np.array([[wp.x, wp.y]]))
+        if avoid[0]:
+            v, gamma = (float(a) for a in avoidance_command(ellipse[0], pose, v_cap, m[0], self.lc, p, gamma_max=g_max))
         else:
             err = tracking_errors(pose, (wp.x, wp.y, wp.theta))
             v, gamma = lyapunov_control(err, wp.v, 0.0, self.gains, p)

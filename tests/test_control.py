@@ -164,12 +164,12 @@ def test_vehicle_passes_an_obstacle_without_contact():
         avoided, rhos = False, []
         for _ in range(400):
             pose = world.pose[0]
-            choice = selector.select(ellipse, [0], pose, goal[0, :2])
+            avoid, around, m = selector.select(ellipse[None], pose[None], goal[:, :2])
             vc, gc = lyapunov_control(tracking_errors(world.pose, goal), [1.0], [0.0], G, P)
             v, g = float(vc[0]), float(gc[0])
-            if choice is not None:
+            if avoid[0]:
                 avoided = True
-                v, g = lc.avoidance_command(choice[0], pose, 1.5, choice[1], cfg, P)
+                v, g = lc.avoidance_command(around[0], pose, 1.5, m[0], cfg, P)
                 rhos.append(lc.rho_of(ellipse[0], pose[0], pose[1]))
             result = world.step([v], [g])
             assert not result.contacts
@@ -224,3 +224,32 @@ def test_scan_ellipses_contain_the_points_and_sit_on_the_obstacles():
     true = np.array([[6.0, 1.0], [-5.0, -4.0]]) - centre
     for e in found:
         assert np.min(np.hypot(*(true - e[:2]).T)) < 1.5
+
+
+def test_the_selector_on_many_vehicles_equals_one_selector_each():
+    """One AvoidanceSelector over 40 vehicles (each its own obstacles, NaN-padded to the most, some none;
+    some with a path ahead) chooses, step after step, exactly what 40 selectors of one vehicle choose."""
+    rng = np.random.default_rng(5)
+    n, M, P_ = 40, 5, 3
+    cfg = lc.LimitCycleConfig()
+    counts = rng.integers(0, M + 1, n)
+    ell = np.full((n, M, 5), np.nan)
+    for r in range(n):
+        c = counts[r]
+        ell[r, :c] = np.column_stack([rng.uniform(2, 12, c), rng.uniform(-3, 3, c), rng.uniform(1, 2.5, c), rng.uniform(0.5, 1, c), rng.uniform(-1, 1, c)])
+    many, ones = lc.AvoidanceSelector(cfg, n), [lc.AvoidanceSelector(cfg) for _ in range(n)]
+    pose = np.column_stack([np.zeros(n), rng.uniform(-1, 1, n), np.zeros(n)])
+    seen = set()
+    for step in range(60):
+        target = pose[:, :2] + [3.0, 0.0]
+        path = target[:, None] + np.arange(1, P_ + 1)[None, :, None] * [1.5, 0.0]
+        got = many.select(ell, pose, target, path)
+        for r in range(n):
+            one = ones[r].select(ell[r : r + 1, : counts[r]], pose[r : r + 1], target[r : r + 1], path[r : r + 1])
+            assert got[0][r] == one[0][0] and got[2][r] == one[2][0]
+            if one[0][0]:
+                np.testing.assert_array_equal(got[1][r], one[1][0])
+                seen.add(r)
+        pose[:, 0] += 0.25
+        pose[:, 1] += np.where(got[0], 0.1 * got[2], 0.0)  # sidestep while avoiding: a release follows
+    assert len(seen) > 10  # most vehicles with obstacles avoided one

@@ -56,11 +56,14 @@ class ExpertPolicy:
     def reset(self, seed: int | None = None, copies=None) -> None:
         """Forget the avoidance memory (of the copies ``copies`` of a vector env; default all). The expert
         draws no random numbers; ``seed`` is accepted for the common policy interface."""
-        keys = [(c, i) for c in (range(self.n_copies) if copies is None else copies) for i in range(len(self.agents))]
+        n = len(self.agents)
+        keys = [(c, i) for c in (range(self.n_copies) if copies is None else copies) for i in range(n)]
         if copies is None:
-            self.selectors, self._tracks, self._next_id = {}, {}, {}
+            self.selector = AvoidanceSelector(self.lc, self.n_copies * n)  # row c * N + i: copy c's follower i
+            self._tracks, self._next_id = {}, {}
+        else:
+            self.selector.reset([c * n + i for c, i in keys])
         for key in keys:
-            self.selectors[key] = AvoidanceSelector(self.lc)
             self._tracks[key] = []
             self._next_id[key] = 0
 
@@ -79,7 +82,10 @@ class ExpertPolicy:
                 raise ValueError("ExpertPolicy(perception='oracle') needs the env's infos (privileged obstacle ellipses)")
             obs = np.stack([np.asarray(observations[a]) for a in agents])[None]
             rows = [(0, self.agents.index(a)) for a in agents]
-            ell = None if self.perception != "oracle" else [[infos[a]["obstacle_ellipses"][: infos[a]["n_obstacles"]] for a in agents]]
+            ell = None
+            if self.perception == "oracle":
+                ell = np.stack([infos[a]["obstacle_ellipses"] for a in agents])[None]
+                ell = _padded(ell, np.array([infos[agents[0]]["n_obstacles"]]))
             actions = self._act(obs, rows, ell)[0]
             return {a: actions[j] for j, a in enumerate(agents)}
         obs = np.asarray(observations)
@@ -87,34 +93,36 @@ class ExpertPolicy:
             raise ValueError("ExpertPolicy(perception='oracle') needs the env's infos (privileged obstacle ellipses)")
         k, n = obs.shape[:2]
         rows = [(c, i) for c in range(k) for i in range(n)]
-        ell = None
-        if self.perception == "oracle":
-            m = infos["n_obstacles"]
-            ell = [[infos["obstacle_ellipses"][c, i, : m[c]] for i in range(n)] for c in range(k)]
+        ell = None if self.perception != "oracle" else _padded(np.asarray(infos["obstacle_ellipses"], dtype=float), infos["n_obstacles"])
         return self._act(obs, rows, ell)
 
     def _act(self, obs: np.ndarray, rows: list, ellipses) -> np.ndarray:
         """Actions (k, n, 2) for observations (k, n, D); ``rows`` the (copy, agent index) of each
-        (flattened) row; ``ellipses[c][j]`` the oracle ellipses of copy c's j-th row."""
+        (flattened) row; ``ellipses`` (k, n, M, 5) the oracle ellipses in each follower's frame (NaN rows:
+        none), or None (lidar)."""
         k, n = obs.shape[:2]
         f = self._split(obs)
         err = errors_from_frame(f["e_x"].ravel(), f["e_y"].ravel(), np.arctan2(f["sin_e_theta"], f["cos_e_theta"]).ravel())
         v, gamma = lyapunov_control(err, f["target_speed"].ravel(), f["target_yaw_rate"].ravel(), self.gains, self.params)
-        v, gamma = np.array(v, dtype=float), np.array(gamma, dtype=float)
         margin = self.params.enclosing_radius + self.lc.margin
-        origin = np.zeros(3)
         flat = obs.reshape(k * n, -1)
         ex, ey, sp, st = (f[name].ravel() for name in ("e_x", "e_y", "speed", "steering"))
         paths = flat[:, self.layout["target_path"]].astype(float).reshape(k * n, -1, 2)
-        for r, key in enumerate(rows):
-            if ellipses is not None:
-                ell = ellipses[r // n][r % n]
-                ids = list(range(len(ell)))
-            else:
-                ell, ids = self._lidar_obstacles(key, flat[r], sp[r], st[r])
-            choice = self.selectors[key].select(inflate(ell, margin), ids, origin, (ex[r], ey[r]), paths[r])
-            if choice is not None:
-                v[r], gamma[r] = avoidance_command(choice[0], origin, float(v[r]), choice[1], self.lc, self.params)
+        if ellipses is not None:
+            ell, ids = inflate(ellipses.reshape(-1, 5), margin).reshape(k * n, -1, 5), None
+        else:
+            found = [self._lidar_obstacles(key, flat[r], sp[r], st[r]) for r, key in enumerate(rows)]
+            M = max([len(e) for e, _ in found] + [0])
+            ell, ids = np.full((k * n, M, 5), np.nan), np.full((k * n, M), -1)
+            for r, (e, i) in enumerate(found):
+                ell[r, : len(e)], ids[r, : len(e)] = inflate(e, margin), i
+        origin = np.zeros((k * n, 3))
+        target = np.stack([ex, ey], axis=-1)
+        avoid, around, m = self.selector.select(ell, origin, target, paths, ids, rows=[c * len(self.agents) + i for c, i in rows])
+        if avoid.any():
+            va, ga = avoidance_command(around[avoid], origin[avoid], v[avoid], m[avoid], self.lc, self.params)
+            v, gamma = np.array(v, dtype=float), np.array(gamma, dtype=float)
+            v[avoid], gamma[avoid] = va, ga
         return to_actions(v, gamma, self.params).reshape(k, n, 2)
 
     def _lidar_obstacles(self, agent, obs_row: np.ndarray, v: float, gamma: float):
@@ -152,3 +160,11 @@ class ExpertPolicy:
                 self._next_id[agent] += 1
         self._tracks[agent] = [(tid, e[:2].copy()) for tid, e in zip(ids, ell)]
         return ell, ids
+
+
+def _padded(ellipses: np.ndarray, counts) -> np.ndarray:
+    """The infos' ellipses (k, n, M, 5) with the rows past each copy's ``n_obstacles`` (k,) as NaN."""
+    out = np.array(ellipses, dtype=float)
+    past = np.arange(out.shape[2])[None, None, :] >= np.asarray(counts).reshape(-1, 1, 1)
+    out[np.broadcast_to(past, out.shape[:3])] = np.nan
+    return out

@@ -25,7 +25,6 @@ direction m is the paper's rule applied on the path ahead (:func:`path_direction
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,9 +61,15 @@ class LimitCycleConfig:
         non_negative("limit_cycle.margin", self.margin)
 
 
+def _split(ellipse):
+    """The columns (cx, cy, A, B, Omega) of ellipses (..., 5)."""
+    e = np.asarray(ellipse, dtype=float)
+    return e[..., 0], e[..., 1], e[..., 2], e[..., 3], e[..., 4]
+
+
 def _local(ellipse, x, y):
-    cx, cy, _, _, om = ellipse
-    c, s = math.cos(om), math.sin(om)
+    cx, cy, _, _, om = _split(ellipse)
+    c, s = np.cos(om), np.sin(om)
     dx, dy = x - cx, y - cy
     return c * dx + s * dy, -s * dx + c * dy
 
@@ -75,19 +80,22 @@ def cycle_field(xs, ys, A, B, m, mu):
     return m * (A / B) * ys + mu * xs * (1.0 - rho), -m * (B / A) * xs + mu * ys * (1.0 - rho)
 
 
-def rho_of(ellipse, x, y) -> float:
+def rho_of(ellipse, x, y):
     """rho = x_s^2/A^2 + y_s^2/B^2 of a world point (1 on the ellipse)."""
     xs, ys = _local(ellipse, x, y)
-    return xs**2 / ellipse[2] ** 2 + ys**2 / ellipse[3] ** 2
+    _, _, A, B, _ = _split(ellipse)
+    return xs**2 / A**2 + ys**2 / B**2
 
 
-def heading_setpoint(ellipse, pose, v: float, m: int, mu: float) -> tuple[float, float]:
-    """theta_c and its time derivative theta_c' for a vehicle at ``pose`` moving at speed ``v``."""
-    cx, cy, A, B, om = ellipse
-    xs, ys = _local(ellipse, pose[0], pose[1])
+def heading_setpoint(ellipse, pose, v, m, mu: float):
+    """theta_c and its time derivative theta_c' for vehicles at ``pose`` (..., 3) moving at speed ``v``
+    around ``ellipse`` (..., 5) in direction ``m`` (arrays broadcast)."""
+    _, _, A, B, om = _split(ellipse)
+    pose = np.asarray(pose, dtype=float)
+    xs, ys = _local(ellipse, pose[..., 0], pose[..., 1])
     fx, fy = cycle_field(xs, ys, A, B, m, mu)
     # velocity of the vehicle in the ellipse frame, and the field's Jacobian
-    vx, vy = v * math.cos(pose[2] - om), v * math.sin(pose[2] - om)
+    vx, vy = v * np.cos(pose[..., 2] - om), v * np.sin(pose[..., 2] - om)
     rho = xs**2 / A**2 + ys**2 / B**2
     drx, dry = 2 * xs / A**2, 2 * ys / B**2
     j11 = mu * (1 - rho) - mu * xs * drx
@@ -96,64 +104,79 @@ def heading_setpoint(ellipse, pose, v: float, m: int, mu: float) -> tuple[float,
     j22 = mu * (1 - rho) - mu * ys * dry
     dfx, dfy = j11 * vx + j12 * vy, j21 * vx + j22 * vy
     norm2 = fx * fx + fy * fy
-    theta_c = math.atan2(fy, fx) + om
-    dtheta_c = (fx * dfy - fy * dfx) / norm2 if norm2 > 1e-12 else 0.0
-    return float(wrap_angle(theta_c)), dtheta_c
+    theta_c = np.arctan2(fy, fx) + om
+    turn = fx * dfy - fy * dfx
+    dtheta_c = np.divide(turn, norm2, out=np.zeros(np.shape(turn)), where=norm2 > 1e-12)
+    return wrap_angle(theta_c), dtheta_c
 
 
-def avoidance_command(ellipse, pose, v: float, m: int, cfg: LimitCycleConfig, params: VehicleParams, gamma_max: float | None = None):
-    """(v, gamma) that follow the limit cycle around ``ellipse`` (SPEC 6); v at least ``cfg.v_min``."""
-    v = min(max(v, cfg.v_min), params.v_max)
+def avoidance_command(ellipse, pose, v, m, cfg: LimitCycleConfig, params: VehicleParams, gamma_max=None):
+    """(v, gamma) that follow the limit cycle around ``ellipse`` (..., 5) (SPEC 6) for vehicles at ``pose``
+    (..., 3) wanting speed ``v``, direction ``m``; v at least ``cfg.v_min``."""
+    v = np.minimum(np.maximum(np.asarray(v, dtype=float), cfg.v_min), params.v_max)
     theta_c, dtheta_c = heading_setpoint(ellipse, pose, v, m, cfg.mu)
-    omega = dtheta_c + cfg.K_p * float(wrap_angle(theta_c - pose[2]))
+    omega = dtheta_c + cfg.K_p * wrap_angle(theta_c - np.asarray(pose, dtype=float)[..., 2])
     g_max = params.gamma_max if gamma_max is None else gamma_max
-    gamma = float(np.clip(math.atan(params.wheelbase * omega / v), -g_max, g_max))
+    gamma = np.minimum(np.maximum(np.arctan(params.wheelbase * omega / v), -g_max), g_max)
     return v, gamma
 
 
-def target_frame(ellipse, target_xy):
-    """Rotation angle of the frame centred on the obstacle whose x-axis points at the target."""
-    return math.atan2(target_xy[1] - ellipse[1], target_xy[0] - ellipse[0])
+def _bearing(ellipse, target_xy):
+    """sin and cos of the frame centred on the obstacle whose x-axis points at the target."""
+    cx, cy, _, _, _ = _split(ellipse)
+    t = np.asarray(target_xy, dtype=float)
+    a = np.arctan2(t[..., 1] - cy, t[..., 0] - cx)
+    return np.sin(a), np.cos(a)
 
 
-def direction(ellipse, vehicle_xy, target_xy) -> int:
+def direction(ellipse, vehicle_xy, target_xy):
     """Direction rule: +1 (clockwise) if the vehicle is at y >= 0 in the obstacle -> target frame, else -1."""
-    a = target_frame(ellipse, target_xy)
-    dx, dy = vehicle_xy[0] - ellipse[0], vehicle_xy[1] - ellipse[1]
-    return 1 if -math.sin(a) * dx + math.cos(a) * dy >= 0 else -1
+    cx, cy, _, _, _ = _split(ellipse)
+    s, c = _bearing(ellipse, target_xy)
+    p = np.asarray(vehicle_xy, dtype=float)
+    return np.where(-s * (p[..., 0] - cx) + c * (p[..., 1] - cy) >= 0, 1, -1)
 
 
-def passed(ellipse, vehicle_xy, target_xy) -> bool:
+def passed(ellipse, vehicle_xy, target_xy):
     """True once the vehicle is past the obstacle: x > 0 in the obstacle -> target frame."""
-    a = target_frame(ellipse, target_xy)
-    return math.cos(a) * (vehicle_xy[0] - ellipse[0]) + math.sin(a) * (vehicle_xy[1] - ellipse[1]) > 0
+    cx, cy, _, _, _ = _split(ellipse)
+    s, c = _bearing(ellipse, target_xy)
+    p = np.asarray(vehicle_xy, dtype=float)
+    return c * (p[..., 0] - cx) + s * (p[..., 1] - cy) > 0
+
+
+def polyline_hits(ellipses, points) -> np.ndarray:
+    """Which ellipses (..., M, 5) any segment of the polylines ``points`` (..., P, 2) intersects (or lies
+    inside): (..., M) bool; one point is a segment of length 0. NaN ellipses are never hit.
+
+    In each ellipse's frame scaled to the unit circle, the point of the segment closest to the centre is
+    inside it.
+    """
+    cx, cy, A, B, om = (a[..., :, None] for a in _split(ellipses))  # (..., M, 1)
+    pts = np.asarray(points, dtype=float)
+    a, b = (pts[..., :-1, :], pts[..., 1:, :]) if pts.shape[-2] > 1 else (pts, pts)
+    x0, y0, x1, y1 = (q[..., None, :] for q in (a[..., 0], a[..., 1], b[..., 0], b[..., 1]))  # (..., 1, S)
+    c, s = np.cos(om), np.sin(om)
+    ax, ay = (c * (x0 - cx) + s * (y0 - cy)) / A, (-s * (x0 - cx) + c * (y0 - cy)) / B
+    bx, by = (c * (x1 - cx) + s * (y1 - cy)) / A, (-s * (x1 - cx) + c * (y1 - cy)) / B
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = np.minimum(np.maximum(np.divide(-(ax * dx + ay * dy), L2, out=np.zeros(L2.shape), where=L2 > 0), 0.0), 1.0)
+    qx, qy = ax + t * dx, ay + t * dy
+    return (qx * qx + qy * qy <= 1.0).any(axis=-1)
 
 
 def segment_hits(ellipses, p0, p1) -> np.ndarray:
-    """Which ellipses (M, 5) the segment p0 -> p1 intersects (or lies inside): (M,) bool.
-
-    In each ellipse's frame scaled to the unit circle, the point of the segment closest to the centre is
-    inside it. A handful of ellipses per call: one at a time on floats.
-    """
-    e = np.asarray(ellipses, dtype=float).reshape(-1, 5)
-    (x0, y0), (x1, y1) = (float(p0[0]), float(p0[1])), (float(p1[0]), float(p1[1]))
-    out = []
-    for cx, cy, A, B, om in e.tolist():
-        c, s = math.cos(om), math.sin(om)
-        ax, ay = (c * (x0 - cx) + s * (y0 - cy)) / A, (-s * (x0 - cx) + c * (y0 - cy)) / B
-        bx, by = (c * (x1 - cx) + s * (y1 - cy)) / A, (-s * (x1 - cx) + c * (y1 - cy)) / B
-        dx, dy = bx - ax, by - ay
-        L2 = dx * dx + dy * dy
-        t = min(max(-(ax * dx + ay * dy) / L2, 0.0), 1.0) if L2 > 0 else 0.0
-        qx, qy = ax + t * dx, ay + t * dy
-        out.append(qx * qx + qy * qy <= 1.0)
-    return np.array(out, dtype=bool)
+    """Which ellipses (M, 5) the segment p0 -> p1 intersects (or lies inside): (M,) bool."""
+    return polyline_hits(np.asarray(ellipses, dtype=float).reshape(-1, 5), np.array([p0, p1], dtype=float))
 
 
 def ellipse_distance(ellipses, p) -> np.ndarray:
-    """Approximate distance [m] from point ``p`` to each ellipse's boundary (0 inside), (M,)."""
-    e = np.asarray(ellipses, dtype=float).reshape(-1, 5)
-    return _radial_gap(e[:, 0], e[:, 1], e[:, 2], e[:, 3], e[:, 4], p[0], p[1])
+    """Approximate distance [m] from points ``p`` (..., 2) to each ellipse's boundary (0 inside), (..., M)
+    for ellipses (..., M, 5)."""
+    p = np.asarray(p, dtype=float)
+    cx, cy, A, B, om = _split(ellipses)
+    return _radial_gap(cx, cy, A, B, om, p[..., 0, None], p[..., 1, None])
 
 
 def ellipse_distance_points(ellipse, points) -> np.ndarray:
@@ -177,79 +200,92 @@ def _radial_gap(cx, cy, A, B, om, px, py):
 _RELEASE_SCALE = 0.85  # the ellipse (semi-axes) the release test uses: hysteresis in space
 
 
-def path_direction(ellipse, points) -> int:
+def path_direction(ellipse, points):
     """The direction rule on the path ahead: m as if the vehicle stood at the path's point closest to the
-    obstacle's centre, with the path's end as the target. The vehicle then goes round on the side the path
-    passes the obstacle (the paper's rule, vehicle -> target, is undecided when a follower tracking well
-    meets an obstacle on its own lane: vehicle, target and obstacle are nearly aligned)."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    c = np.asarray(ellipse[:2], dtype=float)
-    a, b = pts[:-1], pts[1:]
+    obstacle's centre, with the path's end as the target (ellipses (n, 5), paths (n, P, 2)). The vehicle
+    then goes round on the side the path passes the obstacle (the paper's rule, vehicle -> target, is
+    undecided when a follower tracking well meets an obstacle on its own lane: vehicle, target and
+    obstacle are nearly aligned)."""
+    pts = np.asarray(points, dtype=float)
+    c = np.asarray(ellipse, dtype=float)[:, None, :2]
+    a, b = pts[:, :-1], pts[:, 1:]
     d = b - a
-    t = np.clip(np.einsum("ij,ij->i", c - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-12), 0.0, 1.0)
-    q = a + t[:, None] * d
-    return direction(ellipse, q[int(np.argmin(np.hypot(*(q - c).T)))], pts[-1])
-
-
-def polyline_hits(ellipses, points) -> np.ndarray:
-    """Which ellipses (M, 5) any segment of the polyline ``points`` (P, 2) intersects: (M,) bool."""
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    out = segment_hits(ellipses, pts[0], pts[1]) if len(pts) > 1 else segment_hits(ellipses, pts[0], pts[0])
-    for a, b in zip(pts[1:-1], pts[2:]):
-        out |= segment_hits(ellipses, a, b)
-    return out
+    t = np.clip(((c - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0.0, 1.0)
+    q = a + t[..., None] * d
+    j = np.hypot(*np.moveaxis(q - c, -1, 0)).argmin(axis=1)
+    return direction(ellipse, q[np.arange(len(q)), j], pts[:, -1])
 
 
 class AvoidanceSelector:
-    """Hierarchical action selection with memory for one vehicle (SPEC 6; module docstring).
+    """Hierarchical action selection with memory for ``n`` vehicles at once (SPEC 6; module docstring).
 
-    ``select(ellipses, ids, pose, target_xy, path=None)`` returns the ellipse to avoid and the direction
-    m, or ``None`` when the target-reaching law should act. ``ids`` identify obstacles across steps
-    (oracle: the obstacle index; lidar: matched by the caller); ``path`` (K, 2): the target's path ahead.
+    ``select(ellipses, pose, target_xy, path=None, ids=None)``, with ellipses (n, M, 5) (NaN rows: none),
+    poses (n, 3), targets (n, 2) and the targets' paths ahead (n, P, 2), returns ``(avoid, ellipse, m)``:
+    which vehicles follow a limit cycle (n,) bool, around which ellipse (n, 5) and in which direction (n,)
+    (the target-reaching law acts for the others). ``ids`` (n, M) identify obstacles across steps (oracle:
+    the obstacle index, the default; lidar: matched by the caller). State: ``active`` (the id avoided,
+    -1: none), ``m``, ``clear_steps``, (n,) each.
     """
 
-    def __init__(self, cfg: LimitCycleConfig):
-        self.cfg = cfg
-        self.reset()
+    def __init__(self, cfg: LimitCycleConfig, n: int = 1):
+        self.cfg, self.n = cfg, int(n)
+        self.active, self.m, self.clear_steps = np.full(self.n, -1), np.zeros(self.n, dtype=int), np.zeros(self.n, dtype=int)
 
-    def reset(self) -> None:
-        self.active, self.m, self.clear_steps = None, 0, 0
+    def reset(self, rows=None) -> None:
+        """Forget the obstacle being avoided (of the vehicles ``rows``; default all)."""
+        sel = slice(None) if rows is None else rows
+        self.active[sel], self.m[sel], self.clear_steps[sel] = -1, 0, 0
 
-    def select(self, ellipses: np.ndarray, ids, pose, target_xy, path=None):
-        xy = (float(pose[0]), float(pose[1]))
-        if len(ellipses) == 0:
-            self.reset()
-            return None
-        # within sensing range: the ellipse's bounding circle (radius A) is (a few ellipses: plain floats)
-        reach = self.cfg.sensing_range
-        near = [math.hypot(cx - xy[0], cy - xy[1]) - A <= reach for cx, cy, A, _, _ in ellipses.tolist()]
-        if self.active is None and not any(near):
-            return None
-        near = np.array(near)
-        ids = list(ids)
-        line = [xy, (float(target_xy[0]), float(target_xy[1]))]
-        if path is not None:
-            line += [(float(px), float(py)) for px, py in np.asarray(path, dtype=float).reshape(-1, 2)]
-        hinders = polyline_hits(ellipses, line) & near
-        if len(line) > 2:  # with the path ahead: an obstacle the vehicle is past (towards the path's end) is behind it
-            hinders &= np.array([not passed(e, xy, line[-1]) for e in ellipses], dtype=bool)
-        if self.active is not None and self.active in ids:
-            k = ids.index(self.active)
-            # released against the ellipse shrunk by _RELEASE_SCALE: a vehicle riding the cycle (rho ~ 1) is
-            # itself on the full ellipse, so every line from it would "hit" it and it would orbit for ever
-            inner = ellipses[k].copy()
-            inner[2:4] *= _RELEASE_SCALE
-            still = bool(polyline_hits(inner[None], line)[0])
-            if still and len(line) > 2:  # past the obstacle: a target still crossing it is waited for, not circled
-                still = not passed(ellipses[k], xy, line[-1])
-            self.clear_steps = 0 if still else self.clear_steps + 1
-            if self.clear_steps < self.cfg.release_steps:
-                return ellipses[k], self.m
-        self.reset()
-        if not hinders.any():
-            return None
-        cand = np.flatnonzero(hinders)
-        k = int(cand[np.argmin(ellipse_distance(ellipses[cand], xy))])
-        self.active = ids[k]
-        self.m = path_direction(ellipses[k], line) if path is not None and len(line) > 2 else direction(ellipses[k], xy, target_xy)
-        return ellipses[k], self.m
+    def select(self, ellipses, pose, target_xy, path=None, ids=None, rows=None):
+        """See the class docstring; ``rows``: which of the n vehicles these are (default all, in order)."""
+        rows = np.arange(self.n) if rows is None else np.asarray(rows, dtype=int).reshape(-1)
+        pose, target = np.asarray(pose, dtype=float), np.asarray(target_xy, dtype=float)
+        n = len(rows)
+        e = np.asarray(ellipses, dtype=float).reshape(n, -1, 5)
+        M = e.shape[1]
+        avoid, around, m = np.zeros(n, dtype=bool), np.full((n, 5), np.nan), self.m[rows].copy()
+        if M == 0:  # no obstacle anywhere
+            self.reset(rows)
+            return avoid, around, m * 0
+        valid = ~np.isnan(e[..., 0])
+        # within sensing range: the ellipse's bounding circle (radius A) is
+        near = valid & (np.hypot(e[..., 0] - pose[:, :1], e[..., 1] - pose[:, 1:2]) - e[..., 2] <= self.cfg.sensing_range)
+        empty = ~valid.any(axis=1)
+        self.reset(rows[empty])
+        busy = np.flatnonzero(~empty & ((self.active[rows] >= 0) | near.any(axis=1)))  # the others: no change
+        if len(busy):
+            path = None if path is None or np.shape(path)[1] == 0 else np.asarray(path, dtype=float)[busy]
+            ids = None if ids is None else np.asarray(ids)[busy]
+            avoid[busy], around[busy] = self._select(rows[busy], e[busy], valid[busy], near[busy], pose[busy, :2], target[busy], path, ids)
+        return avoid, around, self.m[rows].copy()
+
+    def _select(self, rows, e, valid, near, xy, target, path, ids):
+        """:meth:`select` for the vehicles ``rows`` that have an obstacle near or avoid one."""
+        n, M = e.shape[:2]
+        ids = np.broadcast_to(np.arange(M), (n, M)) if ids is None else ids
+        active, clear_steps = self.active[rows], self.clear_steps[rows]
+        line = np.concatenate([xy[:, None], target[:, None]] + ([path] if path is not None else []), axis=1)
+        hinders = polyline_hits(e, line) & near
+        if path is not None:  # an obstacle the vehicle is past (towards the path's end) is behind it
+            hinders &= ~passed(e, xy[:, None], line[:, -1:])
+        each = np.arange(n)
+        match = (ids == active[:, None]) & valid & (active[:, None] >= 0)
+        found = match.any(axis=1)
+        held = e[each, match.argmax(axis=1)]
+        # released against the ellipse shrunk by _RELEASE_SCALE: a vehicle riding the cycle (rho ~ 1) is
+        # itself on the full ellipse, so every line from it would "hit" it and it would orbit for ever
+        inner = held.copy()
+        inner[:, 2:4] *= _RELEASE_SCALE
+        still = polyline_hits(inner[:, None], line)[:, 0]
+        if path is not None:  # past the obstacle: a target still crossing it is waited for, not circled
+            still &= ~passed(held, xy, line[:, -1])
+        clear = np.where(still, 0, clear_steps + 1)
+        keep = found & (clear < self.cfg.release_steps)
+        start = ~keep & hinders.any(axis=1)
+        pick = np.where(hinders, ellipse_distance(e, xy), np.inf).argmin(axis=1)
+        new = e[each, pick]
+        m_new = path_direction(new, line) if path is not None else direction(new, xy, target)
+        self.active[rows] = np.where(keep, active, np.where(start, ids[each, pick], -1))
+        self.m[rows] = np.where(keep, self.m[rows], np.where(start, m_new, 0))
+        self.clear_steps[rows] = np.where(keep, clear, 0)
+        return keep | start, np.where(keep[:, None], held, new)
