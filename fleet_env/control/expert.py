@@ -109,7 +109,7 @@ class ExpertPolicy:
         ex, ey, sp, st = (f[name].ravel() for name in ("e_x", "e_y", "speed", "steering"))
         paths = flat[:, self.layout["target_path"]].astype(float).reshape(k * n, -1, 2)
         if ellipses is not None:
-            ell, ids = inflate(ellipses.reshape(-1, 5), margin).reshape(k * n, -1, 5), None
+            ell, ids = self._inflated(ellipses, margin).reshape(k * n, -1, 5), None
         else:
             found = [self._lidar_obstacles(key, flat[r], sp[r], st[r]) for r, key in enumerate(rows)]
             M = max([len(e) for e, _ in found] + [0])
@@ -124,6 +124,24 @@ class ExpertPolicy:
             v, gamma = np.array(v, dtype=float), np.array(gamma, dtype=float)
             v[avoid], gamma[avoid] = va, ga
         return to_actions(v, gamma, self.params).reshape(k, n, 2)
+
+    def _inflated(self, ellipses: np.ndarray, margin: float) -> np.ndarray:
+        """The oracle ellipses (k, n, M, 5) inflated by ``margin``. Inflation changes only the semi-axes,
+        which are the same in every follower's frame and for a whole episode: they are computed once per
+        copy and layout (when a copy's semi-axes differ from the last call's)."""
+        axes = ellipses[:, 0, :, 2:4]  # (k, M, 2)
+        last = getattr(self, "_axes", None)
+        if last is None or last[0].shape != axes.shape:
+            last = self._axes = (np.full(axes.shape, np.nan), np.full(axes.shape, np.nan))
+        same = ((last[0] == axes) | (np.isnan(last[0]) & np.isnan(axes))).all(axis=(1, 2))
+        if not same.all():
+            new = ~same
+            grown = np.ones(axes[new].shape[:2] + (5,))
+            grown[..., 2:4] = axes[new]
+            last[0][new], last[1][new] = axes[new], inflate(grown.reshape(-1, 5), margin).reshape(grown.shape)[..., 2:4]
+        out = ellipses.copy()
+        out[..., 2:4] = last[1][:, None]
+        return out
 
     def _lidar_obstacles(self, agent, obs_row: np.ndarray, v: float, gamma: float):
         """Ellipses (vehicle frame) fitted to this step's scan, with ids matched to the previous step's."""
