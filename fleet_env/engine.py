@@ -31,7 +31,7 @@ from fleet_env import terms
 from fleet_env import vehicle as vm
 from fleet_env.conditions import Channel
 from fleet_env.control.ellipses import frames_batch, scene_ellipses
-from fleet_env.leader import Leader
+from fleet_env.leader import Leader, Leaders
 from fleet_env.scenarios import make_spec
 from fleet_env.sensors import Lidar
 from fleet_env.state import global_state, state_bounds, state_layout
@@ -101,6 +101,7 @@ class Engine:
         self._bound_params = None
         self.dt = vm.T_S
         self.trajectories = fm.Trajectories(K)  # the leaders' recorded paths, one row per copy
+        self.leaders = Leaders(K, config.control.gains, config.control.limit_cycle, store=self.trajectories)
         self.spaces: list[SharedSpace | None] = [None] * -(-K // SharedSpace.SLOTS)  # the copies' pymunk Spaces
 
     # ------------------------------------------------------------------ reset
@@ -124,8 +125,8 @@ class Engine:
             shared = self.spaces[g]
         world = World(sc.scene, sc.vehicle, sc.dt, shared=shared, slot=c % SharedSpace.SLOTS)
         world.reset(sc.start_poses())
-        ctrl = self.config.control
-        leader = Leader(sc, ctrl.gains, ctrl.limit_cycle, deadline=max_steps, store=self.trajectories, copy=c)
+        self.leaders.reset_copy(c, sc, deadline=max_steps)
+        leader = Leader(batch=self.leaders, copy=c)
         channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
         self.copies[c] = Copy(sc, world, leader, channel, max_steps)
         self.pose[c], self.v[c], self.gamma[c] = world.pose, world.v, world.gamma
@@ -165,10 +166,10 @@ class Engine:
     def _set_targets(self, idx: np.ndarray | None, v_leader: np.ndarray) -> None:
         """The targets (eq. (2)-(4)) and their preview of the copies ``idx`` (None: all), whose leaders
         drive at ``v_leader`` (k,)."""
-        ids = self._copy_ids(idx)
-        F, rate, accel, goal = (np.array(a) for a in zip(*(self.copies[c].leader.formation_state() for c in ids)))
-        tg, preview = fm.batch_targets(self.trajectories, idx, v_leader, F, rate, accel, (goal, self.config.observation.preview_times))
         sel = slice(None) if idx is None else idx
+        L = self.leaders
+        F, rate, accel, goal = L.F[sel], L.rate[sel], L.accel[sel], L.goal[sel]
+        tg, preview = fm.batch_targets(self.trajectories, idx, v_leader, F, rate, accel, (goal, self.config.observation.preview_times))
         self.target_pose[sel], self.target_v[sel], self.target_omega[sel], self.preview[sel] = tg.pose, tg.v, tg.omega, preview
 
     def state(self, idx=None) -> np.ndarray:
@@ -196,8 +197,7 @@ class Engine:
         v_f, g_f = act.to_commands(actions, p)
         v_cmd, g_cmd = np.empty((K, V)), np.empty((K, V))
         v_cmd[:, 1:], g_cmd[:, 1:] = v_f, g_f
-        for c, cp in enumerate(self.copies):
-            v_cmd[c, 0], g_cmd[c, 0] = cp.leader.command(self.pose[c, 0], float(self.v[c, 0]), float(self.gamma[c, 0]))
+        v_cmd[:, 0], g_cmd[:, 0] = self.leaders.command(self.pose[:, 0], self.v[:, 0], self.gamma[:, 0])
         self.prev_v, self.prev_gamma = self.v, self.gamma
         pose, v, gamma = vm.step(self.pose.reshape(-1, 3), self.v.ravel(), self.gamma.ravel(), v_cmd.ravel(), g_cmd.ravel(), p, dt)
         pose, v, gamma = pose.reshape(K, V, 3), v.reshape(K, V), gamma.reshape(K, V)
@@ -217,9 +217,7 @@ class Engine:
         self.pose, self.v, self.gamma = pose, v, gamma
         self.step_count += 1
         self.first[:] = False
-        v_L, g_L = v[:, 0].tolist(), gamma[:, 0].tolist()  # as applied (clipped, or 0 if held)
-        for c, cp in enumerate(self.copies):
-            cp.leader.after_step(pose[c, 0], v_L[c], g_L[c], dt)
+        self.leaders.after_step(pose[:, 0], v[:, 0], gamma[:, 0])  # as applied (clipped, or 0 if held)
         self._set_targets(None, v[:, 0])
         if not self.config.conditions.ideal_link:
             for c, cp in enumerate(self.copies):
@@ -252,7 +250,7 @@ class Engine:
         jerk = np.where(first, 0.0, np.minimum(1.0, dv * dv + dg * dg))
         neighbours, nearest = self._neighbours(z, u, v, gamma)
         self._nearest = nearest
-        reconf = np.array([1.0 if self.copies[c].leader.reconfiguring else 0.0 for c in self._copy_ids(idx)])
+        reconf = self.leaders.reconfiguring[sel].astype(float)
         return terms.View(
             seen_error=seen_error, seen_heading_error=seen_pose[..., 2] - me[..., 2], seen_speed=seen_v, seen_yaw_rate=seen_w,
             path=path_rel, speed=v[:, 1:], steering=gamma[:, 1:],
@@ -336,7 +334,7 @@ class Engine:
         """Numeric infos with a copy axis, one level of named arrays (see the env docstring's table)."""
         sel = slice(None) if idx is None else idx
         ids = self._copy_ids(idx)
-        leaders = [self.copies[c].leader for c in ids]
+        L = self.leaders
         pose = self.pose[sel]
         k, V = pose.shape[:2]
         ellipses = frames_batch(self._ell_centre[sel], self._ell_shape[sel], pose[:, 1:, 0] + 1j * pose[:, 1:, 1], pose[:, 1:, 2])
@@ -355,10 +353,10 @@ class Engine:
             **{f"reward_{name}": value for name, value in reward_terms.items()},
             "broadcast_age": np.array([self.copies[c].channel.age for c in ids]),
             "step": self.step_count[sel].copy(),
-            "formation": np.array([L.formation for L in leaders]),
-            "reconfiguring": np.array([L.reconfiguring for L in leaders]),
-            "route_progress": np.array([min(1.0, L.progress / max(L.route.length, 1e-9)) for L in leaders]),
-            "leader_done": np.array([L.done for L in leaders]),
+            "formation": L.F[sel].copy(),
+            "reconfiguring": L.reconfiguring[sel].copy(),
+            "route_progress": L.route_progress()[sel],
+            "leader_done": L.done[sel].copy(),
             "leader_pose": pose[:, 0].copy(),
             "obstacle_ellipses": ellipses,
             "n_obstacles": self.n_obstacles[sel].copy(),

@@ -165,229 +165,363 @@ def obstacle_zones(route: Route, ellipses: np.ndarray, reach: float) -> list[Nar
     return zones
 
 
-class Leader:
-    """Leader behaviour over a :class:`Scenario`; ``buffer`` is its recorded trajectory (for the targets);
-    ``deadline``: the episode's last step (None: no limit), before which every reconfiguration must end."""
+class _Plan:
+    """One copy's episode plan, fixed at reset (zones, limits, reconfiguration schedules), and its rare,
+    per-reconfiguration state (the SFR and its time scale, the events)."""
 
-    def __init__(self, scenario: Scenario, gains: LyapunovGains, limit_cycle: LimitCycleConfig, deadline: int | None = None,
-                 store: fm.Trajectories | None = None, copy: int = 0):
-        self.sc = scenario
-        self._store, self._copy = store, copy  # where the trajectory is recorded (row ``copy`` of a batch)
-        self.params = scenario.vehicle
-        self.gains = gains
-        self.lc = limit_cycle
-        self.route = Route(scenario.leader_start[:2], scenario.route)
-        margin = self.params.enclosing_radius + limit_cycle.margin
-        self.ellipses = inflate(scene_ellipses(scenario.scene), margin)
-        self.ellipse_ids = list(range(len(self.ellipses)))
-        nominal = scenario.formations[scenario.nominal]
+    def __init__(self, sc: Scenario, limit_cycle: LimitCycleConfig, deadline: int | None):
+        self.sc, self.deadline = sc, deadline
+        p = sc.vehicle
+        self.route = Route(sc.leader_start[:2], sc.route)
+        self.ellipses = inflate(scene_ellipses(sc.scene), p.enclosing_radius + limit_cycle.margin)
+        nominal = sc.formations[sc.nominal]
         reach = float(np.max(np.abs(nominal[:, 1])))
-        zones = list(scenario.zones)
-        if scenario.narrow is not None and scenario.narrow != scenario.nominal:
-            narrow_reach = float(np.max(np.abs(scenario.formations[scenario.narrow][:, 1])))
+        zones = list(sc.zones)
+        if sc.narrow is not None and sc.narrow != sc.nominal:
+            narrow_reach = float(np.max(np.abs(sc.formations[sc.narrow][:, 1])))
             if reach > narrow_reach:
                 zones += obstacle_zones(self.route, self.ellipses, reach)
         self.zones = sorted(zones, key=lambda z: z.s_start)
-        self._reach = {name: float(np.abs(F[:, 1]).max()) for name, F in scenario.formations.items()}
-        self._limits = limits_for_offset(max(self._reach.values()), self.params.v_max, self.params.r_c_min)
-        prefill = float(max(-np.min(F[:, 0]) for F in scenario.formations.values())) + 10.0
-        self._prefill = prefill
+        self.limits = limits_for_offset(max(float(np.abs(F[:, 1]).max()) for F in sc.formations.values()), p.v_max, p.r_c_min)
+        self.prefill = float(max(-np.min(F[:, 0]) for F in sc.formations.values())) + 10.0
         # each reconfiguration's duration (until |E| <= the tolerance) and settling time (5 % of |E0|) on
         # the wall clock, with the time scale of TimeScale (a leader fast enough not to slow it)
-        self._duration, self._settle = {}, {}
-        for (a, b), A in scenario.matrices.items():
-            F_a, F_b = scenario.formations[a], scenario.formations[b]
-            self._duration[(a, b)], self._settle[(a, b)] = schedule(A, F_a, F_b, scenario.sfr_tolerance, scenario.max_rate, scenario.dt)
+        self.duration, self.settle = {}, {}
+        for (a, b), A in sc.matrices.items():
+            self.duration[(a, b)], self.settle[(a, b)] = schedule(A, sc.formations[a], sc.formations[b], sc.sfr_tolerance, sc.max_rate, sc.dt)
         # route length the leader covers while the nominal formation is restored (so as not to start a
         # restore that cannot finish before the next narrow zone)
-        self._restore_length = 0.0
-        if scenario.narrow is not None and scenario.narrow != scenario.nominal:
-            self._restore_length = scenario.leader_speed * self._duration[(scenario.narrow, scenario.nominal)]
-        self.deadline = deadline
-        self.reset()
-
-    # ------------------------------------------------------------------ state
-    def reset(self) -> None:
-        sc = self.sc
-        self.buffer = fm.TrajectoryBuffer(sc.leader_start, prefill=self._prefill, keep=self._prefill, store=self._store, copy=self._copy)
+        self.restore_length = 0.0
+        if sc.narrow is not None and sc.narrow != sc.nominal:
+            self.restore_length = sc.leader_speed * self.duration[(sc.narrow, sc.nominal)]
         self.formation_name = sc.nominal
         self.sfr: fm.Reconfiguration | None = None
-        self._set_formation(sc.formations[sc.nominal].copy())
         self.sfr_target: str | None = None
-        self.waypoint = 0
-        self.progress = 0.0
-        self._segment = 0
-        self.selector = AvoidanceSelector(self.lc)
         self.events: list[dict] = []  # reconfiguration log: start/end step, from, to
-        self.step_count = 0
-        self.done = False
-        self._bound_key, self._bound = None, math.inf
 
-    def _set_formation(self, F: np.ndarray) -> None:
-        """The formation (N, 2) and, for the per-step float arithmetic, its rows, rate and acceleration
-        rows as lists."""
-        self.formation = F
-        self._rows = F.tolist()
-        self._rate_rows = None if self.sfr is None else self.sfr.rate.tolist()
-        self._accel_rows = None if self.sfr is None else self.sfr.acceleration.tolist()
-
-    @property
-    def reconfiguring(self) -> bool:
-        return self.sfr is not None
-
-    @property
-    def formation_rate(self) -> np.ndarray:
-        return self.sfr.rate if self.sfr is not None else np.zeros_like(self.formation)
-
-    def wanted_formation(self) -> str:
-        """The narrow formation from ``lookahead`` before a zone until the rearmost target has passed it, and
-        also between two zones too close together to restore the nominal formation in between; the current
-        one where a change could not finish before the route's end or the deadline."""
-        want = self._wanted()
-        if want != self.formation_name and not self._can_finish(self.formation_name, want):
-            return self.formation_name
-        return want
-
-    def _can_finish(self, a: str, b: str) -> bool:
-        t = self._duration[(a, b)]
-        if self.deadline is not None and self.step_count + t / self.sc.dt > self.deadline:
+    def can_finish(self, a: str, b: str, step_count: int, progress: float) -> bool:
+        """A change from ``a`` to ``b`` started now ends before the deadline and the route's end."""
+        t = self.duration[(a, b)]
+        if self.deadline is not None and step_count + t / self.sc.dt > self.deadline:
             return False
-        return self.route.length - self.progress >= self.sc.leader_speed * t + _STOP_DISTANCE
+        return self.route.length - progress >= self.sc.leader_speed * t + _STOP_DISTANCE
 
-    def _wanted(self) -> str:
-        sc = self.sc
-        if sc.narrow is None:
-            return sc.nominal
-        rear = min(h for h, _ in self._rows)
-        for z in self.zones:
-            if z.s_start - sc.lookahead <= self.progress and self.progress + rear <= z.s_end + _PASS_MARGIN:
-                return sc.narrow
-            if self.formation_name == sc.narrow and self.progress < z.s_start <= self.progress + sc.lookahead + self._restore_length:
-                return sc.narrow
-        return sc.nominal
-
-    def _settled_narrow(self) -> bool:
+    def settled_narrow(self) -> bool:
         """The narrow formation is in place: done, or within 5 % of its initial error (SPEC 3's settling)."""
         if self.sfr is None:
             return self.formation_name == self.sc.narrow
-        return self.sfr_target == self.sc.narrow and self.sfr.error_norm <= 0.05 * self._E0
+        return self.sfr_target == self.sc.narrow and self.sfr.error_norm <= 0.05 * self.E0
 
-    def _zone_speed_cap(self) -> float:
-        """Before a narrow zone whose narrow formation has not settled: the speed that brings the leader to
-        the zone (less ``_WAIT_MARGIN``) no sooner than the settling time, at least ``CRAWL``."""
-        if self.sc.narrow is None or self._settled_narrow():
-            return math.inf
-        for z in self.zones:
-            if z.s_start - self.sc.lookahead <= self.progress <= z.s_end:
-                gap = z.s_start - _WAIT_MARGIN - self.progress
-                if self.sfr is None or self.sfr_target != self.sc.narrow:  # not started, or a restore still runs
-                    start = self.sfr_target or self.formation_name
-                    return max(CRAWL, gap / self._duration.get((start, self.sc.narrow), 1.0))
-                t_left = self._settle[(self._from, self.sc.narrow)] - self.sfr.elapsed
-                return max(CRAWL, gap / t_left) if t_left > 1e-3 else math.inf
-        return math.inf
+    def zone_cap(self, zone: NarrowZone, progress: float) -> float:
+        """Before the narrow zone ``zone`` (whose narrow formation has not settled): the speed that brings
+        the leader to it (less ``_WAIT_MARGIN``) no sooner than the settling time, at least ``CRAWL``."""
+        narrow = self.sc.narrow
+        gap = zone.s_start - _WAIT_MARGIN - progress
+        if self.sfr is None or self.sfr_target != narrow:  # not started, or a restore still runs
+            start = self.sfr_target or self.formation_name
+            return max(CRAWL, gap / self.duration.get((start, narrow), 1.0))
+        t_left = self.settle[(self.source, narrow)] - self.sfr.elapsed
+        return max(CRAWL, gap / t_left) if t_left > 1e-3 else math.inf
+
+
+class Leaders:
+    """The leaders of K copies (see the module docstring), stepped together: :meth:`command` before the
+    physics step and :meth:`after_step` after it, on arrays (K, ...). Copy c's episode starts at
+    :meth:`reset_copy`; its trajectory is row c of ``store`` (its own by default).
+
+    State in arrays: waypoint index, route progress, done, the formation F with its rate F', F'' and the
+    formation it changes to (K, N, 2), ``reconfiguring`` (K,), the avoidance selector's memory. Each copy's
+    running SFR (rare) is its plan's Python object. All copies share one vehicle model and one step.
+    """
+
+    def __init__(self, n_copies: int, gains: LyapunovGains, limit_cycle: LimitCycleConfig, store: fm.Trajectories | None = None):
+        K = self.n_copies = int(n_copies)
+        self.gains, self.lc = gains, limit_cycle
+        self.store = store if store is not None else fm.Trajectories(K)
+        self.plans: list[_Plan | None] = [None] * K
+        self.selector = AvoidanceSelector(limit_cycle, K)
+        self.params: vm.VehicleParams | None = None
+        self.waypoints = np.full((K, 0, 4), np.nan)  # x, y, theta, v
+        self.n_waypoints = np.ones(K, dtype=int)
+        self.segments = np.full((K, 0, 7), np.nan)  # route segments: start x, y, direction x, y, length, length^2, cum
+        self.n_segments = np.zeros(K, dtype=int)
+        self.route_length = np.zeros(K)
+        self.ellipses = np.full((K, 0, 5), np.nan)  # inflated obstacle ellipses (oracle)
+        self.zones = np.full((K, 0, 2), np.nan)  # narrow zones: s_start, s_end
+        names = ("threshold", "speed", "lookahead", "restore", "v_limit", "kappa_limit", "gamma_limit", "gamma_turn")
+        self.scalars = {name: np.zeros(K) for name in names}  # each copy's scenario constants
+        self.turn_kappas = np.zeros((K, 2))
+        self.has_narrow = np.zeros(K, dtype=bool)
+        self.at_narrow = np.zeros(K, dtype=bool)  # the formation (not changing) is the narrow one
+        self.waypoint = np.zeros(K, dtype=int)
+        self.progress, self.segment = np.zeros(K), np.zeros(K, dtype=int)
+        self.done = np.zeros(K, dtype=bool)
+        self.step_count = np.zeros(K, dtype=int)
+        self.reconfiguring = np.zeros(K, dtype=bool)
+        self.F = self.rate = self.accel = self.goal = None  # (K, N, 2), at the first reset
+
+    # ------------------------------------------------------------------ episodes
+    def reset_copy(self, c: int, scenario: Scenario, deadline: int | None = None) -> None:
+        """Copy ``c``'s leader starts ``scenario`` (its trajectory record, waypoints, plan, memory)."""
+        sc = scenario
+        if self.params is not None and self.n_copies > 1 and sc.vehicle != self.params:
+            raise ValueError(f"copy {c}'s scenario has another vehicle model than the other copies' leaders")
+        self.params, self.dt = sc.vehicle, float(sc.dt)
+        plan = self.plans[c] = _Plan(sc, self.lc, deadline)
+        N = sc.n_followers
+        if self.F is None or self.F.shape[1] != N:
+            self.F, self.rate, self.accel, self.goal = (np.zeros((self.n_copies, N, 2)) for _ in range(4))
+        self.store.reset(c, sc.leader_start, prefill=plan.prefill, keep=plan.prefill)
+        self.waypoints = _put(self.waypoints, c, np.array([(w.x, w.y, w.theta, w.v) for w in sc.route], dtype=float).reshape(-1, 4))
+        self.n_waypoints[c] = len(sc.route)
+        r = plan.route
+        seg = np.column_stack([r.points[:-1], np.diff(r.points, axis=0), r.lengths, r.lengths**2, r.cum[:-1]]).reshape(-1, 7)
+        self.segments = _put(self.segments, c, seg)
+        self.n_segments[c], self.route_length[c] = len(seg), r.length
+        self.ellipses = _put(self.ellipses, c, plan.ellipses)
+        self.zones = _put(self.zones, c, np.array([(z.s_start, z.s_end) for z in plan.zones], dtype=float).reshape(-1, 2))
+        lim, p = plan.limits, sc.vehicle
+        g_lim = math.atan(p.wheelbase / lim.r_c_min)  # eq. (30)
+        g_turn = g_lim if sc.leader_turn_radius is None else math.atan(p.wheelbase / max(lim.r_c_min, sc.leader_turn_radius))
+        values = (sc.waypoint_threshold, sc.leader_speed, sc.lookahead, plan.restore_length, lim.v_max, lim.kappa_max, g_lim, g_turn)
+        for name, value in zip(self.scalars, values):
+            self.scalars[name][c] = value
+        self.turn_kappas[c] = lim.kappa_max, -lim.kappa_max  # the sharpest allowed turn, either way
+        self.has_narrow[c] = sc.narrow is not None and sc.narrow != sc.nominal
+        self.at_narrow[c] = sc.nominal == sc.narrow
+        self.waypoint[c], self.progress[c], self.segment[c] = 0, 0.0, 0
+        self.done[c], self.step_count[c], self.reconfiguring[c] = False, 0, False
+        self.selector.reset([c])
+        self._set_formation(c, sc.formations[sc.nominal].copy())
+
+    def _set_formation(self, c: int, F: np.ndarray) -> None:
+        """Copy c's formation, with its SFR's (scaled) rate, acceleration and goal (zeros and F when none runs)."""
+        sfr = self.plans[c].sfr
+        self.F[c] = F
+        if sfr is None:
+            self.rate[c], self.accel[c], self.goal[c] = 0.0, 0.0, F
+        else:
+            self.rate[c], self.accel[c], self.goal[c] = sfr.rate, sfr.acceleration, sfr.F_to
+
+    # ------------------------------------------------------------------ control
+    def command(self, pose: np.ndarray, v_prev: np.ndarray, gamma_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(v, gamma) (K,) for the leaders at ``pose`` (K, 3) that drove (v_prev, gamma_prev) (K,) last step."""
+        p, k = self.params, self.scalars
+        x, y = pose[:, 0], pose[:, 1]
+        rows = np.arange(self.n_copies)
+        wp = self._advance_waypoints(x, y)
+        last = self.waypoint == self.n_waypoints - 1
+        stopping = last & (wp[:, 3] == 0.0) & ~self.reconfiguring
+        if stopping.any():
+            gap = np.hypot(wp[:, 0] - x, wp[:, 1] - y)
+            at_rest = (gap < _STOP_DISTANCE) | ((gap < k["threshold"]) & (v_prev < _STOPPED)) | _passed(wp, x, y)
+            self.done |= stopping & at_rest  # at rest at its final waypoint (v_T = 0), or past it: it stops there
+        v_safe = np.minimum(k["v_limit"], speed_bound(self.F[..., 1], self.rate, self.turn_kappas, p.v_max))  # eq. (21), (29): hard bounds
+        v_cap = np.minimum(np.minimum(k["speed"], self._zone_caps()), v_safe)  # with the plan's caps
+        err = tracking_errors(pose, wp[:, :3])
+        v, gamma = lyapunov_control(err, wp[:, 3], np.zeros(self.n_copies), self.gains, p)
+        g_max = k["gamma_turn"].copy()  # wider turns keep the targets apart (the scenario's choice)
+        live = rows[~self.done] if self.done.any() else rows
+        avoid, ellipse, m = self.selector.select(self.ellipses[live], pose[live], wp[live, :2], rows=live)
+        if avoid.any():
+            a = live[avoid]
+            v[a], gamma[a] = avoidance_command(ellipse[avoid], pose[a], v_cap[a], m[avoid], self.lc, p, gamma_max=k["gamma_limit"][a])
+            g_max[a] = k["gamma_limit"][a]
+        dt = self.dt
+        v = np.maximum(np.minimum(np.minimum(v, v_cap), v_prev + ACCEL * dt), v_prev - DECEL * dt)
+        v = np.where(self.reconfiguring, np.maximum(v, CRAWL), v)  # a running reconfiguration always finishes
+        v = np.minimum(v, v_safe)  # brake harder only where a hard bound needs it
+        gamma = np.minimum(np.minimum(np.maximum(np.maximum(gamma, gamma_prev - STEER_RATE * dt), -g_max), gamma_prev + STEER_RATE * dt), g_max)
+        return np.where(self.done, 0.0, v), np.where(self.done, 0.0, gamma)
+
+    def _advance_waypoints(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Switch to the next waypoint within ``waypoint_threshold`` of the current one or past it (beyond
+        the line through it across its heading) within ``_PASSED_RADIUS``: a leader held to wide turns may
+        miss the threshold circle. The current waypoints (K, 4)."""
+        rows = np.arange(self.n_copies)
+        while True:
+            wp = self.waypoints[rows, self.waypoint]
+            reached = (self.waypoint < self.n_waypoints - 1) & ((np.hypot(x - wp[:, 0], y - wp[:, 1]) < self.scalars["threshold"]) | _passed(wp, x, y))
+            if not reached.any():
+                return wp
+            self.waypoint += reached
+
+    def _zone_caps(self) -> np.ndarray:
+        """Each leader's speed cap before a narrow zone whose narrow formation has not settled
+        (:meth:`_Plan.zone_cap`, for the first zone whose approach it is in), inf elsewhere."""
+        caps = np.full(self.n_copies, math.inf)
+        if not self.has_narrow.any():
+            return caps
+        la, s = self.scalars["lookahead"][:, None], self.progress[:, None]
+        inside = (self.zones[..., 0] - la <= s) & (s <= self.zones[..., 1])
+        for c in np.flatnonzero(self.has_narrow & inside.any(axis=1)).tolist():
+            plan = self.plans[c]
+            if not plan.settled_narrow():
+                caps[c] = plan.zone_cap(plan.zones[int(inside[c].argmax())], float(self.progress[c]))
+        return caps
+
+    # ------------------------------------------------------------------ bookkeeping
+    def after_step(self, pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> None:
+        """Record the step every leader actually made (poses (K, 3), v and gamma (K,) as applied), advance
+        the SFRs, decide on reconfigurations."""
+        dt = self.dt
+        self.step_count += 1
+        self.store.extend(vm.curvature(gamma, self.params.wheelbase), v * dt)
+        self._project(pose[:, 0], pose[:, 1])
+        for c in np.flatnonzero(self.reconfiguring).tolist():
+            plan = self.plans[c]
+            F = plan.sfr.step(dt)
+            if plan.sfr.done:
+                plan.formation_name = plan.sfr_target
+                plan.events[-1]["end_step"] = int(self.step_count[c])
+                plan.sfr, plan.sfr_target = None, None
+                self.reconfiguring[c] = False
+                self.at_narrow[c] = plan.formation_name == plan.sc.narrow
+            self._set_formation(c, F)
+        for c in np.flatnonzero(self._changes()).tolist():
+            self._start(c)
+        for c in np.flatnonzero(self.reconfiguring).tolist():
+            sfr = self.plans[c].sfr
+            sfr.set_speed(*self.plans[c].scale.step(dt, sfr.unscaled_rate, float(v[c])))
+            self._set_formation(c, sfr.formation)  # with its (scaled) rate
+
+    def _project(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Progress: the arc length of the closest point on route segments k .. k + 2 from the last one k
+        (monotone; a later one only if closer by more than 1e-12 m), every copy at once."""
+        R = self.segments.shape[1]
+        if R == 0:
+            return
+        k = self.segment[:, None] + np.arange(3)
+        seg = self.segments[np.arange(self.n_copies)[:, None], np.minimum(k, R - 1)]  # (K, 3, 7)
+        ax, ay, dx, dy, length, len2, cum = (seg[..., j] for j in range(7))
+        px, py = x[:, None], y[:, None]
+        with np.errstate(invalid="ignore", divide="ignore"):  # (NaN rows: no segment)
+            t = np.minimum(np.maximum(((px - ax) * dx + (py - ay) * dy) / len2, 0.0), 1.0)
+        dist = np.hypot(ax + t * dx - px, ay + t * dy - py)
+        dist[k >= self.n_segments[:, None]] = np.nan
+        pick, best = np.zeros(self.n_copies, dtype=int), dist[:, 0]
+        for j in (1, 2):
+            better = dist[:, j] < best - 1e-12
+            pick, best = np.where(better, j, pick), np.where(better, dist[:, j], best)
+        at = pick[:, None]
+        progress = np.take_along_axis(cum, at, 1)[:, 0] + np.take_along_axis(t, at, 1)[:, 0] * np.take_along_axis(length, at, 1)[:, 0]
+        empty = self.n_segments == 0
+        self.progress, self.segment = np.where(empty, 0.0, progress), np.where(empty, 0, self.segment + pick)
+
+    def _changes(self) -> np.ndarray:
+        """The copies (K,) bool whose leader wants the other formation now, where the change can finish
+        before the route's end and the deadline. The narrow one from ``lookahead`` before a zone until the
+        rearmost target has passed it, and also between two zones too close together to restore the
+        nominal formation in between; the nominal one elsewhere."""
+        idle = self.has_narrow & ~self.reconfiguring
+        if not idle.any():
+            return idle
+        k, s = self.scalars, self.progress[:, None]
+        z0, z1 = self.zones[..., 0], self.zones[..., 1]
+        rear = self.F[..., 0].min(axis=1)[:, None]
+        la = k["lookahead"][:, None]
+        approach = (z0 - la <= s) & (s + rear <= z1 + _PASS_MARGIN)
+        between = self.at_narrow[:, None] & (s < z0) & (z0 <= s + la + k["restore"][:, None])
+        want_narrow = (approach | between).any(axis=1)
+        change = idle & (want_narrow != self.at_narrow)
+        for c in np.flatnonzero(change).tolist():
+            plan = self.plans[c]
+            want = plan.sc.narrow if want_narrow[c] else plan.sc.nominal
+            change[c] = plan.can_finish(plan.formation_name, want, int(self.step_count[c]), float(self.progress[c]))
+        return change
+
+    def _start(self, c: int) -> None:
+        """Copy c's leader starts the change to the other formation (a reconfiguration runs to completion
+        before the next starts, from the formation its matrix was certified for)."""
+        plan = self.plans[c]
+        sc = plan.sc
+        want = sc.nominal if plan.formation_name == sc.narrow else sc.narrow
+        A = sc.matrices[(plan.formation_name, want)]
+        plan.sfr = fm.Reconfiguration(A, self.F[c].copy(), sc.formations[want], tol=sc.sfr_tolerance, speed=0.0)
+        plan.sfr_target, plan.source = want, plan.formation_name
+        plan.scale = TimeScale(sc.max_rate)
+        plan.E0 = plan.sfr.error_norm
+        plan.events.append({"from": plan.formation_name, "to": want, "start_step": int(self.step_count[c]), "end_step": None})
+        self.reconfiguring[c] = True
+
+    def route_progress(self) -> np.ndarray:
+        """Each leader's progress along its route, 0 .. 1 (K,)."""
+        return np.minimum(1.0, self.progress / np.maximum(self.route_length, 1e-9))
+
+
+def _passed(wp: np.ndarray, x, y) -> np.ndarray:
+    """Past the waypoints (K, 4) (beyond the line through each across its heading) within ``_PASSED_RADIUS``."""
+    dx, dy = x - wp[:, 0], y - wp[:, 1]
+    return (np.hypot(dx, dy) < _PASSED_RADIUS) & (np.cos(wp[:, 2]) * dx + np.sin(wp[:, 2]) * dy > 0.0)
+
+
+def _put(arr: np.ndarray, c: int, values: np.ndarray) -> np.ndarray:
+    """``arr`` (K, cap, ...) with row c's first rows ``values`` and NaN after them (grown if needed)."""
+    m = len(values)
+    if m > arr.shape[1]:
+        arr = np.concatenate([arr, np.full((arr.shape[0], m - arr.shape[1]) + arr.shape[2:], np.nan)], axis=1)
+    arr[c] = np.nan
+    arr[c, :m] = values
+    return arr
+
+
+class Leader:
+    """One leader (copy ``copy`` of a :class:`Leaders`, or a leader of its own driving ``scenario``): the
+    batch's state seen for one copy. ``command`` and ``after_step`` step a leader of its own."""
+
+    def __init__(self, scenario: Scenario | None = None, gains: LyapunovGains | None = None, limit_cycle: LimitCycleConfig | None = None,
+                 deadline: int | None = None, *, batch: Leaders | None = None, copy: int = 0):
+        if batch is None:
+            batch = Leaders(1, gains, limit_cycle)
+            batch.reset_copy(0, scenario, deadline)
+        self._batch, self._c = batch, copy
+
+    plan = property(lambda self: self._batch.plans[self._c])
+    sc = property(lambda self: self.plan.sc)
+    route = property(lambda self: self.plan.route)
+    zones = property(lambda self: self.plan.zones)
+    events = property(lambda self: self.plan.events)
+    formation_name = property(lambda self: self.plan.formation_name)
+    formation = property(lambda self: self._batch.F[self._c].copy(), doc="The formation F (N, 2) now.")
+    formation_rate = property(lambda self: self._batch.rate[self._c].copy(), doc="F' (N, 2): zeros when none runs.")
+    reconfiguring = property(lambda self: bool(self._batch.reconfiguring[self._c]))
+    done = property(lambda self: bool(self._batch.done[self._c]))
+    progress = property(lambda self: float(self._batch.progress[self._c]))
+    step_count = property(lambda self: int(self._batch.step_count[self._c]))
+    buffer = property(lambda self: fm.TrajectoryBuffer.view(self._batch.store, self._c), doc="The recorded trajectory.")
 
     def limits(self) -> fm.LeaderLimits:
         """Eq. (29)-(30) with l_m over all the scenario's formations (fixed for the episode)."""
-        return self._limits
+        return self.plan.limits
 
-    def _turn_speed_bound(self, lim: fm.LeaderLimits) -> float:
-        """The instantaneous speed bound (eq. (21) with the SFR rates) at the sharpest allowed turn, either
-        way; constant (cached) while the formation does not change."""
-        key = (self.formation_name, lim.l_m) if self.sfr is None else None
-        if key is not None and key == self._bound_key:
-            return self._bound
-        rates = self._rate_rows if self._rate_rows is not None else [(0.0, 0.0)] * len(self._rows)
-        bound = speed_bound([l for _, l in self._rows], rates, (lim.kappa_max, -lim.kappa_max), self.params.v_max)
-        self._bound_key, self._bound = key, bound
-        return self._bound
+    def _own(self) -> Leaders:
+        if self._batch.n_copies != 1:
+            raise RuntimeError("a Leader of a batch is stepped with the batch (Leaders.command / after_step)")
+        return self._batch
 
-    # ------------------------------------------------------------------ control
-    def _reached(self, wp, x: float, y: float) -> bool:
-        """Within ``waypoint_threshold`` of the waypoint, or past it (beyond the line through it across its
-        heading) within ``_PASSED_RADIUS``: a leader held to wide turns may miss the threshold circle."""
-        return math.hypot(x - wp.x, y - wp.y) < self.sc.waypoint_threshold or self._passed(wp, x, y)
-
-    @staticmethod
-    def _passed(wp, x: float, y: float) -> bool:
-        dx, dy = x - wp.x, y - wp.y
-        return math.hypot(dx, dy) < _PASSED_RADIUS and math.cos(wp.theta) * dx + math.sin(wp.theta) * dy > 0.0
-
-    def command(self, pose: np.ndarray, v_prev: float = 0.0, gamma_prev: float = 0.0) -> tuple[float, float]:
+    def command(self, pose, v_prev: float = 0.0, gamma_prev: float = 0.0) -> tuple[float, float]:
         """(v, gamma) for the leader at ``pose`` = (x, y, theta) that drove (v_prev, gamma_prev) last step."""
-        sc, p = self.sc, self.params
-        route = sc.route
-        pose = pose.tolist() if isinstance(pose, np.ndarray) else [float(c) for c in pose]  # one vehicle: floats
-        x, y = pose[0], pose[1]
-        while self.waypoint < len(route) - 1 and self._reached(route[self.waypoint], x, y):
-            self.waypoint += 1
-        wp = route[self.waypoint]
-        last = self.waypoint == len(route) - 1
-        if last and wp.v == 0.0 and self.sfr is None:
-            gap = math.hypot(wp.x - x, wp.y - y)
-            if gap < _STOP_DISTANCE or (gap < sc.waypoint_threshold and v_prev < _STOPPED) or self._passed(wp, x, y):
-                self.done = True  # at rest at its final waypoint (v_T = 0), or past it: it stops there
-        if self.done:
-            return 0.0, 0.0
-        lim = self.limits()
-        v_safe = min(lim.v_max, self._turn_speed_bound(lim))  # eq. (21), (29): hard bounds
-        v_cap = min(sc.leader_speed, self._zone_speed_cap(), v_safe)  # with the plan's caps
-        g_max = math.atan(p.wheelbase / lim.r_c_min)  # eq. (30)
-        avoid, ellipse, m = self.selector.select(self.ellipses[None], np.array([pose]), np.array([[wp.x, wp.y]]))
-        if avoid[0]:
-            v, gamma = (float(a) for a in avoidance_command(ellipse[0], pose, v_cap, m[0], self.lc, p, gamma_max=g_max))
-        else:
-            err = tracking_errors(pose, (wp.x, wp.y, wp.theta))
-            v, gamma = lyapunov_control(err, wp.v, 0.0, self.gains, p)
-            if sc.leader_turn_radius is not None:  # wider turns keep the targets apart (the scenario's choice)
-                g_max = math.atan(p.wheelbase / max(lim.r_c_min, sc.leader_turn_radius))
-        dt = sc.dt
-        v = max(min(v, v_cap, v_prev + ACCEL * dt), v_prev - DECEL * dt)
-        if self.sfr is not None:
-            v = max(v, CRAWL)  # a running reconfiguration always finishes
-        v = min(v, v_safe)  # brake harder only where a hard bound needs it
-        gamma = min(max(gamma, gamma_prev - STEER_RATE * dt, -g_max), gamma_prev + STEER_RATE * dt, g_max)
-        return v, gamma
+        v, gamma = self._own().command(np.asarray(pose, dtype=float).reshape(1, 3), np.array([float(v_prev)]), np.array([float(gamma_prev)]))
+        return float(v[0]), float(gamma[0])
 
-    def after_step(self, pose: np.ndarray, v: float, gamma: float, dt: float) -> None:
-        """Record the step the leader actually made, advance the SFR, decide on reconfigurations."""
-        self.step_count += 1
-        self.buffer.extend(vm.curvature(float(gamma), self.params.wheelbase), float(v) * dt)
-        self.progress, self._segment = self.route.project((float(pose[0]), float(pose[1])), self._segment)
-        if self.sfr is not None:
-            F = self.sfr.step(dt)
-            if self.sfr.done:
-                self.formation_name = self.sfr_target
-                self.events[-1]["end_step"] = self.step_count
-                self.sfr, self.sfr_target = None, None
-            self._set_formation(F)
-        if self.sfr is None:
-            want = self.wanted_formation()
-            if want != self.formation_name:
-                A = self.sc.matrices[(self.formation_name, want)]
-                self.sfr = fm.Reconfiguration(A, self.formation, self.sc.formations[want], tol=self.sc.sfr_tolerance, speed=0.0)
-                self.sfr_target = want
-                self._from = self.formation_name
-                self._scale = TimeScale(self.sc.max_rate)
-                self._E0 = self.sfr.error_norm
-                self.events.append({"from": self.formation_name, "to": want, "start_step": self.step_count, "end_step": None})
-        if self.sfr is not None:
-            self.sfr.set_speed(*self._scale.step(dt, self.sfr.unscaled_rate, float(v)))
-            self._set_formation(self.sfr.formation)  # with its (scaled) rate
+    def after_step(self, pose, v: float, gamma: float, dt: float | None = None) -> None:
+        """Record the step the leader actually made, advance the SFR, decide on reconfigurations (``dt``:
+        the scenario's, which it must equal)."""
+        batch = self._own()
+        if dt is not None and float(dt) != batch.dt:
+            raise ValueError(f"dt {dt} differs from the scenario's {batch.dt}")
+        batch.after_step(np.asarray(pose, dtype=float).reshape(1, 3), np.array([float(v)]), np.array([float(gamma)]))
 
     def formation_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(F, F', F'', the formation F changes to) (N, 2) each: zeros and F itself when none runs."""
-        if self.sfr is None:
-            zero = np.zeros_like(self.formation)
-            return self.formation, zero, zero, self.formation
-        return self.formation, self.sfr.rate, self.sfr.acceleration, self.sfr.F_to
+        b, c = self._batch, self._c
+        return b.F[c].copy(), b.rate[c].copy(), b.accel[c].copy(), b.goal[c].copy()
 
     def preview(self, v_leader: float, times) -> np.ndarray:
         """Where each target will be ``times`` [s] ahead (world frame, (N, K, 2)):
         :func:`fleet_env.formation.batch_preview` for this leader."""
         F, rate, _, goal = self.formation_state()
-        buf = self.buffer
-        return fm.batch_preview(buf.store, np.array([buf.copy]), np.array([float(v_leader)]), F[None], rate[None], goal[None], times)[0]
+        return fm.batch_preview(self._batch.store, np.array([self._c]), np.array([float(v_leader)]), F[None], rate[None], goal[None], times)[0]
 
     def targets(self, v_leader: float) -> fm.Targets:
         """The followers' virtual targets now (eq. (2)-(4))."""

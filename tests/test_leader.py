@@ -10,35 +10,44 @@ from fleet_env import formation as fm
 from fleet_env import vehicle as vm
 from fleet_env.config import EnvConfig
 from fleet_env.formation.curved import curved_clearance, scenario_formations
-from fleet_env.leader import CRAWL, RATE_FRACTION, Leader, TimeScale, schedule
+from fleet_env.leader import CRAWL, RATE_FRACTION, Leader, Leaders, TimeScale, schedule
 from fleet_env.scenarios.paper import PaperSpec
 from fleet_env.scenarios.random import RandomSpec, turn_radius
 
 CTRL = EnvConfig().control
 
 
-def leader_alone(sc):
-    """The leader driving its route with no followers (the world's kinematics, its actuator limits):
+def leaders_alone(scenarios):
+    """Leaders driving their routes with no followers (the world's kinematics, its actuator limits), all
+    scenarios (the same number of followers) at once, each until it is done or its horizon: per scenario
     the closest approach of any two targets or a target and the leader, the least along-path target speed
-    u = (v_L + h')(1 - l kappa), and the leader."""
-    L = Leader(sc, CTRL.gains, CTRL.limit_cycle, deadline=sc.horizon)
-    pose, v, g = np.array([sc.leader_start]), np.zeros(1), np.zeros(1)
-    closest, slowest = math.inf, math.inf
-    iu, ju = np.triu_indices(sc.n_followers + 1, 1)
-    for _ in range(sc.horizon):
-        vc, gc = L.command(pose[0], float(v[0]), float(g[0]))
-        pose, v, g = vm.step(pose, v, g, [vc], [gc], sc.vehicle, sc.dt)
-        L.after_step(pose[0], float(v[0]), float(g[0]), sc.dt)
-        tg = L.targets(float(v[0]))
-        pts = np.vstack([tg.pose[:, :2], pose[:, :2]])
-        closest = min(closest, float(np.min(np.hypot(*(pts[iu] - pts[ju]).T))))
+    u = (v_L + h')(1 - l kappa), and its leader (a :class:`Leader` view)."""
+    K, sc0 = len(scenarios), scenarios[0]
+    batch = Leaders(K, CTRL.gains, CTRL.limit_cycle)
+    for c, sc in enumerate(scenarios):
+        batch.reset_copy(c, sc, deadline=sc.horizon)
+    pose, v, g = np.array([sc.leader_start for sc in scenarios], dtype=float), np.zeros(K), np.zeros(K)
+    horizon = np.array([sc.horizon for sc in scenarios])
+    closest, slowest = np.full(K, math.inf), np.full(K, math.inf)
+    iu, ju = np.triu_indices(sc0.n_followers + 1, 1)
+    for step in range(int(horizon.max())):
+        on = (step < horizon) & ~batch.done  # (a done leader stands still: nothing more to measure)
+        vc, gc = batch.command(pose, v, g)
+        pose, v, g = vm.step(pose, v, g, vc, gc, sc0.vehicle, sc0.dt)
+        batch.after_step(pose, v, g)
+        tg = fm.batch_targets(batch.store, None, v, batch.F, batch.rate, batch.accel)
+        pts = np.concatenate([tg.pose[:, :, :2], pose[:, None, :2]], axis=1)
+        gap = np.hypot(*np.moveaxis(pts[:, iu] - pts[:, ju], -1, 0)).min(axis=1)
         # the target's speed along the path, u = (v_L + h')(1 - l kappa) (v_T = |(u, l')| is >= 0 anyway)
-        h_rate = np.zeros(sc.n_followers) if L._rate_rows is None else np.asarray(L._rate_rows)[:, 0]
-        u = (float(v[0]) + h_rate) * (1.0 - L.formation[:, 1] * tg.kappa)
-        slowest = min(slowest, float(u.min()))
-        if L.done:
+        u = ((v[:, None] + batch.rate[..., 0]) * (1.0 - batch.F[..., 1] * tg.kappa)).min(axis=1)
+        closest, slowest = np.where(on, np.minimum(closest, gap), closest), np.where(on, np.minimum(slowest, u), slowest)
+        if not (((step + 1) < horizon) & ~batch.done).any():
             break
-    return closest, slowest, L
+    return [(float(closest[c]), float(slowest[c]), Leader(batch=batch, copy=c)) for c in range(K)]
+
+
+def leader_alone(sc):
+    return leaders_alone([sc])[0]
 
 
 def test_500_random_layouts_keep_targets_apart_forward_and_finish_every_reconfiguration():
@@ -46,12 +55,13 @@ def test_500_random_layouts_keep_targets_apart_forward_and_finish_every_reconfig
     target and the leader) come closer than the layout's d_min, no target ever moves backwards, every
     reconfiguration that starts ends, and the leader completes its route within the horizon."""
     failures = []
-    for seed in range(500):
-        sc = RandomSpec(n_followers=1 + seed % 6).build(np.random.default_rng(seed))
-        closest, slowest, L = leader_alone(sc)
-        unfinished = [e for e in L.events if e["end_step"] is None]
-        if closest < sc.d_min or slowest < 0.0 or unfinished or not L.done:
-            failures.append((seed, round(closest, 2), round(slowest, 3), len(unfinished), L.done))
+    for n in range(1, 7):
+        seeds = [seed for seed in range(500) if 1 + seed % 6 == n]
+        layouts = [RandomSpec(n_followers=n).build(np.random.default_rng(seed)) for seed in seeds]
+        for seed, sc, (closest, slowest, L) in zip(seeds, layouts, leaders_alone(layouts)):
+            unfinished = [e for e in L.events if e["end_step"] is None]
+            if closest < sc.d_min or slowest < 0.0 or unfinished or not L.done:
+                failures.append((seed, round(closest, 2), round(slowest, 3), len(unfinished), L.done))
     assert not failures
 
 

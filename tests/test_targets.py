@@ -176,3 +176,31 @@ def test_target_velocities_match_finite_differences(kind, reconfiguring):
         assert np.abs(Fdot).max() > 0.1  # the rates matter here
     if kind != "straight":
         assert np.abs(tg.kappa).max() > 0.05
+
+
+def test_records_extended_together_equal_each_record_alone():
+    """Five records in one store, extended together (some standing still, curvatures repeating so arcs
+    merge, a small capacity so rows move and the arrays double), hold and answer what five records of
+    their own do."""
+    from fleet_env.formation.trajectory import Trajectories, TrajectoryBuffer
+
+    rng = np.random.default_rng(2)
+    K = 5
+    store = Trajectories(K, capacity=4)
+    starts = rng.uniform(-5, 5, (K, 3))
+    for c in range(K):
+        store.reset(c, starts[c], prefill=6.0, keep=8.0)
+    alone = [TrajectoryBuffer(starts[c], prefill=6.0, keep=8.0) for c in range(K)]
+    for _ in range(300):
+        kappa = rng.choice([0.0, 0.1, -0.2, 0.05], K)
+        ds = np.where(rng.random(K) < 0.2, 0.0, rng.uniform(0.0, 0.3, K))
+        store.extend(kappa, ds)
+        for c in range(K):
+            alone[c].extend(float(kappa[c]), float(ds[c]))
+    for c in range(K):
+        np.testing.assert_array_equal(store.segments(c), alone[c].segments)
+        np.testing.assert_array_equal(store.head[c], alone[c].head)
+        s = alone[c].s_head - rng.uniform(0, 12, 20)
+        np.testing.assert_array_equal(store.query(s[None], np.array([c]))[0][0], alone[c].query(s)[0])
+    with pytest.raises(ValueError, match="copy 3"):
+        store.extend(np.zeros(K), [0.1, 0.1, 0.1, -0.1, 0.1])

@@ -241,7 +241,8 @@ class AvoidanceSelector:
         rows = np.arange(self.n) if rows is None else np.asarray(rows, dtype=int).reshape(-1)
         pose, target = np.asarray(pose, dtype=float), np.asarray(target_xy, dtype=float)
         n = len(rows)
-        e = np.asarray(ellipses, dtype=float).reshape(n, -1, 5)
+        e = np.asarray(ellipses, dtype=float)
+        e = e if e.ndim == 3 else e.reshape(n, -1, 5)
         M = e.shape[1]
         avoid, around, m = np.zeros(n, dtype=bool), np.full((n, 5), np.nan), self.m[rows].copy()
         if M == 0:  # no obstacle anywhere

@@ -92,24 +92,19 @@ def leader_speed_bound(F, kappa: float, v_max: float, formation_rate=None) -> fl
         raise ValueError(f"formation_rate must be a finite array of shape {F.shape}")
     if not math.isfinite(kappa):
         raise ValueError(f"kappa must be finite, got {kappa!r}")
-    return speed_bound(F[:, 1], rate, kappa, v_max)
+    return float(speed_bound(F[:, 1], rate, [kappa], v_max))
 
 
-def speed_bound(l, rate, kappas, v_max: float) -> float:
-    """:func:`leader_speed_bound` for lateral offsets ``l`` (N,), rates (N, 2) (arrays or lists) and one
-    curvature or several (a tuple, or an array; the bound holds for all of them: the minimum); no argument
-    checks (the hot path, on floats: N targets times a couple of curvatures). A target on the turn's centre
-    (1 - l kappa = 0) sets no speed bound."""
-    rows = []  # (l_i, sqrt(v_max^2 - l_i'^2), h_i') per target
-    l = l if isinstance(l, list) else np.asarray(l, dtype=float).tolist()
-    rate = rate if isinstance(rate, list) else np.asarray(rate, dtype=float).tolist()
-    for li, (h_dot, l_dot) in zip(l, rate):
-        rows.append((li, math.sqrt(max(v_max * v_max - l_dot * l_dot, 0.0)), h_dot))
-    best = math.inf
-    for kappa in kappas if isinstance(kappas, tuple) else np.ravel(kappas).tolist():
-        for li, lateral, h_dot in rows:
-            best = min(best, lateral / max(abs(1.0 - li * kappa), 1e-12) - h_dot)
-    return max(best, 0.0)
+def speed_bound(l, rate, kappas, v_max: float):
+    """:func:`leader_speed_bound` for many formations at once: lateral offsets ``l`` (..., N), rates
+    (..., N, 2) and curvatures ``kappas`` (..., C) (the bound holds for all of them: the minimum); returns
+    (...). No argument checks (the hot path). A target on the turn's centre (1 - l kappa = 0) sets no
+    speed bound."""
+    l, rate, kappas = (np.asarray(a, dtype=float) for a in (l, rate, kappas))
+    lateral = np.sqrt(np.maximum(v_max * v_max - rate[..., 1] ** 2, 0.0))  # sqrt(v_max^2 - l_i'^2)
+    gap = np.maximum(np.abs(1.0 - l[..., :, None] * kappas[..., None, :]), 1e-12)  # (..., N, C)
+    best = (lateral[..., None] / gap - rate[..., 0, None]).min(axis=(-2, -1))
+    return np.maximum(best, 0.0)
 
 
 def leader_curvature_bound(F, r_c_min: float) -> tuple[float, float]:

@@ -58,31 +58,41 @@ class Trajectories:
         self.s_head[c], self.head[c], self.keep[c] = 0.0, (x0, y0, th0), float(keep)
 
     # --------------------------------------------------------------- recording
-    def extend(self, c: int, kappa: float, ds: float) -> None:
-        """Copy ``c``'s leader drove ``ds`` >= 0 metres at curvature ``kappa``."""
-        if not (math.isfinite(kappa) and math.isfinite(ds)) or ds < 0:
-            raise ValueError(f"extend needs finite kappa and ds >= 0, got kappa={kappa!r}, ds={ds!r}")
-        if ds == 0.0:
+    def extend(self, kappa, ds) -> None:
+        """Each copy's leader drove ``ds`` (K,) >= 0 metres at curvature ``kappa`` (K,) (every copy at once)."""
+        kappa, ds = np.asarray(kappa, dtype=float).reshape(-1), np.asarray(ds, dtype=float).reshape(-1)
+        bad = ~(np.isfinite(kappa) & np.isfinite(ds) & (ds >= 0.0))
+        if bad.any():
+            c = int(np.flatnonzero(bad)[0])
+            raise ValueError(f"extend needs finite kappa and ds >= 0, got kappa={kappa[c]!r}, ds={ds[c]!r} (copy {c})")
+        moved = np.flatnonzero(ds > 0.0)
+        if not len(moved):
             return
-        kappa, ds = float(kappa), float(ds)
-        hi = int(self.hi[c])
-        if self.rows[c, hi - 1, 3] != kappa:  # a new arc starts at the head
-            if hi == self.s0.shape[1]:
-                hi = self._make_room(c)
-            self.s0[c, hi] = self.s_head[c]
-            self.rows[c, hi, :3], self.rows[c, hi, 3] = self.head[c], kappa
-            hi += 1
-            self.hi[c] = hi
-        # else: same curvature, the last segment simply grows (its end is the head)
-        s0 = float(self.s0[c, hi - 1])
-        x0, y0, th0, _ = self.rows[c, hi - 1].tolist()
-        s_head = float(self.s_head[c]) + ds
-        self.s_head[c] = s_head
-        self.head[c] = arc_pose(x0, y0, th0, kappa, s_head - s0)
-        limit = s_head - float(self.keep[c])
-        lo = int(self.lo[c])
-        if hi - lo > 1 and self.s0[c, lo + 1] <= limit:  # segments wholly behind the kept stretch go
-            self.lo[c] = lo + int(np.searchsorted(self.s0[c, lo:hi], limit, side="right")) - 1
+        kappa, ds = kappa[moved], ds[moved]
+        hi = self.hi[moved]
+        arc = self.rows[moved, hi - 1, 3] != kappa  # a new arc starts at the head
+        for c in moved[arc & (hi == self.s0.shape[1])].tolist():
+            if self.hi[c] == self.s0.shape[1]:  # (another copy's doubling may have made room)
+                self._make_room(c)
+        new = moved[arc]
+        at = self.hi[new]
+        self.s0[new, at] = self.s_head[new]
+        self.rows[new, at, :3], self.rows[new, at, 3] = self.head[new], kappa[arc]
+        self.hi[new] = at + 1
+        # (same curvature: the last segment simply grows, its end is the head)
+        last = self.hi[moved] - 1
+        x0, y0, th0, _ = np.moveaxis(self.rows[moved, last], -1, 0)
+        s_head = self.s_head[moved] + ds
+        self.s_head[moved] = s_head
+        self.head[moved] = np.stack(arc_pose(x0, y0, th0, kappa, s_head - self.s0[moved, last]), axis=-1)
+        # segments wholly behind the kept stretch go: lo moves to the last segment starting before the limit
+        limit, lo, hi = s_head - self.keep[moved], self.lo[moved], self.hi[moved]
+        while True:
+            on = (hi - lo > 1) & (self.s0[moved, np.minimum(lo + 1, self.s0.shape[1] - 1)] <= limit)
+            if not on.any():
+                break
+            lo = lo + on
+        self.lo[moved] = lo
 
     def _make_room(self, c: int) -> int:
         """Copy ``c``'s rows moved to the front (or every copy's arrays doubled); its new ``hi``."""
@@ -166,8 +176,18 @@ class TrajectoryBuffer:
 
     def extend(self, kappa: float, ds: float) -> None:
         """Record the leader driving ``ds`` >= 0 metres at curvature ``kappa`` (the new head pose is
-        :attr:`head`)."""
-        self.store.extend(self.copy, kappa, ds)
+        :attr:`head`); the store's other records stay as they are (:meth:`Trajectories.extend` moves all)."""
+        K = len(self.store.s0)
+        kappas, lengths = np.zeros(K), np.zeros(K)
+        kappas[self.copy], lengths[self.copy] = kappa, ds
+        self.store.extend(kappas, lengths)
+
+    @classmethod
+    def view(cls, store: Trajectories, copy: int) -> "TrajectoryBuffer":
+        """Row ``copy`` of ``store`` as it is (nothing reset)."""
+        buf = cls.__new__(cls)
+        buf.store, buf.copy = store, copy
+        return buf
 
     def query(self, s) -> tuple[np.ndarray, np.ndarray]:
         """Poses (..., 3) and curvatures (...) at arc lengths ``s`` (array-like, each <= s_head)."""
