@@ -18,6 +18,10 @@ Each step the leader
    formation its matrix was certified for, and one starts only if it can finish before the route's end
    and the episode's ``deadline``.
 
+:class:`Leaders` steps the leaders of K copies together on arrays (waypoints, progress, limits, avoidance,
+the decisions to reconfigure); a running SFR is its copy's own object. :class:`Leader` is one copy's view
+(or a leader of its own).
+
 The SFR runs on a scaled clock (:class:`fleet_env.formation.Reconfiguration`, :class:`TimeScale`): it
 starts from a standstill and changes smoothly, so the targets' velocities do not step when a reconfiguration
 starts; it keeps every rate within a share of the scenario's ``max_rate`` while letting eq. (7)'s slow
@@ -112,7 +116,7 @@ def schedule(A, F_from, F_to, tol: float, max_rate: float, dt: float) -> tuple[f
 
 
 class Route:
-    """The polyline start -> waypoints, with arc-length projection."""
+    """The polyline start -> waypoints (its arc-length projection: :meth:`Leaders._project`)."""
 
     def __init__(self, start_xy, waypoints):
         pts = np.asarray([start_xy] + [(w.x, w.y) for w in waypoints], dtype=float)
@@ -122,26 +126,6 @@ class Route:
         self.lengths = np.linalg.norm(seg, axis=1)
         self.cum = np.concatenate([[0.0], np.cumsum(self.lengths)])
         self.length = float(self.cum[-1])
-        # plain floats for the per-step projection
-        self._start = self.points[:-1].tolist()
-        self._dir = seg.tolist()
-        self._lens = self.lengths.tolist()
-        self._len2 = (self.lengths**2).tolist()
-        self._cum = self.cum.tolist()
-
-    def project(self, xy, k_hint: int = 0) -> tuple[float, int]:
-        """Arc length of the closest point on segments k_hint.. k_hint + 2 (monotone progress)."""
-        if len(self.lengths) == 0:
-            return 0.0, 0
-        x, y = float(xy[0]), float(xy[1])
-        best = (math.inf, 0.0, k_hint)
-        for k in range(k_hint, min(k_hint + 3, len(self.lengths))):
-            (ax, ay), (dx, dy) = self._start[k], self._dir[k]
-            t = min(max(((x - ax) * dx + (y - ay) * dy) / self._len2[k], 0.0), 1.0)
-            dist = math.hypot(ax + t * dx - x, ay + t * dy - y)
-            if dist < best[0] - 1e-12:
-                best = (dist, self._cum[k] + t * self._lens[k], k)
-        return best[1], best[2]
 
     def sample(self, step: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
         """Points (K, 2) every ``step`` metres along the route and their arc lengths (K,)."""

@@ -21,9 +21,7 @@ from functools import cached_property
 
 import numpy as np
 
-from fleet_env import _xp
 from fleet_env._validate import positive as _positive
-from fleet_env._xp import namespace
 
 #: Sample time of the paper's experiment, Sec. VI-A.
 T_S = 0.1  # [s]
@@ -130,26 +128,24 @@ def arc_pose(x, y, theta, kappa, ds):
     length ``ds * sinc(kappa ds / 2)`` and direction ``theta + kappa ds / 2``; this form is exact for every
     ``kappa`` (straight line at ``kappa = 0``, circle of radius ``1 / kappa`` otherwise) with no division
     by the curvature. ``ds`` may be negative (travel backwards along the same arc). All arguments
-    broadcast (Python floats in, floats out); returns ``(x, y, theta)`` with theta wrapped to [-pi, pi).
+    broadcast; returns ``(x, y, theta)`` with theta wrapped to [-pi, pi).
     """
-    xp = namespace(x, y, theta, kappa, ds)
-    half = kappa * ds * 0.5 if xp is _xp.scalar else np.multiply(kappa, ds) * 0.5
-    chord = ds * xp.sinc_half(half)  # sin(half) / half, exactly 1 for a straight step
+    half = np.multiply(kappa, ds) * 0.5
+    safe = np.where(half == 0.0, 1e-300, half)  # sin(h) / h with h = 1e-300 at 0: exactly 1 (np.sinc's trick)
+    chord = ds * (np.sin(safe) / safe)
     heading = theta + half
-    return x + chord * xp.cos(heading), y + chord * xp.sin(heading), wrap_angle(heading + half)
+    return x + chord * np.cos(heading), y + chord * np.sin(heading), wrap_angle(heading + half)
 
 
 def curvature(gamma, wheelbase: float):
-    """Path curvature [1/m] of the reference point for steering angle gamma, eq. (1): tan(gamma) / l_b
-    (a float for a float, an array for an array)."""
-    return namespace(gamma).tan(gamma) / wheelbase
+    """Path curvature [1/m] of the reference point for steering angle gamma, eq. (1): tan(gamma) / l_b."""
+    return np.tan(gamma) / wheelbase
 
 
 def clip_commands(v, gamma, params: VehicleParams):
     """Clip commands to the model's range: v in [0, v_max], |gamma| <= gamma_max (SPEC 1)."""
     g_max = params.gamma_max
-    xp = namespace(v, gamma)
-    return xp.clip(v, 0.0, params.v_max), xp.clip(gamma, -g_max, g_max)
+    return np.minimum(np.maximum(v, 0.0), params.v_max), np.minimum(np.maximum(gamma, -g_max), g_max)
 
 
 def apply_actuator_limits(v_cmd, gamma_cmd, v_prev, gamma_prev, params: VehicleParams, dt: float):

@@ -1,4 +1,4 @@
-"""Lyapunov target-reaching control law (Sec. III-B, ref. [46]; SPEC 5), vectorised over vehicles.
+"""Lyapunov target-reaching control law (Sec. III-B, ref. [46]; SPEC 5), on arrays of vehicles.
 
 Errors of a vehicle at (x, y, theta) to a target (x_T, y_T, theta_T) moving at (v_T, omega_T), in the
 vehicle frame::
@@ -31,9 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fleet_env import _xp
 from fleet_env._validate import non_negative, positive
-from fleet_env._xp import namespace
 from fleet_env.vehicle import VehicleParams, clip_commands, wrap_angle
 
 
@@ -73,45 +71,34 @@ class TrackingErrors(NamedTuple):
 
 
 def tracking_errors(pose, target_pose) -> TrackingErrors:
-    """Errors of SPEC 5 for (N, 3) vehicle poses and (N, 3) target poses (or one (3,) pose each, as
-    sequences of Python floats: then the errors are floats)."""
-    if len(pose) == 3 and not hasattr(pose[0], "__len__"):
-        (x, y, th), (xt, yt, tht) = (map(float, pose)), (map(float, target_pose))
-    else:
-        pose = np.asarray(pose, dtype=float)
-        target_pose = np.asarray(target_pose, dtype=float)
-        x, y, th = pose[:, 0], pose[:, 1], pose[:, 2]
-        xt, yt, tht = target_pose[:, 0], target_pose[:, 1], target_pose[:, 2]
-    xp = namespace(x)
-    dx, dy = xt - x, yt - y
-    c, s = xp.cos(th), xp.sin(th)
-    return errors_from_frame(c * dx + s * dy, c * dy - s * dx, tht - th)
+    """Errors of SPEC 5 for (..., 3) vehicle poses and (..., 3) target poses."""
+    pose, target_pose = np.asarray(pose, dtype=float), np.asarray(target_pose, dtype=float)
+    x, y, th = pose[..., 0], pose[..., 1], pose[..., 2]
+    dx, dy = target_pose[..., 0] - x, target_pose[..., 1] - y
+    c, s = np.cos(th), np.sin(th)
+    return errors_from_frame(c * dx + s * dy, c * dy - s * dx, target_pose[..., 2] - th)
 
 
 def errors_e_rt(e_x, e_y, e_theta):
     """e_RT = wrap(theta_T - atan2(y_T - y, x_T - x)) = wrap(e_theta - atan2(e_y, e_x)) (vehicle frame)."""
-    return wrap_angle(e_theta - namespace(e_x).arctan2(e_y, e_x))
+    return wrap_angle(e_theta - np.arctan2(e_y, e_x))
 
 
 def errors_from_frame(e_x, e_y, e_theta) -> TrackingErrors:
     """Errors from the target's position and heading in the vehicle frame (what a follower observes)."""
-    xp = namespace(e_x, e_y, e_theta)
-    if xp is not _xp.scalar:
-        e_x, e_y, e_theta = (np.asarray(a, dtype=float) for a in (e_x, e_y, e_theta))
-    e_theta = wrap_angle(e_theta)
-    return TrackingErrors(e_x, e_y, e_theta, errors_e_rt(e_x, e_y, e_theta), xp.hypot(e_x, e_y))
+    e_x, e_y = np.asarray(e_x, dtype=float), np.asarray(e_y, dtype=float)
+    e_theta = wrap_angle(np.asarray(e_theta, dtype=float))
+    return TrackingErrors(e_x, e_y, e_theta, errors_e_rt(e_x, e_y, e_theta), np.hypot(e_x, e_y))
 
 
 def curvature_command(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
-    """c_c and v_b of the law (SPEC 5), each (N,) (floats for one vehicle), before clipping."""
+    """c_c and v_b of the law (SPEC 5), each (N,), before clipping."""
     g = gains
-    xp = namespace(err.e_x, v_T, omega_T)
-    if xp is not _xp.scalar:
-        v_T, omega_T = np.asarray(v_T, dtype=float), np.asarray(omega_T, dtype=float)
-    e_th = xp.clip(err.e_theta, -g.e_theta_max, g.e_theta_max)
-    se, ce = xp.sin(e_th), xp.cos(e_th)
-    srt = xp.sin(err.e_RT)
-    c_T = xp.safe_div(omega_T, v_T)  # omega_T / v_T, 0 for a static target
+    v_T, omega_T = np.asarray(v_T, dtype=float), np.asarray(omega_T, dtype=float)
+    e_th = np.minimum(np.maximum(err.e_theta, -g.e_theta_max), g.e_theta_max)
+    se, ce = np.sin(e_th), np.cos(e_th)
+    srt = np.sin(err.e_RT)
+    c_T = np.divide(omega_T, v_T, out=np.zeros(np.broadcast_shapes(v_T.shape, omega_T.shape)), where=v_T != 0.0)  # 0 for a static target
     s = se * ce
     c_c = (
         c_T / ce
@@ -126,11 +113,8 @@ def curvature_command(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
 def lyapunov_control(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains, params: VehicleParams):
     """Commands ``(v, gamma)`` of the law, clipped to v in [0, v_max], |gamma| <= gamma_max."""
     c_c, v_b = curvature_command(err, v_T, omega_T, gains)
-    xp = namespace(c_c)
-    if xp is not _xp.scalar:
-        v_T = np.asarray(v_T, dtype=float)
-    v = v_T * xp.cos(xp.clip(err.e_theta, -gains.e_theta_max, gains.e_theta_max)) + v_b
-    return clip_commands(v, xp.arctan(params.wheelbase * c_c), params)
+    v = np.asarray(v_T, dtype=float) * np.cos(np.minimum(np.maximum(err.e_theta, -gains.e_theta_max), gains.e_theta_max)) + v_b
+    return clip_commands(v, np.arctan(params.wheelbase * c_c), params)
 
 
 def lyapunov_value(err: TrackingErrors, gains: LyapunovGains):

@@ -6,7 +6,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fleet_env._xp import namespace
 from fleet_env.formation.trajectory import Trajectories, TrajectoryBuffer
 from fleet_env.vehicle import wrap_angle
 
@@ -32,15 +31,14 @@ class Targets(NamedTuple):
 
 
 def target_pose(x_L, y_L, theta_L, l):
-    """Eq. (2) for one target (floats) or many (arrays): the leader's pose at s_L + h_i and the lateral
+    """Eq. (2) on arrays of targets: the leader's pose at s_L + h_i and the lateral
     offset l_i give x_Ti = x_L - l_i sin(theta_L), y_Ti = y_L + l_i cos(theta_L), theta_Ti = theta_L."""
-    xp = namespace(theta_L, l)
-    return x_L - l * xp.sin(theta_L), y_L + l * xp.cos(theta_L), theta_L
+    return x_L - l * np.sin(theta_L), y_L + l * np.cos(theta_L), theta_L
 
 
 def target_speed(along, kappa, l):
     """Eq. (3)-(4) for a target sliding along the leader's path at ``along`` = v_L + h_i' [m/s] where the
-    path has curvature ``kappa``: (v_Ti, omega_Ti) = (along (1 - l_i kappa), along kappa). Floats or arrays."""
+    path has curvature ``kappa``: (v_Ti, omega_Ti) = (along (1 - l_i kappa), along kappa)."""
     omega = along * kappa
     return along - l * omega, omega
 
@@ -49,13 +47,13 @@ def lateral_motion(u, l_dot, u_dot, l_ddot):
     """SPEC 2's reconfiguration extension with the lateral rate: a target that moves at ``u`` =
     (v_L + h_i')(1 - l_i kappa) along the path and ``l_dot`` = l_i' across it heads at beta =
     atan2(l_i', u) from the path, at speed |(u, l_i')|, and beta turns at
-    beta' = (u l_i'' - l_i' u') / (u^2 + l_i'^2). Returns ``(speed, beta, beta_dot)`` (floats or arrays);
+    beta' = (u l_i'' - l_i' u') / (u^2 + l_i'^2). Returns ``(speed, beta, beta_dot)``;
     with l_i' = 0 this is (u, 0, 0), eq. (3)-(4) unchanged."""
-    xp = namespace(u, l_dot)
-    n2 = u * u + l_dot * l_dot
-    beta = xp.arctan2(l_dot, u)
-    beta_dot = xp.safe_div(u * l_ddot - l_dot * u_dot, n2)
-    return xp.sqrt(n2), beta, beta_dot
+    n2 = np.asarray(u * u + l_dot * l_dot, dtype=float)
+    beta = np.arctan2(l_dot, u)
+    turn = np.broadcast_to(np.asarray(u * l_ddot - l_dot * u_dot, dtype=float), n2.shape)
+    beta_dot = np.divide(turn, n2, out=np.zeros(n2.shape), where=n2 != 0.0)
+    return np.sqrt(n2), beta, beta_dot
 
 
 def _motion(along, kappa, l, l_dot, h_ddot, l_ddot, dkappa_ds=0.0):
