@@ -203,17 +203,16 @@ class Engine:
         pose, v, gamma = pose.reshape(K, V, 3), v.reshape(K, V), gamma.reshape(K, V)
         self.hit = np.zeros((K, V), dtype=bool)
         if K == 1:
-            results = [self.copies[0].world.move(pose[0], v[0], gamma[0])]
+            results = {0: self.copies[0].world.move(pose[0], v[0], gamma[0])}
         else:
             S = SharedSpace.SLOTS
-            results = [r for g, sp in enumerate(self.spaces) for r in sp.move(pose[g * S : (g + 1) * S], v[g * S : (g + 1) * S], gamma[g * S : (g + 1) * S])]
-        for c, result in enumerate(results):
+            results = {g * S + j: r for g, sp in enumerate(self.spaces) for j, r in sp.move(pose[g * S : (g + 1) * S], v[g * S : (g + 1) * S], gamma[g * S : (g + 1) * S]).items()}
+        for c, result in results.items():
             if result.contacts:  # held vehicles are back at their last free pose, with v = gamma = 0
                 world = self.copies[c].world
                 pose[c], v[c], gamma[c] = world.pose, world.v, world.gamma
                 for contact in result.contacts:
                     self.hit[c, contact.vehicle] = True
-                world.pose, world.v, world.gamma = pose[c], v[c], gamma[c]
         self.pose, self.v, self.gamma = pose, v, gamma
         self.step_count += 1
         self.first[:] = False

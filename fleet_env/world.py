@@ -217,10 +217,8 @@ class World:
         self.dt = _positive("dt", dt)
         self.geometry = StaticGeometry.from_scene(scene)
         self._shared, self._slot = shared, int(slot)
-        self._home: SharedSpace | None = None  # the SharedSpace holding this world's shapes (after reset)
-        self.pose = np.zeros((0, 3))
-        self.v = np.zeros(0)
-        self.gamma = np.zeros(0)
+        self._home: SharedSpace | None = None  # the SharedSpace holding this world's shapes and state (after reset)
+        self._start = (np.zeros((0, 3)), np.zeros(0), np.zeros(0))  # the state before the first reset
         self._bodies: list[pymunk.Body] = []
         self._shapes: list[pymunk.Shape] = []
         self._static: list[pymunk.Shape] = []
@@ -230,17 +228,25 @@ class World:
     def n_vehicles(self) -> int:
         return len(self.pose)
 
+    # the state (N, 3) and (N,): this world's rows of its SharedSpace's arrays
+    pose = property(lambda self: self._home.pose[self._slot] if self._home is not None else self._start[0],
+                    lambda self, value: self._home.pose.__setitem__(self._slot, value))
+    v = property(lambda self: self._home.v[self._slot] if self._home is not None else self._start[1],
+                 lambda self, value: self._home.v.__setitem__(self._slot, value))
+    gamma = property(lambda self: self._home.gamma[self._slot] if self._home is not None else self._start[2],
+                     lambda self, value: self._home.gamma.__setitem__(self._slot, value))
+
     @property
     def space(self) -> pymunk.Space | None:
         """The pymunk Space holding this world (None before :meth:`reset`)."""
         return None if self._home is None else self._home.space
 
     # ------------------------------------------------------------------ building
-    def _build_space(self) -> None:
+    def _build_space(self, pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> None:
         if self._home is not None:
             self._home.detach(self)
         self._home = self._shared if self._shared is not None else SharedSpace(self.dt)
-        self._home.attach(self, self._slot)
+        self._home.attach(self, self._slot, pose, v, gamma)
         space, static = self._home.space, self._home.space.static_body
         category = pymunk.ShapeFilter(categories=1 << self._slot, mask=1 << self._slot)
         shapes = []
@@ -261,7 +267,7 @@ class World:
             shape.collision_type, shape.filter = _OBSTACLE, category
         self._bodies, self._shapes = [], []
         local = [tuple(p) for p in self.params.footprint_local()]
-        for i, (x, y, th) in enumerate(self.pose):
+        for i, (x, y, th) in enumerate(pose):
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
             body.position = (x, y)  # placement at build time only; steps move bodies by velocity
             body.angle = th
@@ -291,10 +297,9 @@ class World:
         if pose.ndim != 2 or pose.shape[1] != 3 or not np.all(np.isfinite(pose)):
             raise ValueError(f"pose must be a finite (N, 3) array of (x, y, theta), got shape {pose.shape}")
         n = len(pose)
-        self.pose = pose
-        self.v = np.zeros(n) if v is None else np.broadcast_to(np.asarray(v, float), (n,)).copy()
-        self.gamma = np.zeros(n) if gamma is None else np.broadcast_to(np.asarray(gamma, float), (n,)).copy()
-        self._build_space()
+        v = np.zeros(n) if v is None else np.broadcast_to(np.asarray(v, float), (n,)).copy()
+        gamma = np.zeros(n) if gamma is None else np.broadcast_to(np.asarray(gamma, float), (n,)).copy()
+        self._build_space(pose, v, gamma)
         for shape in self._shapes:
             shape.cache_bb()
         for i, shape in enumerate(self._shapes):
@@ -330,20 +335,20 @@ class World:
         them (:meth:`SharedSpace.move`)."""
         if self._home is None or self._home.worlds != {self._slot: self}:
             raise RuntimeError("World.move() needs a world alone in its Space after reset(); worlds in one SharedSpace move together")
-        return self._home.move(new_pose[None], v[None], gamma[None])[0]
+        found = self._home.move(new_pose[None], v[None], gamma[None])
+        return found[0] if found else StepResult(contacts=[], held=np.zeros(self.n_vehicles, dtype=bool))
 
-    def _settle(self, new_pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> StepResult:
-        """After the Space's step: collision response from the contacts found, and the new state."""
-        old_pose, contacts = self.pose, self._contacts
+    def _settle(self, old_pose: np.ndarray) -> StepResult:
+        """After a step with contacts (the new state in place): collision response, held vehicles back at
+        ``old_pose`` with v = gamma = 0."""
+        contacts = self._contacts
         self._contacts = []
         held = np.zeros(len(old_pose), dtype=bool)
-        if contacts:
-            for c in contacts:
-                held[c.vehicle] = True
-            self._hold(held, old_pose, contacts)
-            new_pose = np.where(held[:, None], old_pose, new_pose)
-            v, gamma = np.where(held, 0.0, v), np.where(held, 0.0, gamma)
-        self.pose, self.v, self.gamma = new_pose, v, gamma
+        for c in contacts:
+            held[c.vehicle] = True
+        self._hold(held, old_pose, contacts)
+        self.pose = np.where(held[:, None], old_pose, self.pose)
+        self.v, self.gamma = np.where(held, 0.0, self.v), np.where(held, 0.0, self.gamma)
         return StepResult(contacts=contacts, held=held)
 
     def _hold(self, held: np.ndarray, old_pose: np.ndarray, contacts: list[Contact]) -> None:
@@ -400,18 +405,26 @@ class SharedSpace:
         self.space.on_collision(_VEHICLE, _OBSTACLE, pre_solve=_on_obstacle)
         self.space.on_collision(_VEHICLE, _VEHICLE, pre_solve=_on_vehicle)
         self.worlds: dict[int, World] = {}
+        self.pose = self.v = self.gamma = None  # the worlds' state (SLOTS, V, 3), (SLOTS, V): row = slot
+        self.touched: set[int] = set()  # slots with a contact in this step
         self._order = None  # the bodies' rows in move()'s (slot, vehicle) arrays, in the Space's own order
 
-    def attach(self, world: World, slot: int) -> None:
-        """Give ``world`` slot ``slot`` (a world already there is taken out)."""
+    def attach(self, world: World, slot: int, pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> None:
+        """Give ``world`` slot ``slot`` (a world already there is taken out) and its state."""
         if not (isinstance(slot, int) and 0 <= slot < self.SLOTS):
             raise ValueError(f"slot must be an integer in [0, {self.SLOTS}), got {slot!r}")
         if world.dt != self.dt:
             raise ValueError(f"a world with dt = {world.dt} cannot share a Space stepped at dt = {self.dt}")
+        if self.pose is None or (not self.worlds and self.pose.shape[1] != len(pose)):
+            n = len(pose)
+            self.pose, self.v, self.gamma = np.zeros((self.SLOTS, n, 3)), np.zeros((self.SLOTS, n)), np.zeros((self.SLOTS, n))
+        if self.pose.shape[1] != len(pose):
+            raise ValueError(f"the worlds of one SharedSpace have {self.pose.shape[1]} vehicles each, got {len(pose)}")
         old = self.worlds.get(slot)
         if old is not None and old is not world:
             self.detach(old)
         self.worlds[slot] = world
+        self.pose[slot], self.v[slot], self.gamma[slot] = pose, v, gamma
 
     def detach(self, world: World) -> None:
         """Take ``world``'s shapes and bodies out of the Space."""
@@ -424,20 +437,23 @@ class SharedSpace:
         self._order = None
 
     def _rows(self, n_vehicles: int) -> np.ndarray:
+        """Each body's row in :meth:`move`'s velocity array, in the Space's own order. The static body (a
+        row of zeros) is left out where it comes last: setting its velocity would wake every static shape."""
         if self._order is None:
             buf = pmb.Buffer()
             pmb.get_space_bodies(self.space, pmb.BodyFields.BODY_ID, buf)
             row = {b.id: b.row + n_vehicles * w._slot for w in self.worlds.values() for b in w._bodies}
-            row[self.space.static_body.id] = n_vehicles * self.SLOTS  # the batch includes it: a row of zeros
-            self._order = np.array([row[i] for i in np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()], dtype=int)
+            row[self.space.static_body.id] = n_vehicles * self.SLOTS
+            order = [row[i] for i in np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()]
+            self._order = np.array(order[:-1] if order and order[-1] == n_vehicles * self.SLOTS else order, dtype=int)
         return self._order
 
-    def move(self, new_pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> list[StepResult]:
+    def move(self, new_pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> dict[int, StepResult]:
         """Carry the vehicles of slots 0 .. k - 1 (every slot in use) to ``new_pose`` (k, V, 3) with
-        ``v``, ``gamma`` (k, V) applied (see :meth:`World.move`); the worlds' results, by slot."""
+        ``v``, ``gamma`` (k, V) applied (see :meth:`World.move`); the results of the worlds that had a
+        contact, by slot (the others moved freely)."""
         k, V = new_pose.shape[:2]
-        worlds = [self.worlds[j] for j in range(k)]
-        old = np.stack([w.pose for w in worlds]) if k > 1 else worlds[0].pose[None]
+        old = self.pose[:k].copy()
         # Velocities that carry each body from its pose to the exact arc end pose in one step. The body sits
         # at the old pose up to pymunk's rounding of p + v dt (~1e-16 m per step, not compounding: each step
         # aims at the exact pose again), so the pose arrays stand in for reading every body back.
@@ -449,8 +465,10 @@ class SharedSpace:
         buf = pmb.Buffer()
         buf.set_float_buf(np.ascontiguousarray(vel[self._rows(V)]).data.cast("B"))
         pmb.set_space_bodies(self.space, self._FIELDS, buf)
+        self.touched = set()
         self.space.step(self.dt)
-        return [w._settle(new_pose[j], v[j], gamma[j]) for j, w in enumerate(worlds)]
+        self.pose[:k], self.v[:k], self.gamma[:k] = new_pose, v, gamma
+        return {j: self.worlds[j]._settle(old[j]) for j in sorted(self.touched)}
 
     def __getstate__(self):
         state = self.__dict__.copy()
@@ -463,6 +481,7 @@ def _on_obstacle(arbiter, space, data) -> None:
     if veh.collision_type != _VEHICLE:
         veh, obs = obs, veh
     veh.world._contacts.append(Contact("obstacle", veh.vehicle_id, obs.obstacle_id, _arbiter_point(arbiter)))
+    veh.world._home.touched.add(veh.world._slot)
 
 
 def _on_vehicle(arbiter, space, data) -> None:
@@ -470,6 +489,7 @@ def _on_vehicle(arbiter, space, data) -> None:
     point = _arbiter_point(arbiter)
     a.world._contacts.append(Contact("vehicle", a.vehicle_id, b.vehicle_id, point))
     a.world._contacts.append(Contact("vehicle", b.vehicle_id, a.vehicle_id, point))
+    a.world._home.touched.add(a.world._slot)
 
 
 def _arbiter_point(arbiter) -> tuple[float, float]:

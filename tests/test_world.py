@@ -227,7 +227,8 @@ def test_worlds_sharing_a_space_never_touch_and_move_as_alone():
         got = shared.move(*(np.stack([n[i] for n in new]) for i in range(3)))
         for j, (w, a) in enumerate(zip(together, alone)):
             want = a.step(v, g)
-            assert [(c.kind, c.vehicle, c.other) for c in got[j].contacts] == [(c.kind, c.vehicle, c.other) for c in want.contacts]
+            mine = got[j].contacts if j in got else []  # (only the worlds with a contact report)
+            assert [(c.kind, c.vehicle, c.other) for c in mine] == [(c.kind, c.vehicle, c.other) for c in want.contacts]
             contacts |= {(j, c.kind) for c in want.contacts}
             np.testing.assert_array_equal(w.pose, a.pose)
     assert contacts == {(0, "obstacle"), (2, "vehicle")}  # the box and the head-on pair, nothing across worlds
