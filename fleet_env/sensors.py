@@ -117,7 +117,8 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     return np.minimum(best, float(max_range), out=best)
 
 
-_CULL_FROM = 24  # scene segments (or circles) beyond this many are culled by distance before the ray casts
+_CULL_FROM = 24  # scene segments beyond this many are culled by distance before the ray casts
+_CULL_CIRCLES_FROM = 4  # ... and circles beyond this many (measured on 256 copies of random, 3 followers)
 _CHUNK = 64  # copies cast together (measured on 256 copies: 64 at a time took a third of all at once)
 
 
@@ -208,7 +209,7 @@ class Lidar:
         # the vehicles' footprint edges (start and end corners) after each copy's scene segments, in place
         veh = bd.vehicle_view(ends)
         np.add(np.multiply(u[:, None, :, None], bd.corners[None], out=veh), z[:, None, :, None], out=veh)
-        if circles.shape[1] > _CULL_FROM:
+        if circles.shape[1] > _CULL_CIRCLES_FROM:
             circles = _near_circles(circles, origins, c.max_range)
         return _first_hits(ends, own, origins, us.conjugate(), self._beams, self._normals, circles, c.max_range)
 
@@ -281,12 +282,13 @@ class _Bound:
         ``max_range`` of one of a copy's sensors at ``origins`` (k, S) (the others cannot be hit inside the
         range, so the ranges are the same), packed to the most of any copy (padding: NaN in ``own``)."""
         a, b, pad = self.seg_start[rows], self.seg_end[rows], self.seg_pad[rows]
-        ab = b - a
-        rel = origins[:, None, :] - a[:, :, None]  # (k, M, S)
+        ab = b[:, None, :] - a[:, None, :]
+        rel = origins[:, :, None] - a[:, None, :]  # (k, S, M): sensors on an outer axis (reduced over cheaply)
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = np.clip((rel * ab.conjugate()[:, :, None]).real / (ab * ab.conjugate()).real[:, :, None], 0.0, 1.0)
-        dist = np.abs(rel - t * ab[:, :, None])
-        near = (dist.min(axis=2) <= max_range) & (pad == 0.0)
+            t = np.clip((rel * ab.conjugate()).real / (ab * ab.conjugate()).real, 0.0, 1.0)
+        dist = np.abs(rel - t * ab)
+        near = np.minimum.reduce(dist, axis=1) <= max_range
+        near &= pad == 0.0
         count = near.sum(axis=1)
         Mn = int(count.max()) if len(count) else 0
         order = np.argsort(~near, axis=1, kind="stable")[:, :Mn]
