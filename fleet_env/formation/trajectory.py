@@ -119,9 +119,7 @@ class Trajectories:
             c, q = np.argwhere(ahead)[0]
             raise ValueError(f"arc length {float(s[c, q])} lies ahead of the leader (s_head = {float(s_head[c])})")
         L = self.s0.shape[1]
-        flat = np.empty(s.shape, dtype=int)
-        for j, (c, n) in enumerate(zip(ids.tolist(), hi.tolist())):  # one search per copy (its rows are sorted)
-            flat[j] = np.searchsorted(self.s0[c, :n], s[j], side="right") + (c * L - 1)
+        flat = self._search(ids, hi, s) + (ids * L - 1)[:, None]
         first = (ids * L + lo)[:, None]
         behind = flat < first  # behind the oldest kept point: straight along its heading
         flat = np.maximum(flat, first)
@@ -130,6 +128,22 @@ class Trajectories:
         out = np.empty(s.shape + (3,))
         out[..., 0], out[..., 1], out[..., 2] = arc_pose(row[..., 0], row[..., 1], row[..., 2], kappa, s - self.s0.reshape(-1)[flat])
         return out, kappa
+
+    _BISECT_FROM = 16  # copies from which one bisection over all of them beats a search per copy
+
+    def _search(self, ids: np.ndarray, hi: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """For each query s[j, q]: how many of copy ids[j]'s segment starts (its first hi[j] rows, sorted)
+        are <= it (``searchsorted(..., side="right")``), (k, Q)."""
+        if len(ids) < self._BISECT_FROM:
+            return np.stack([np.searchsorted(self.s0[c, :n], s[j], side="right") for j, (c, n) in enumerate(zip(ids.tolist(), hi.tolist()))]) if len(ids) else np.zeros(s.shape, dtype=int)
+        starts, L = self.s0.reshape(-1), self.s0.shape[1]
+        base = (ids * L)[:, None]
+        below, above = np.zeros(s.shape, dtype=int), np.broadcast_to(hi[:, None], s.shape)
+        for _ in range(int(L).bit_length()):  # bisection on every copy's rows at once
+            mid = (below + above) >> 1
+            right = (starts[base + np.minimum(mid, L - 1)] <= s) & (below < above)
+            below, above = np.where(right, mid + 1, below), np.where(right | (below >= above), above, mid)
+        return below
 
     def segments(self, c: int) -> np.ndarray:
         """Copy ``c``'s stored segments (M, 5): columns s, x, y, theta, kappa (a copy)."""
