@@ -98,7 +98,8 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     k, S, B = origins.shape[0], origins.shape[1], beams.shape[1]
     T = ends.shape[1] // 2
     with np.errstate(divide="ignore", invalid="ignore"):
-        pq = (ends[:, :, None] - origins[:, None, :]) * rot[:, None, :]  # (k, 2T, S) ends in each sensor's frame
+        # (C-ordered: the views as real pairs below need it, whatever the inputs' layouts)
+        pq = np.ascontiguousarray((ends[:, :, None] - origins[:, None, :]) * rot[:, None, :])  # (k, 2T, S) ends in each sensor's frame
         dots = (pq.view(float).reshape(-1, 2) @ normals).reshape(k, 2 * T, S, B)  # p . n and r . n
         p_n, r_n = dots[:, :T], dots[:, T:]
         cross = (np.conjugate(pq[:, :T]) * pq[:, T:]).imag + own  # cross(p, r); NaN: never a hit
@@ -106,7 +107,7 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
         hit = (p_n * r_n <= 0.0) & (t >= 0.0)
         best = np.minimum.reduce(np.where(hit, t, np.inf), axis=1) if T else np.full((k, S, B), np.inf)
         if circles.shape[1]:
-            m = ((circles[:, :, 0] + 1j * circles[:, :, 1])[:, :, None] - origins[:, None, :]) * rot[:, None, :]  # (k, C, S)
+            m = np.ascontiguousarray(((circles[:, :, 0] + 1j * circles[:, :, 1])[:, :, None] - origins[:, None, :]) * rot[:, None, :])  # (k, C, S)
             C = circles.shape[1]
             b = (m.view(float).reshape(-1, 2) @ beams).reshape(k, C, S, B)  # c . d
             out = (m * m.conjugate()).real - circles[:, :, 2:3] ** 2  # |c|^2 - r^2 >= 0: the sensor is outside

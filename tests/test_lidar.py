@@ -171,3 +171,27 @@ def test_many_copies_at_once_equal_each_copy_alone():
     np.testing.assert_allclose(lidar.measure(z, u, None, None), alone, rtol=0, atol=1e-12)
     some = np.array([K - 1, 0, sm._CHUNK, 7])
     np.testing.assert_allclose(lidar.measure(z[some], u[some], some, None), alone[some], rtol=0, atol=1e-12)
+
+
+def test_a_single_circle_in_many_copies_is_seen():
+    """Copies whose scene holds one circle (with the lidar culling circles, and the sensors picked out of
+    the vehicle arrays): each copy's ranges are its own scan's (a regression: an array laid out by numpy
+    as the inputs were could not be viewed as real pairs)."""
+    K, n = 6, 3
+    scenes = [Scene(obstacles=(Circle((4.0 + c, 1.0), 1.0),) + tuple(Circle((-30.0 - 3 * j, 0.0), 0.5) for j in range(5))) for c in range(K)]
+    worlds = []
+    for sc in scenes:
+        w = World(sc, P)
+        w.reset([[0.0, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, -4.0, 0.3]])
+        worlds.append(w)
+    cfg = LidarConfig(n_beams=8, max_range=9.0)
+    lidar = Lidar(cfg)
+    lidar.bind(K, P, n, range(1, n))
+    for c, w in enumerate(worlds):
+        lidar.set_scene(c, w.geometry)
+    pose = np.stack([w.pose for w in worlds])
+    z, u = pose[..., 0] + 1j * pose[..., 1], np.exp(1j * pose[..., 2])
+    got = lidar.measure(z, u, None, None)
+    for c, w in enumerate(worlds):
+        np.testing.assert_allclose(got[c], Lidar(cfg).scan(w.pose, P, w.geometry, sensors=range(1, n)), rtol=0, atol=1e-12)
+    assert (got < cfg.max_range).any()
