@@ -81,9 +81,9 @@ class Sensor(Protocol):
 def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     """Nearest hit (k, S, B) [m] in k copies for S sensors at complex ``origins`` (k, S) whose frames turn
     world vectors by ``rot`` = exp(-i theta) (k, S), casting B beams along the sensor-frame unit vectors d:
-    ``beams`` (2, B) rows d_x, d_y, ``normals`` (2, B) rows -d_y, d_x. Obstacles: T segments per copy with
-    starts ``ends[:, :T]`` and ends ``ends[:, T:]`` (k, 2T) complex, ``own`` (k, T, S) NaN where a segment
-    must not be seen (the sensor's own body, padding), else 0; circles (k, C, 3) rows x, y, r (NaN rows:
+    ``beams`` (2, B) rows d_x, d_y, ``normals`` (2, B) rows -d_y, d_x. Obstacles: T segments per copy and
+    sensor with starts ``ends[:, :T]`` and ends ``ends[:, T:]`` (k, 2T, S) complex, ``own`` (k, T, S) NaN
+    where a segment must not be seen (padding), else 0; circles (k, C, 3) rows x, y, r (NaN rows:
     padding). ``max_range`` where nothing is hit.
 
     In a sensor's frame the beams are the same B constant directions, so every (primitive, sensor, beam)
@@ -99,7 +99,7 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     T = ends.shape[1] // 2
     with np.errstate(divide="ignore", invalid="ignore"):
         # (C-ordered: the views as real pairs below need it, whatever the inputs' layouts)
-        pq = np.ascontiguousarray((ends[:, :, None] - origins[:, None, :]) * rot[:, None, :])  # (k, 2T, S) ends in each sensor's frame
+        pq = np.ascontiguousarray((ends - origins[:, None, :]) * rot[:, None, :])  # (k, 2T, S) ends in each sensor's frame
         dots = (pq.view(float).reshape(-1, 2) @ normals).reshape(k, 2 * T, S, B)  # p . n and r . n
         p_n, r_n = dots[:, :T], dots[:, T:]
         cross = (np.conjugate(pq[:, :T]) * pq[:, T:]).imag + own  # cross(p, r); NaN: never a hit
@@ -166,9 +166,7 @@ class Lidar:
         idx = np.asarray(list(sensors), dtype=int).reshape(-1)
         if len(idx) and (idx.min() < 0 or idx.max() >= n_vehicles):
             raise ValueError(f"lidar sensors must be vehicle indices in [0, {n_vehicles}), got {idx.tolist()}")
-        local = params.footprint_local()
-        local = local[:, 0] + 1j * local[:, 1]
-        self._bound = _Bound(n_copies, params, n_vehicles, idx, np.stack([local, np.roll(local, -1)])[:, None, :])
+        self._bound = _Bound(n_copies, params, n_vehicles, idx)
 
     def set_scene(self, copy: int, geometry: StaticGeometry) -> None:
         """Copy ``copy``'s static geometry (after a reset)."""
@@ -198,18 +196,24 @@ class Lidar:
         return out
 
     def _cast(self, z, u, rows) -> np.ndarray:
-        """Noise-free ranges of the copies ``rows`` (a slice of all copies, or an index array)."""
+        """Noise-free ranges of the copies ``rows`` (a slice of all copies, or an index array): the scene's
+        segments (culled to those in range when there are many) and, for each sensor, the two edges of
+        every other vehicle's footprint that can face it (:meth:`_Bound.facing_edges`)."""
         bd, c = self._bound, self.config
         us = u[:, bd.sensors]
         origins = z[:, bd.sensors] + bd.params.center_offset * us  # footprint centres of the sensing vehicles
         circles = bd.circles[rows]
         if bd.seg_start.shape[1] > _CULL_FROM:  # many scene segments: keep those within range of a sensor
-            ends, own = bd.near_segments(origins, rows, c.max_range)
+            a, b, pad = bd.near_segments(origins, rows, c.max_range)
         else:
-            ends, own = bd.buffers(rows)
-        # the vehicles' footprint edges (start and end corners) after each copy's scene segments, in place
-        veh = bd.vehicle_view(ends)
-        np.add(np.multiply(u[:, None, :, None], bd.corners[None], out=veh), z[:, None, :, None], out=veh)
+            a, b, pad = bd.seg_start[rows], bd.seg_end[rows], bd.seg_pad[rows]
+        va, vb = bd.facing_edges(z, u, origins)
+        k, M, S = len(a), a.shape[1], len(bd.sensors)
+        T = M + va.shape[1]
+        ends = np.empty((k, 2 * T, S), dtype=complex)
+        ends[:, :M], ends[:, M:T], ends[:, T : T + M], ends[:, T + M :] = a[:, :, None], va, b[:, :, None], vb
+        own = np.zeros((k, T, S))
+        own[:, :M] = pad[:, :, None]
         if circles.shape[1] > _CULL_CIRCLES_FROM:
             circles = _near_circles(circles, origins, c.max_range)
         return _first_hits(ends, own, origins, us.conjugate(), self._beams, self._normals, circles, c.max_range)
@@ -229,17 +233,18 @@ class Lidar:
 
 class _Bound:
     """A lidar's per-copy scene arrays, padded to the most segments and circles of any copy (padding rows
-    never hit: NaN in ``seg_pad`` and in the circles), and the vehicles' part shared by every copy."""
+    never hit: NaN in ``seg_pad`` and in the circles), and the vehicles' footprint."""
 
-    def __init__(self, n_copies: int, params, n_vehicles: int, sensors: np.ndarray, corners: np.ndarray):
-        self.n_copies, self.params, self.n_vehicles, self.sensors, self.corners = n_copies, params, n_vehicles, sensors, corners
-        owner = np.repeat(np.arange(n_vehicles), 4)
-        self.own_vehicle = np.where(owner[:, None] == sensors[None, :], np.nan, 0.0)  # (4V, S)
+    def __init__(self, n_copies: int, params, n_vehicles: int, sensors: np.ndarray):
+        self.n_copies, self.params, self.n_vehicles, self.sensors = n_copies, params, n_vehicles, sensors
+        local = params.footprint_local()  # corners rear-right, front-right, front-left, rear-left
+        self.corners = local[:, 0] + 1j * local[:, 1]
+        self.middle = 0.5 * (local[0, 0] + local[1, 0])  # the footprint's centre along the vehicle
+        self.others = np.array([[m for m in range(n_vehicles) if m != s] for s in sensors], dtype=int).reshape(len(sensors), -1)
         self.seg_start = np.zeros((n_copies, 0), dtype=complex)
         self.seg_end = np.zeros((n_copies, 0), dtype=complex)
         self.seg_pad = np.zeros((n_copies, 0))
         self.circles = np.zeros((n_copies, 0, 3))
-        self._all = None
 
     def set_scene(self, copy: int, geometry: StaticGeometry) -> None:
         segs = geometry.segments[:, :, 0] + 1j * geometry.segments[:, :, 1]  # (M, 2) complex
@@ -249,39 +254,31 @@ class _Bound:
             self.seg_start = np.pad(self.seg_start, ((0, 0), (0, grow)))
             self.seg_end = np.pad(self.seg_end, ((0, 0), (0, grow)))
             self.seg_pad = np.pad(self.seg_pad, ((0, 0), (0, grow)), constant_values=np.nan)
-            self._all = None
         if C > self.circles.shape[1]:
             self.circles = np.pad(self.circles, ((0, 0), (0, C - self.circles.shape[1]), (0, 0)), constant_values=np.nan)
         self.seg_start[copy], self.seg_end[copy], self.seg_pad[copy] = 0.0, 0.0, np.nan
         self.seg_start[copy, :M], self.seg_end[copy, :M], self.seg_pad[copy, :M] = segs[:, 0], segs[:, 1], 0.0
         self.circles[copy] = np.nan
         self.circles[copy, :C] = geometry.circles
-        if self._all is not None:  # the all-copies buffers: this copy's rows
-            self._fill(self._all[0][copy : copy + 1], self._all[1][copy : copy + 1], np.array([copy]))
 
-    def buffers(self, rows) -> tuple[np.ndarray, np.ndarray]:
-        """(ends (k, 2T) complex, own (k, T, S)) for the copies ``rows`` (a slice: views of buffers for
-        every copy, kept between calls; an index array: new ones). The vehicles' part of ``ends`` is the
-        caller's to fill."""
-        if isinstance(rows, slice):
-            if self._all is None:
-                self._all = self.buffers(np.arange(self.n_copies))
-            return self._all[0][rows], self._all[1][rows]
-        k, T = len(rows), self.seg_start.shape[1] + 4 * self.n_vehicles
-        ends, own = np.empty((k, 2 * T), dtype=complex), np.empty((k, T, len(self.sensors)))
-        self._fill(ends, own, rows)
-        return ends, own
+    def facing_edges(self, z: np.ndarray, u: np.ndarray, origins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Starts and ends (k, 2 (V - 1), S) of the footprint edges that can face each sensor at
+        ``origins`` (k, S), two per other vehicle: the front or the rear edge, and the left or the right
+        one, on the sensor's side. A beam from outside a convex footprint enters it through an edge facing
+        the sensor, so its first hit is on one of these (and the range is what all four edges give)."""
+        zm, um = z[:, self.others], u[:, self.others]  # (k, S, V - 1)
+        q = (origins[:, :, None] - zm) * um.conjugate()  # each sensor in each other vehicle's frame
+        edge = np.stack([np.where(q.real > self.middle, 1, 3), np.where(q.imag > 0.0, 2, 0)], axis=-1)  # (k, S, V - 1, 2)
+        c = self.corners
+        start = um[..., None] * c[edge] + zm[..., None]
+        end = um[..., None] * c[(edge + 1) % 4] + zm[..., None]
+        k, S = origins.shape
+        return (a.reshape(k, S, -1).transpose(0, 2, 1) for a in (start, end))
 
-    def _fill(self, ends, own, copies) -> None:
-        M, T = self.seg_start.shape[1], self.seg_start.shape[1] + 4 * self.n_vehicles
-        ends[:, :M], ends[:, T : T + M] = self.seg_start[copies], self.seg_end[copies]
-        own[:, :M] = self.seg_pad[copies][:, :, None]
-        own[:, M:] = self.own_vehicle
-
-    def near_segments(self, origins: np.ndarray, rows, max_range: float) -> tuple[np.ndarray, np.ndarray]:
-        """(ends, own) as :meth:`buffers` gives, with only the scene segments that come within
-        ``max_range`` of one of a copy's sensors at ``origins`` (k, S) (the others cannot be hit inside the
-        range, so the ranges are the same), packed to the most of any copy (padding: NaN in ``own``)."""
+    def near_segments(self, origins: np.ndarray, rows, max_range: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The scene segments' starts, ends (k, Mn) and padding (NaN) of the copies ``rows`` that come
+        within ``max_range`` of one of a copy's sensors at ``origins`` (k, S) (the others cannot be hit
+        inside the range, so the ranges are the same), packed to the most of any copy."""
         a, b, pad = self.seg_start[rows], self.seg_end[rows], self.seg_pad[rows]
         ab = b[:, None, :] - a[:, None, :]
         rel = origins[:, :, None] - a[:, None, :]  # (k, S, M): sensors on an outer axis (reduced over cheaply)
@@ -293,20 +290,5 @@ class _Bound:
         count = near.sum(axis=1)
         Mn = int(count.max()) if len(count) else 0
         order = np.argsort(~near, axis=1, kind="stable")[:, :Mn]
-        k, V4 = len(a), 4 * self.n_vehicles
-        T = Mn + V4
-        ends = np.empty((k, 2 * T), dtype=complex)
-        ends[:, :Mn] = np.take_along_axis(a, order, axis=1)
-        ends[:, T : T + Mn] = np.take_along_axis(b, order, axis=1)
-        own = np.empty((k, T, len(self.sensors)))
-        own[:, :Mn] = np.where(np.arange(Mn)[None, :] < count[:, None], 0.0, np.nan)[:, :, None]
-        own[:, Mn:] = self.own_vehicle
-        return ends, own
-
-    def vehicle_view(self, ends: np.ndarray) -> np.ndarray:
-        """The vehicles' edge starts and ends in ``ends``, as a (k, 2, V, 4) view."""
-        T = ends.shape[1] // 2
-        M = T - 4 * self.n_vehicles
-        view = ends.reshape(len(ends), 2, T)[:, :, M:].reshape(len(ends), 2, self.n_vehicles, 4)
-        assert view.base is not None and np.shares_memory(view, ends)  # written in place
-        return view
+        packed = np.where(np.arange(Mn)[None, :] < count[:, None], 0.0, np.nan)
+        return np.take_along_axis(a, order, axis=1), np.take_along_axis(b, order, axis=1), packed
