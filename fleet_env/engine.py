@@ -350,7 +350,8 @@ class Engine:
             "collision": view.collided.copy(),
             "command": cmd,
             **{f"reward_{name}": value for name, value in reward_terms.items()},
-            "broadcast_age": np.array([self.copies[c].channel.age for c in ids]),
+            "broadcast_age": (np.zeros((k, V - 1), dtype=int) if self.config.conditions.ideal_link  # (no broadcast is ever late)
+                              else np.array([self.copies[c].channel.age for c in ids])),
             "step": self.step_count[sel].copy(),
             "formation": L.F[sel].copy(),
             "reconfiguring": L.reconfiguring[sel].copy(),

@@ -6,6 +6,7 @@ Arrays of ellipses have shape (M, 5).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -59,9 +60,13 @@ def obstacle_ellipse(obstacle) -> tuple[float, float, float, float, float]:
     raise ValueError(f"no enclosing ellipse for {type(obstacle).__name__}")
 
 
+@functools.lru_cache(maxsize=1024)
 def scene_ellipses(scene: Scene) -> np.ndarray:
-    """(M, 5) enclosing ellipses of the scene's obstacles, in obstacle order (road boundaries excluded)."""
-    return np.asarray([obstacle_ellipse(o) for o in scene.obstacles], dtype=float).reshape(-1, 5)
+    """(M, 5) enclosing ellipses of the scene's obstacles, in obstacle order (road boundaries excluded);
+    read-only (kept for the scene: the env and the leader both ask at every reset)."""
+    out = np.asarray([obstacle_ellipse(o) for o in scene.obstacles], dtype=float).reshape(-1, 5)
+    out.setflags(write=False)
+    return out
 
 
 _T = np.linspace(0.0, 2.0 * np.pi, 96, endpoint=False)
