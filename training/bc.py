@@ -54,18 +54,17 @@ def _episodes(task) -> dict:
 
         torch.set_num_threads(1)
         driver = LearnedPolicy(None, driver_path)
-    venv = fleet_env.vector_env(len(seeds), **kwargs)
+    venv = fleet_env.vector_env(len(seeds), autoreset=False, **kwargs)  # (an ended copy is not reset: no layout built for nothing)
     expert = ExpertPolicy(venv, "oracle")
     obs, infos = venv.reset(seed=list(seeds))
-    live = np.ones(len(seeds), dtype=bool)  # still in the first (recorded) episode
+    live = np.ones(len(seeds), dtype=bool)  # still in its (recorded) episode
     rows, t = [], 0
     while live.any():
         label = expert.act(obs, infos)
         ids = np.flatnonzero(live)
         rows.append((ids, t, obs[ids], label[ids]))
         obs, _, _, _, infos = venv.step(label if driver is None else driver.act(obs, infos))
-        if "_final_obs" in infos:  # ended copies were reset on: their later episodes are not recorded
-            live &= ~infos["_final_obs"]
+        live &= ~venv.done
         t += 1
     n_f = venv.n_followers
     copy = np.concatenate([np.repeat(ids, n_f) for ids, _, _, _ in rows])
