@@ -7,7 +7,8 @@
 * the expert (oracle) on one env and on 256 copies (the batched expert).
 
 Each figure is the median over ``--repeats`` windows (with the slowest and the fastest): timings on a shared
-machine vary from run to run, and noise only ever adds time. Resets are included (auto-reset in the vector
+machine vary from run to run, and noise only ever adds time. fleet_env and its peer take turns window by
+window, so both see the same load. Resets are included (auto-reset in the vector
 envs). MPE2 and VMAS come with the ``bench`` extra (``pip install -e '.[bench]'``); a peer that is not
 installed is reported as missing.
 
@@ -26,16 +27,18 @@ import fleet_env
 from baselines import make_policy
 
 
-def windows(step, seconds: float, repeats: int) -> tuple[float, float, float]:
-    """(median, slowest, fastest) calls of ``step`` per second over ``repeats`` windows."""
-    rates = []
+def windows(steps, seconds: float, repeats: int) -> list[tuple[float, float, float]]:
+    """(median, slowest, fastest) calls per second of each of ``steps`` over ``repeats`` windows each, the
+    systems' windows taking turns (a peer and fleet_env see the same load on a shared machine)."""
+    rates = [[] for _ in steps]
     for _ in range(repeats):
-        n, t0 = 0, time.perf_counter()
-        while time.perf_counter() - t0 < seconds / repeats:
-            step()
-            n += 1
-        rates.append(n / (time.perf_counter() - t0))
-    return float(np.median(rates)), min(rates), max(rates)
+        for j, step in enumerate(steps):
+            n, t0 = 0, time.perf_counter()
+            while time.perf_counter() - t0 < seconds / repeats:
+                step()
+                n += 1
+            rates[j].append(n / (time.perf_counter() - t0))
+    return [(float(np.median(r)), min(r), max(r)) for r in rates]
 
 
 def fleet_single(policy: str | None):
@@ -125,25 +128,26 @@ def main() -> None:
 
     print(f"machine: {platform.machine()}, {platform.system()}, python {platform.python_version()}, numpy {np.__version__}, torch {torch.__version__}")
     print(f"{'system':58s} {'env-steps/s':>12} {'agent-steps/s':>14}   (slowest, fastest window: agent-steps/s)")
-    runs = [
-        ("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None)),
-        ("MPE2 simple_spread N=3, 1 env, random", mpe2_single),
-        ("fleet_env vector_env random N=3, 32 copies, random", lambda: fleet_vector(32, None)),
-        ("VMAS navigation 3 agents, 32 envs, CPU, 1 thread", lambda: vmas_vector(32)),
-        ("fleet_env vector_env random N=3, 256 copies, random", lambda: fleet_vector(256, None)),
-        ("VMAS navigation 3 agents, 256 envs, CPU, 1 thread", lambda: vmas_vector(256)),
-        ("fleet_env parallel_env paper, expert (oracle)", lambda: fleet_single("expert")),
-        ("fleet_env vector_env random N=3, 256 copies, expert", lambda: fleet_vector(256, "expert")),
+    groups = [  # each group measured together, windows taking turns
+        [("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None)),
+         ("MPE2 simple_spread N=3, 1 env, random", mpe2_single)],
+        [("fleet_env vector_env random N=3, 32 copies, random", lambda: fleet_vector(32, None)),
+         ("VMAS navigation 3 agents, 32 envs, CPU, 1 thread", lambda: vmas_vector(32))],
+        [("fleet_env vector_env random N=3, 256 copies, random", lambda: fleet_vector(256, None)),
+         ("VMAS navigation 3 agents, 256 envs, CPU, 1 thread", lambda: vmas_vector(256))],
+        [("fleet_env parallel_env paper, expert (oracle)", lambda: fleet_single("expert"))],
+        [("fleet_env vector_env random N=3, 256 copies, expert", lambda: fleet_vector(256, "expert"))],
     ]
-    for label, make in runs:
-        try:
-            step, agents = make()
-        except ImportError as exc:
-            print(f"{label:58s} not installed ({exc.name}): pip install -e '.[bench]'")
-            continue
-        copies = agents // 3 if "vector" in label or "VMAS" in label else 1
-        median, slowest, fastest = windows(step, args.seconds, args.repeats)
-        print(f"{label:58s} {median * copies:12.0f} {median * agents:14.0f}   ({slowest * agents:.0f}, {fastest * agents:.0f})")
+    for group in groups:
+        made = []
+        for label, make in group:
+            try:
+                made.append((label, *make()))
+            except ImportError as exc:
+                print(f"{label:58s} not installed ({exc.name}): pip install -e '.[bench]'")
+        for (label, _, agents), (median, slowest, fastest) in zip(made, windows([m[1] for m in made], args.seconds, args.repeats)):
+            copies = agents // 3 if "vector" in label or "VMAS" in label else 1
+            print(f"{label:58s} {median * copies:12.0f} {median * agents:14.0f}   ({slowest * agents:.0f}, {fastest * agents:.0f})")
 
 
 if __name__ == "__main__":
