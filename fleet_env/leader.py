@@ -376,19 +376,18 @@ class Leaders:
         if R == 0:
             return
         k = self.segment[:, None] + np.arange(3)
-        seg = self.segments[np.arange(self.n_copies)[:, None], np.minimum(k, R - 1)]  # (K, 3, 7)
+        rows = np.arange(self.n_copies)
+        seg = self.segments[rows[:, None], np.minimum(k, R - 1)]  # (K, 3, 7); NaN rows: no segment
         ax, ay, dx, dy, length, len2, cum = (seg[..., j] for j in range(7))
         px, py = x[:, None], y[:, None]
-        with np.errstate(invalid="ignore", divide="ignore"):  # (NaN rows: no segment)
-            t = np.minimum(np.maximum(((px - ax) * dx + (py - ay) * dy) / len2, 0.0), 1.0)
+        t = np.minimum(np.maximum(((px - ax) * dx + (py - ay) * dy) / len2, 0.0), 1.0)
         dist = np.hypot(ax + t * dx - px, ay + t * dy - py)
         dist[k >= self.n_segments[:, None]] = np.nan
         pick, best = np.zeros(self.n_copies, dtype=int), dist[:, 0]
         for j in (1, 2):
             better = dist[:, j] < best - 1e-12
             pick, best = np.where(better, j, pick), np.where(better, dist[:, j], best)
-        at = pick[:, None]
-        progress = np.take_along_axis(cum, at, 1)[:, 0] + np.take_along_axis(t, at, 1)[:, 0] * np.take_along_axis(length, at, 1)[:, 0]
+        progress = cum[rows, pick] + t[rows, pick] * length[rows, pick]
         empty = self.n_segments == 0
         self.progress, self.segment = np.where(empty, 0.0, progress), np.where(empty, 0, self.segment + pick)
 

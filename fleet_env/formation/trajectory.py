@@ -81,10 +81,12 @@ class Trajectories:
         self.hi[new] = at + 1
         # (same curvature: the last segment simply grows, its end is the head)
         last = self.hi[moved] - 1
-        x0, y0, th0, _ = np.moveaxis(self.rows[moved, last], -1, 0)
+        start = self.rows[moved, last]
         s_head = self.s_head[moved] + ds
         self.s_head[moved] = s_head
-        self.head[moved] = np.stack(arc_pose(x0, y0, th0, kappa, s_head - self.s0[moved, last]), axis=-1)
+        head = np.empty((len(moved), 3))
+        head[:, 0], head[:, 1], head[:, 2] = arc_pose(start[:, 0], start[:, 1], start[:, 2], kappa, s_head - self.s0[moved, last])
+        self.head[moved] = head
         # segments wholly behind the kept stretch go: lo moves to the last segment starting before the limit
         limit, lo, hi = s_head - self.keep[moved], self.lo[moved], self.hi[moved]
         while True:
