@@ -268,11 +268,7 @@ class RandomSpec:
                     zones.append(NarrowZone(float(s0), float(s1), "corridor"))
                     corridor_rects.append((p0, p1, half + 1.0))
         # obstacle field beside the route, clear of the formation's reach
-        samples = []
-        for a, b, _, length in legs:
-            for t in np.linspace(0.0, 1.0, max(2, int(length / 1.0))):
-                samples.append(a + t * (b - a))
-        samples = np.asarray(samples)
+        samples = np.concatenate([a + np.linspace(0.0, 1.0, max(2, int(length / 1.0)))[:, None] * (b - a) for a, b, _, length in legs])
         lo, hi = samples.min(axis=0) - 20.0, samples.max(axis=0) + 20.0
         for _ in range(self.field_obstacles):
             c = rng.uniform(lo, hi)
