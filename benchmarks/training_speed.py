@@ -64,7 +64,9 @@ def measure() -> dict:
         out[f"SB3 VecEnv random:3, {copies} copies ({3 * copies} rows), random actions: transitions/s"] = env_rate(copies, max(20, 4000 // copies))
     for copies in (8, 64):
         out[f"PPO on random:3, {copies} copies ({3 * copies} rows): transitions/s"] = ppo_rate(copies, 3 * copies * max(16, 2048 // (3 * copies)) * 4)
+    record_rate(2)  # warm this process's caches (layout certificates, reconfiguration schedules)
     out["expert demonstrations, random:3, 32 episodes of 300 steps: samples/s"] = record_rate(32)
+    out["expert demonstrations, random:3, 256 episodes of 300 steps: samples/s"] = record_rate(256)
     return out
 
 

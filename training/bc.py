@@ -37,8 +37,9 @@ def deterministic(env) -> bool:
     return not env.seeded_layout and c.conditions.ideal_link and c.conditions.ideal_localisation and c.observation.lidar.noise_std == 0
 
 
-#: Episodes of one part recorded together in one vector env (one task of ``run_tasks``).
-CHUNK = 32
+#: The most episodes of one part recorded together in one vector env (one task of ``run_tasks``): 256 at
+#: once recorded 82k samples/s on random:3 here (2-core x86_64), 32 at once 25k.
+CHUNK = 256
 
 
 def _episodes(task) -> dict:
@@ -94,14 +95,15 @@ def plan(parts: list, episodes: int, seed: int, first_episode: int = 0) -> list[
 def record(parts: list, episodes: int, seed: int = 0, driver: str | Path | None = None, rnd: int = 0,
            first_episode: int = 0, workers: int = 1, progress: bool = True) -> dict:
     """Expert-labelled samples of the planned episodes, up to :data:`CHUNK` of a part at a time in one
-    vector env; ``driver`` (a saved run folder) acts instead of the expert when given (DAgger round
-    ``rnd``)."""
+    vector env (fewer where that leaves a worker idle); ``driver`` (a saved run folder) acts instead of the
+    expert when given (DAgger round ``rnd``)."""
     planned = plan(parts, episodes, seed, first_episode)
     tasks = []
     for p in range(len(parts)):
         mine = [t for t in planned if t[0] == p]
-        for k in range(0, len(mine), CHUNK):
-            chunk = mine[k : k + CHUNK]
+        size = max(1, min(CHUNK, -(-len(mine) // max(1, workers))))
+        for k in range(0, len(mine), size):
+            chunk = mine[k : k + size]
             tasks.append((p, chunk[0][1], [t[2] for t in chunk], None if driver is None else str(driver), rnd))
     out = run_tasks(_episodes, tasks, workers, "expert episodes" if driver is None else f"DAgger round {rnd}", progress)
     return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
