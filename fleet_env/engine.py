@@ -3,18 +3,19 @@
 State: poses (K, V, 3), speeds and steering (K, V) (V = N + 1 vehicles, the leader first), the targets
 (K, N, ...), every copy's generator. One :meth:`Engine.step` runs named stages:
 
-1. ``_simulate``: actions (K, N, 2) -> commands (:mod:`fleet_env.actions`), the leaders' commands, the
-   kinematics of every vehicle of every copy in one call (:func:`fleet_env.vehicle.step`), each copy's
-   pymunk Space for contacts (:meth:`fleet_env.world.World.move`), the leaders' bookkeeping (trajectory
-   buffer, SFR), the targets and their preview, the conditions' link;
+1. ``_simulate``: actions (K, N, 2) -> commands (:mod:`fleet_env.actions`), the leaders' commands
+   (:class:`fleet_env.leader.Leaders`), the kinematics of every vehicle of every copy in one call
+   (:func:`fleet_env.vehicle.step`), contacts in the shared pymunk Spaces
+   (:meth:`fleet_env.world.SharedSpace.move`; a single env: its own Space), the leaders' bookkeeping
+   (trajectory records, SFR), the targets and their preview, the conditions' link;
 2. ``_view``: the named arrays every term reads (:class:`fleet_env.terms.View`), the sensors included;
 3. ``_observe``, ``_rewards``: the terms of :mod:`fleet_env.terms`;
 4. ``_ends``: terminations (the followers in a contact that ends the episode) and truncations (the others,
    and everyone at ``max_steps``);
 5. ``_infos``: numeric arrays with a copy axis.
 
-Each copy's scenario, leader (a scripted state machine), pymunk Space and conditions' channel are its own;
-everything random draws from the copy's generator, seeded at :meth:`Engine.reset_copy`. Copy k seeded with s
+Each copy's scenario, world (its shapes in a shared Space), running SFR and conditions' channel are its
+own; everything random draws from the copy's generator, seeded at :meth:`Engine.reset_copy`. Copy k seeded with s
 behaves exactly as a one-copy engine seeded with s (the single env is the one-copy view).
 """
 

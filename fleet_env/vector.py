@@ -18,8 +18,10 @@ single env's info names: ``target_pose`` (num_envs, N, 3), ``tracking_error`` (n
   ``infos["_final_obs"]`` is True). With ``autoreset=False`` (Gymnasium's disabled mode) an ended copy
   stays ``done`` until :meth:`reset_copies`; it is stepped on with the others, and its outputs mean nothing
   until then.
-* Contacts: one pymunk Space per copy (copies never touch). Kinematics, sensors, observations, rewards
-  and infos run on all copies at once (:mod:`fleet_env.engine`).
+* Contacts: the copies share pymunk Spaces, 32 to one (:class:`fleet_env.world.SharedSpace`: collision
+  categories keep them apart; each copy's shapes sit where they would alone, so its contacts are its own).
+  Kinematics, the leaders, sensors, observations, rewards and infos run on all copies at once
+  (:mod:`fleet_env.engine`).
 * Bad actions raise ValueError naming the copy and the agent, before anything moves.
 """
 
