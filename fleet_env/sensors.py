@@ -126,11 +126,11 @@ _CHUNK = 64  # copies cast together (measured on 256 copies: 64 at a time took a
 def _near_circles(circles: np.ndarray, origins: np.ndarray, max_range: float) -> np.ndarray:
     """The circles (k, C, 3) that come within ``max_range`` of a sensor, packed (NaN rows: padding)."""
     centre = circles[:, :, 0] + 1j * circles[:, :, 1]
-    gap = np.abs(centre[:, :, None] - origins[:, None, :]).min(axis=2) - circles[:, :, 2]
+    gap = np.minimum.reduce(np.abs(centre[:, None, :] - origins[:, :, None]), axis=1) - circles[:, :, 2]  # (sensors: an outer axis)
     near = gap <= max_range  # NaN padding is never near
     count = near.sum(axis=1)
     order = np.argsort(~near, axis=1, kind="stable")[:, : int(count.max()) if len(count) else 0]
-    out = np.take_along_axis(circles, order[:, :, None], axis=1)
+    out = circles[np.arange(len(circles))[:, None], order]
     out[np.arange(out.shape[1])[None, :] >= count[:, None]] = np.nan
     return out
 
@@ -291,4 +291,5 @@ class _Bound:
         Mn = int(count.max()) if len(count) else 0
         order = np.argsort(~near, axis=1, kind="stable")[:, :Mn]
         packed = np.where(np.arange(Mn)[None, :] < count[:, None], 0.0, np.nan)
-        return np.take_along_axis(a, order, axis=1), np.take_along_axis(b, order, axis=1), packed
+        each = np.arange(len(a))[:, None]
+        return a[each, order], b[each, order], packed
