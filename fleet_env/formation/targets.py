@@ -173,7 +173,7 @@ def _preview_path(F, rate, goal, v_leader, times):
     (k, N, P)."""
     t = np.asarray(times, dtype=float)
     gap = (np.asarray(goal, dtype=float) - F)[:, :, None, :]
-    Ft = F[:, :, None, :] + np.clip(rate[:, :, None, :] * t[:, None], np.minimum(gap, 0.0), np.maximum(gap, 0.0))
+    Ft = F[:, :, None, :] + np.minimum(np.maximum(rate[:, :, None, :] * t[:, None], np.minimum(gap, 0.0)), np.maximum(gap, 0.0))
     return Ft, Ft[..., 0] + v_leader[:, None, None] * t
 
 
