@@ -103,6 +103,7 @@ class Engine:
         self.dt = vm.T_S
         self.trajectories = fm.Trajectories(K)  # the leaders' recorded paths, one row per copy
         self.leaders = Leaders(K, config.control.gains, config.control.limit_cycle, store=self.trajectories)
+        self._space_kind = SharedSpace
         self.spaces: list[SharedSpace | None] = [None] * -(-K // SharedSpace.SLOTS)  # the copies' pymunk Spaces
 
     # ------------------------------------------------------------------ reset
@@ -119,12 +120,13 @@ class Engine:
         self._bind(sc.vehicle, sc.dt, c)
         max_steps = self.config.max_steps or sc.horizon
         shared = None
-        if self.n_copies > 1:  # copies share pymunk Spaces, SharedSpace.SLOTS to each (a single env: its own)
-            g, slot = divmod(c, SharedSpace.SLOTS)
+        S = self._space_kind.SLOTS
+        if self.n_copies > 1:  # copies share pymunk Spaces, S to each (a single env: its own)
+            g = c // S
             if self.spaces[g] is None:
-                self.spaces[g] = SharedSpace(sc.dt)
+                self.spaces[g] = self._space_kind(sc.dt)
             shared = self.spaces[g]
-        world = World(sc.scene, sc.vehicle, sc.dt, shared=shared, slot=c % SharedSpace.SLOTS)
+        world = World(sc.scene, sc.vehicle, sc.dt, shared=shared, slot=c % S)
         world.reset(sc.start_poses())
         self.leaders.reset_copy(c, sc, deadline=max_steps)
         leader = Leader(batch=self.leaders, copy=c)
@@ -206,7 +208,7 @@ class Engine:
         if K == 1:
             results = {0: self.copies[0].world.move(pose[0], v[0], gamma[0])}
         else:
-            S = SharedSpace.SLOTS
+            S = self._space_kind.SLOTS
             results = {g * S + j: r for g, sp in enumerate(self.spaces) for j, r in sp.move(pose[g * S : (g + 1) * S], v[g * S : (g + 1) * S], gamma[g * S : (g + 1) * S]).items()}
         for c, result in results.items():
             if result.contacts:  # held vehicles are back at their last free pose, with v = gamma = 0

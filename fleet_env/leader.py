@@ -43,7 +43,7 @@ from fleet_env import vehicle as vm
 from fleet_env import formation as fm
 from fleet_env.formation.limits import limits_for_offset, speed_bound
 from fleet_env.control.ellipses import inflate, scene_ellipses
-from fleet_env.control.limit_cycle import AvoidanceSelector, LimitCycleConfig, avoidance_command, ellipse_distance_points
+from fleet_env.control.limit_cycle import AvoidanceSelector, LimitCycleConfig, avoidance_command, ellipse_distance
 from fleet_env.control.lyapunov import LyapunovGains, lyapunov_control, tracking_errors
 from fleet_env.scenarios.base import NarrowZone, Scenario
 
@@ -142,10 +142,10 @@ def obstacle_zones(route: Route, ellipses: np.ndarray, reach: float) -> list[Nar
     if len(ellipses) == 0 or route.length == 0:
         return zones
     pts, s = route.sample()
-    for k, e in enumerate(ellipses):
-        close = np.flatnonzero(ellipse_distance_points(e, pts) < reach)
-        if len(close):
-            zones.append(NarrowZone(float(s[close[0]]) - float(e[2]), float(s[close[-1]]) + float(e[2]), f"obstacle {k}"))
+    close = ellipse_distance(ellipses[None], pts) < reach  # (points, ellipses)
+    for k in np.flatnonzero(close.any(axis=0)).tolist():
+        at = np.flatnonzero(close[:, k])
+        zones.append(NarrowZone(float(s[at[0]]) - float(ellipses[k, 2]), float(s[at[-1]]) + float(ellipses[k, 2]), f"obstacle {k}"))
     return zones
 
 

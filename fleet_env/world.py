@@ -281,7 +281,18 @@ class World:
             self._shapes.append(shape)
         space.add(*shapes)
         self._static = shapes
+        self._body_ids = None
         self._home.changed()
+
+    def _ids(self) -> list[tuple[int, int]]:
+        """(pymunk id, row) of each vehicle's body, for the Space's batched updates (ids are addresses:
+        found again after unpickling)."""
+        if self.__dict__.get("_body_ids") is None:
+            self._body_ids = [(b.id, b.row) for b in self._bodies]
+        return self._body_ids
+
+    def __getstate__(self):
+        return {**self.__dict__, "_body_ids": None}
 
     def _parts(self) -> list:
         """Everything this world added to its Space (to take it out again)."""
@@ -442,7 +453,7 @@ class SharedSpace:
         if self._order is None:
             buf = pmb.Buffer()
             pmb.get_space_bodies(self.space, pmb.BodyFields.BODY_ID, buf)
-            row = {b.id: b.row + n_vehicles * w._slot for w in self.worlds.values() for b in w._bodies}
+            row = {i: r + n_vehicles * w._slot for w in self.worlds.values() for i, r in w._ids()}
             row[self.space.static_body.id] = n_vehicles * self.SLOTS
             order = [row[i] for i in np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()]
             self._order = np.array(order[:-1] if order and order[-1] == n_vehicles * self.SLOTS else order, dtype=int)

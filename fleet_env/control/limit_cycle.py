@@ -179,12 +179,6 @@ def ellipse_distance(ellipses, p) -> np.ndarray:
     return _radial_gap(cx, cy, A, B, om, p[..., 0, None], p[..., 1, None])
 
 
-def ellipse_distance_points(ellipse, points) -> np.ndarray:
-    """Approximate distance [m] from each of ``points`` (K, 2) to one ellipse's boundary (0 inside), (K,)."""
-    cx, cy, A, B, om = ellipse
-    return _radial_gap(cx, cy, A, B, om, points[:, 0], points[:, 1])
-
-
 def _radial_gap(cx, cy, A, B, om, px, py):
     """Distance to the boundary along the ray from the centre (an upper bound on the true distance)."""
     c, s = np.cos(om), np.sin(om)
