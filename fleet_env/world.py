@@ -247,7 +247,9 @@ class World:
             self._home.detach(self)
         self._home = self._shared if self._shared is not None else SharedSpace(self.dt)
         self._home.attach(self, self._slot, pose, v, gamma)
-        space, static = self._home.space, self._home.space.static_body
+        # the obstacles hang on a static body of this world's own (pymunk's Space.static_body keeps every
+        # shape ever attached to it: a Space shared across episodes would grow without bound)
+        space, static = self._home.space, pymunk.Body(body_type=pymunk.Body.STATIC)
         category = pymunk.ShapeFilter(categories=1 << self._slot, mask=1 << self._slot)
         shapes = []
         n_obs = len(self.scene.obstacles)
@@ -279,8 +281,8 @@ class World:
             space.add(body, shape)
             self._bodies.append(body)
             self._shapes.append(shape)
-        space.add(*shapes)
-        self._static = shapes
+        space.add(static, *shapes)
+        self._static = [static, *shapes]
         self._body_ids = None
         self._home.changed()
 
@@ -448,15 +450,18 @@ class SharedSpace:
         self._order = None
 
     def _rows(self, n_vehicles: int) -> np.ndarray:
-        """Each body's row in :meth:`move`'s velocity array, in the Space's own order. The static body (a
-        row of zeros) is left out where it comes last: setting its velocity would wake every static shape."""
+        """Each body's row in :meth:`move`'s velocity array, in the Space's own order. Static bodies (a row
+        of zeros) at the end of that order are left out: setting their velocity would wake their shapes."""
         if self._order is None:
-            buf = pmb.Buffer()
+            buf = self._buffer("_ids_buf")
+            buf.clear()
             pmb.get_space_bodies(self.space, pmb.BodyFields.BODY_ID, buf)
             row = {i: r + n_vehicles * w._slot for w in self.worlds.values() for i, r in w._ids()}
-            row[self.space.static_body.id] = n_vehicles * self.SLOTS
-            order = [row[i] for i in np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()]
-            self._order = np.array(order[:-1] if order and order[-1] == n_vehicles * self.SLOTS else order, dtype=int)
+            zero = n_vehicles * self.SLOTS
+            order = [row.get(i, zero) for i in np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()]  # (static: zero)
+            while order and order[-1] == zero:
+                order.pop()
+            self._order = np.array(order, dtype=int)
         return self._order
 
     def move(self, new_pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> dict[int, StepResult]:
@@ -473,7 +478,7 @@ class SharedSpace:
         d = (new_pose - old).reshape(-1, 3)
         vel[: k * V, :2] = d[:, :2] * inv_dt
         vel[: k * V, 2] = vm.wrap_angle(d[:, 2]) * inv_dt
-        buf = pmb.Buffer()
+        buf = self._buffer("_vel_buf")
         buf.set_float_buf(np.ascontiguousarray(vel[self._rows(V)]).data.cast("B"))
         pmb.set_space_bodies(self.space, self._FIELDS, buf)
         self.touched = set()
@@ -481,9 +486,17 @@ class SharedSpace:
         self.pose[:k], self.v[:k], self.gamma[:k] = new_pose, v, gamma
         return {j: self.worlds[j]._settle(old[j]) for j in sorted(self.touched)}
 
+    def _buffer(self, name: str) -> pmb.Buffer:
+        """One pymunk.batch Buffer per use, kept: a new Buffer per call leaks its memory (pymunk 7.4)."""
+        buf = self.__dict__.get(name)
+        if buf is None:
+            buf = self.__dict__[name] = pmb.Buffer()
+        return buf
+
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_order"] = None  # body ids are addresses: found again after unpickling
+        state.pop("_ids_buf", None), state.pop("_vel_buf", None)  # (cffi buffers: made again)
         return state
 
 

@@ -60,10 +60,10 @@ def obstacle_ellipse(obstacle) -> tuple[float, float, float, float, float]:
     raise ValueError(f"no enclosing ellipse for {type(obstacle).__name__}")
 
 
-@functools.lru_cache(maxsize=1024)
+@functools.lru_cache(maxsize=64)
 def scene_ellipses(scene: Scene) -> np.ndarray:
     """(M, 5) enclosing ellipses of the scene's obstacles, in obstacle order (road boundaries excluded);
-    read-only (kept for the scene: the env and the leader both ask at every reset)."""
+    read-only (kept for the last few scenes: the env and the leader both ask at every reset)."""
     out = np.asarray([obstacle_ellipse(o) for o in scene.obstacles], dtype=float).reshape(-1, 5)
     out.setflags(write=False)
     return out
