@@ -237,3 +237,26 @@ def test_worlds_sharing_a_space_never_touch_and_move_as_alone():
     fresh = World(Scene(), P, shared=shared, slot=0)  # slot 0 anew: the box is gone
     fresh.reset(starts[0])
     assert len(shared.space.shapes) == 3 * 2 + 0  # three worlds' vehicles, no obstacle left
+
+
+def test_a_shared_space_holds_only_its_live_worlds():
+    """Worlds replaced in their slots again and again (with steps between): the Space holds exactly the
+    live worlds' bodies and shapes, and nothing hangs on its own static body (pymunk keeps every shape
+    ever attached there, so a shared Space would grow episode after episode)."""
+    from fleet_env.world import SharedSpace
+
+    rng = np.random.default_rng(4)
+    shared = SharedSpace(vm.T_S)
+    start = [[0.0, 0.0, 0.0], [0.0, 5.0, 0.0]]
+    live = {}
+    for _ in range(60):
+        j = int(rng.integers(4))
+        scene = Scene(obstacles=tuple(Box((float(rng.uniform(10, 30)), float(rng.uniform(-9, 9))), (1.0, 1.0)) for _ in range(int(rng.integers(0, 4)))))
+        live[j] = World(scene, P, shared=shared, slot=j)
+        live[j].reset(start)
+        k = max(live) + 1
+        if all(i in live for i in range(k)):
+            shared.move(np.stack([live[i].pose for i in range(k)]), np.zeros((k, 2)), np.zeros((k, 2)))
+    assert len(shared.space.static_body.shapes) == 0
+    assert len(shared.space.shapes) == sum(len(w.scene.obstacles) + 2 for w in live.values())
+    assert len(shared.space.bodies) == 2 * len(live) + len(live)  # vehicles, and each world's static body
