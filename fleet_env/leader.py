@@ -181,6 +181,9 @@ class _Plan:
         self.formation_name = sc.nominal
         self.sfr: fm.Reconfiguration | None = None
         self.sfr_target: str | None = None
+        self.source: str | None = None  # the formation the running SFR started from
+        self.scale: TimeScale | None = None  # its time scale
+        self.E0 = 0.0  # and its initial error norm
         self.events: list[dict] = []  # reconfiguration log: start/end step, from, to
 
     def can_finish(self, a: str, b: str, step_count: int, progress: float) -> bool:
@@ -232,7 +235,7 @@ class Leaders:
         self.route_length = np.zeros(K)
         self.ellipses = np.full((K, 0, 5), np.nan)  # inflated obstacle ellipses (oracle)
         self.zones = np.full((K, 0, 2), np.nan)  # narrow zones: s_start, s_end
-        names = ("threshold", "speed", "lookahead", "restore", "v_limit", "kappa_limit", "gamma_limit", "gamma_turn")
+        names = ("threshold", "speed", "lookahead", "restore", "v_limit", "gamma_limit", "gamma_turn")
         self.scalars = {name: np.zeros(K) for name in names}  # each copy's scenario constants
         self.turn_kappas = np.zeros((K, 2))
         self.has_narrow = np.zeros(K, dtype=bool)
@@ -248,11 +251,11 @@ class Leaders:
     def reset_copy(self, c: int, scenario: Scenario, deadline: int | None = None) -> None:
         """Copy ``c``'s leader starts ``scenario`` (its trajectory record, waypoints, plan, memory)."""
         sc = scenario
-        if self.params is not None and self.n_copies > 1 and sc.vehicle != self.params:
-            raise ValueError(f"copy {c}'s scenario has another vehicle model than the other copies' leaders")
+        N = sc.n_followers
+        if self.params is not None and self.n_copies > 1 and (sc.vehicle != self.params or float(sc.dt) != self.dt or self.F.shape[1] != N):
+            raise ValueError(f"copy {c}'s scenario has another vehicle model, step or number of followers than the other copies' leaders")
         self.params, self.dt = sc.vehicle, float(sc.dt)
         plan = self.plans[c] = _Plan(sc, self.lc, deadline)
-        N = sc.n_followers
         if self.F is None or self.F.shape[1] != N:
             self.F, self.rate, self.accel, self.goal = (np.zeros((self.n_copies, N, 2)) for _ in range(4))
         self.store.reset(c, sc.leader_start, prefill=plan.prefill, keep=plan.prefill)
@@ -267,7 +270,7 @@ class Leaders:
         lim, p = plan.limits, sc.vehicle
         g_lim = math.atan(p.wheelbase / lim.r_c_min)  # eq. (30)
         g_turn = g_lim if sc.leader_turn_radius is None else math.atan(p.wheelbase / max(lim.r_c_min, sc.leader_turn_radius))
-        values = (sc.waypoint_threshold, sc.leader_speed, sc.lookahead, plan.restore_length, lim.v_max, lim.kappa_max, g_lim, g_turn)
+        values = (sc.waypoint_threshold, sc.leader_speed, sc.lookahead, plan.restore_length, lim.v_max, g_lim, g_turn)
         for name, value in zip(self.scalars, values):
             self.scalars[name][c] = value
         self.turn_kappas[c] = lim.kappa_max, -lim.kappa_max  # the sharpest allowed turn, either way

@@ -1,5 +1,5 @@
 """Sensors: a small interface (:class:`Sensor`) and the 2-D lidar, ray casting over copies x vehicles x beams
-in one numpy pass (no pymunk call per ray).
+in numpy passes of up to 64 copies (no pymunk call per ray).
 
 Each vehicle carries a range sensor at its footprint centre. Beam ``k`` of ``n_beams`` points at
 ``theta + bearing_k`` with bearings spread evenly over the field of view (a full circle does not repeat its

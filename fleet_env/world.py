@@ -28,6 +28,7 @@ reports it.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -216,6 +217,8 @@ class World:
         self.params = params if params is not None else vm.VehicleParams()
         self.dt = _positive("dt", dt)
         self.geometry = StaticGeometry.from_scene(scene)
+        if shared is None and slot != 0:
+            raise ValueError(f"slot is a place in a shared Space; a world of its own has slot 0, got {slot!r}")
         self._shared, self._slot = shared, int(slot)
         self._home: SharedSpace | None = None  # the SharedSpace holding this world's shapes and state (after reset)
         self._start = (np.zeros((0, 3)), np.zeros(0), np.zeros(0))  # the state before the first reset
@@ -228,13 +231,15 @@ class World:
     def n_vehicles(self) -> int:
         return len(self.pose)
 
-    # the state (N, 3) and (N,): this world's rows of its SharedSpace's arrays
-    pose = property(lambda self: self._home.pose[self._slot] if self._home is not None else self._start[0],
-                    lambda self, value: self._home.pose.__setitem__(self._slot, value))
-    v = property(lambda self: self._home.v[self._slot] if self._home is not None else self._start[1],
-                 lambda self, value: self._home.v.__setitem__(self._slot, value))
-    gamma = property(lambda self: self._home.gamma[self._slot] if self._home is not None else self._start[2],
-                     lambda self, value: self._home.gamma.__setitem__(self._slot, value))
+    # the state (N, 3) and (N,), copies of this world's rows of its SharedSpace's arrays (where it lives)
+    pose = property(lambda self: self._state(0), lambda self, value: self._home.pose.__setitem__(self._slot, value))
+    v = property(lambda self: self._state(1), lambda self, value: self._home.v.__setitem__(self._slot, value))
+    gamma = property(lambda self: self._state(2), lambda self, value: self._home.gamma.__setitem__(self._slot, value))
+
+    def _state(self, k: int) -> np.ndarray:
+        if self._home is None:  # before its first reset, or taken out of a shared Space: as it was last
+            return self._start[k].copy()
+        return (self._home.pose, self._home.v, self._home.gamma)[k][self._slot].copy()
 
     @property
     def space(self) -> pymunk.Space | None:
@@ -395,8 +400,9 @@ class World:
 
     # ------------------------------------------------------------------ queries
     def vehicle_filter(self, i: int) -> pymunk.ShapeFilter:
-        """Shape filter that excludes vehicle ``i``'s own body (for ray casts from inside it)."""
-        return pymunk.ShapeFilter(group=i + 1)
+        """Shape filter that excludes vehicle ``i``'s own body (for ray casts from inside it) and the
+        other worlds of a shared Space."""
+        return pymunk.ShapeFilter(group=i + 1, categories=1 << self._slot, mask=1 << self._slot)
 
 
 class SharedSpace:
@@ -404,9 +410,9 @@ class SharedSpace:
     ``j``, so the worlds never touch), all with the same number of vehicles and the same step ``dt``.
 
     :meth:`move` moves every world at once: one ``pymunk.batch`` velocity update and one ``space.step``,
-    then collision response in the worlds that had a contact. Contacts, collision response and poses are
-    exactly those of each world alone in a Space of its own (the same shapes at the same coordinates:
-    other worlds are filtered out before any narrow-phase test).
+    then collision response in the worlds that had a contact. Contacts (as a set: their order may differ),
+    collision response and poses are exactly those of each world alone in a Space of its own (the same
+    shapes at the same coordinates: other worlds are filtered out before any narrow-phase test).
     """
 
     SLOTS = 32  # pymunk's collision categories: 32 bits
@@ -414,10 +420,8 @@ class SharedSpace:
 
     def __init__(self, dt: float):
         self.dt = _positive("dt", dt)
-        self.space = pymunk.Space()
-        self.space.on_collision(_VEHICLE, _OBSTACLE, pre_solve=_on_obstacle)
-        self.space.on_collision(_VEHICLE, _VEHICLE, pre_solve=_on_vehicle)
         self.worlds: dict[int, World] = {}
+        self.renew()
         self.pose = self.v = self.gamma = None  # the worlds' state (SLOTS, V, 3), (SLOTS, V): row = slot
         self.touched: set[int] = set()  # slots with a contact in this step
         self._order = None  # the bodies' rows in move()'s (slot, vehicle) arrays, in the Space's own order
@@ -442,26 +446,36 @@ class SharedSpace:
     def detach(self, world: World) -> None:
         """Take ``world``'s shapes and bodies out of the Space."""
         if self.worlds.get(world._slot) is world:
+            world._start = (world.pose, world.v, world.gamma)  # (its state stays readable)
             self.space.remove(*world._parts())
             del self.worlds[world._slot]
+            world._home = None
             self._order = None
 
     def changed(self) -> None:
+        """Bodies were added or removed: their order in the Space is read again before the next move."""
         self._order = None
 
+    def renew(self) -> None:
+        """A fresh pymunk Space, with no world (a world of its own rebuilds its Space at every reset)."""
+        self.space = pymunk.Space()
+        self.space.on_collision(_VEHICLE, _OBSTACLE, pre_solve=_on_obstacle)
+        self.space.on_collision(_VEHICLE, _VEHICLE, pre_solve=_on_vehicle)
+        for world in list(self.worlds.values()):
+            world._home = None
+        self.worlds, self.pose, self._order = {}, None, None
+
     def _rows(self, n_vehicles: int) -> np.ndarray:
-        """Each body's row in :meth:`move`'s velocity array, in the Space's own order. Static bodies (a row
-        of zeros) at the end of that order are left out: setting their velocity would wake their shapes."""
+        """Each body's row in :meth:`move`'s velocity array, in the Space's own order, every body of the
+        Space included (static ones: a row of zeros): ``set_space_bodies`` reads one record per body,
+        with no bound on the buffer."""
         if self._order is None:
             buf = self._buffer("_ids_buf")
             buf.clear()
             pmb.get_space_bodies(self.space, pmb.BodyFields.BODY_ID, buf)
             row = {i: r + n_vehicles * w._slot for w in self.worlds.values() for i, r in w._ids()}
             zero = n_vehicles * self.SLOTS
-            order = [row.get(i, zero) for i in np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()]  # (static: zero)
-            while order and order[-1] == zero:
-                order.pop()
-            self._order = np.array(order, dtype=int)
+            self._order = np.array([row.get(i, zero) for i in np.frombuffer(buf.int_buf(), dtype=np.uintp).tolist()], dtype=int)
         return self._order
 
     def move(self, new_pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> dict[int, StepResult]:
@@ -469,6 +483,8 @@ class SharedSpace:
         ``v``, ``gamma`` (k, V) applied (see :meth:`World.move`); the results of the worlds that had a
         contact, by slot (the others moved freely)."""
         k, V = new_pose.shape[:2]
+        if sorted(self.worlds) != list(range(k)):
+            raise ValueError(f"move() carries the worlds of slots 0 .. {k - 1}; the Space holds slots {sorted(self.worlds)}")
         old = self.pose[:k].copy()
         # Velocities that carry each body from its pose to the exact arc end pose in one step. The body sits
         # at the old pose up to pymunk's rounding of p + v dt (~1e-16 m per step, not compounding: each step
@@ -486,18 +502,23 @@ class SharedSpace:
         self.pose[:k], self.v[:k], self.gamma[:k] = new_pose, v, gamma
         return {j: self.worlds[j]._settle(old[j]) for j in sorted(self.touched)}
 
-    def _buffer(self, name: str) -> pmb.Buffer:
-        """One pymunk.batch Buffer per use, kept: a new Buffer per call leaks its memory (pymunk 7.4)."""
-        buf = self.__dict__.get(name)
+    @staticmethod
+    def _buffer(name: str) -> pmb.Buffer:
+        """One pymunk.batch Buffer per use and thread, kept for the process: pymunk 7.4 never frees a
+        Buffer (a new one per call, or per episode, grows memory without bound)."""
+        buf = getattr(_BUFFERS, name, None)
         if buf is None:
-            buf = self.__dict__[name] = pmb.Buffer()
+            buf = pmb.Buffer()
+            setattr(_BUFFERS, name, buf)
         return buf
 
     def __getstate__(self):
         state = self.__dict__.copy()
         state["_order"] = None  # body ids are addresses: found again after unpickling
-        state.pop("_ids_buf", None), state.pop("_vel_buf", None)  # (cffi buffers: made again)
         return state
+
+
+_BUFFERS = threading.local()  # SharedSpace._buffer's
 
 
 def _on_obstacle(arbiter, space, data) -> None:

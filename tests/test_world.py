@@ -258,5 +258,11 @@ def test_a_shared_space_holds_only_its_live_worlds():
         if all(i in live for i in range(k)):
             shared.move(np.stack([live[i].pose for i in range(k)]), np.zeros((k, 2)), np.zeros((k, 2)))
     assert len(shared.space.static_body.shapes) == 0
+    # the batched velocity update wrote a record for every body: static ones at rest, none read past the buffer
+    assert all(tuple(b.velocity) == (0.0, 0.0) and b.angular_velocity == 0.0 for b in shared.space.bodies if b.body_type == pymunk.Body.STATIC)
+    with pytest.raises(ValueError, match="slots"):
+        shared.move(np.zeros((1, 2, 3)), np.zeros((1, 2)), np.zeros((1, 2)))  # slots 0 .. 3 live: all move together
+    with pytest.raises(ValueError, match="slot 0"):
+        World(Scene(), P, slot=3)  # a world of its own has no slot to choose
     assert len(shared.space.shapes) == sum(len(w.scene.obstacles) + 2 for w in live.values())
     assert len(shared.space.bodies) == 2 * len(live) + len(live)  # vehicles, and each world's static body

@@ -213,12 +213,13 @@ def path_direction(ellipse, points):
 class AvoidanceSelector:
     """Hierarchical action selection with memory for ``n`` vehicles at once (SPEC 6; module docstring).
 
-    ``select(ellipses, pose, target_xy, path=None, ids=None)``, with ellipses (n, M, 5) (NaN rows: none),
+    ``select(ellipses, pose, target_xy, path=None, ids=None, rows=None)``, with ellipses (n, M, 5) (NaN rows: none),
     poses (n, 3), targets (n, 2) and the targets' paths ahead (n, P, 2), returns ``(avoid, ellipse, m)``:
     which vehicles follow a limit cycle (n,) bool, around which ellipse (n, 5) and in which direction (n,)
     (the target-reaching law acts for the others). ``ids`` (n, M) identify obstacles across steps (oracle:
     the obstacle index, the default; lidar: matched by the caller). State: ``active`` (the id avoided,
-    -1: none), ``m``, ``clear_steps``, (n,) each.
+    -1: none), ``m``, ``clear_steps``, (n,) each; ``rows`` picks the vehicles a call is for (the others'
+    state stays as it is).
     """
 
     def __init__(self, cfg: LimitCycleConfig, n: int = 1):

@@ -60,7 +60,7 @@ class LyapunovGains:
 
 
 class TrackingErrors(NamedTuple):
-    """Errors of SPEC 5, each (N,) (or floats for one vehicle): e_x, e_y [m] (vehicle frame), e_theta, e_RT
+    """Errors of SPEC 5, each (N,): e_x, e_y [m] (vehicle frame), e_theta, e_RT
     [rad], d [m]. A named tuple: built at every control step, where a frozen dataclass costs ~3x more."""
 
     e_x: np.ndarray
