@@ -36,6 +36,7 @@ from fleet_env.leader import Leader, Leaders
 from fleet_env.scenarios import make_spec
 from fleet_env.sensors import Lidar
 from fleet_env.state import global_state, state_bounds, state_layout
+from fleet_env.tape import LeaderTape
 from fleet_env.world import SharedSpace, World
 
 
@@ -104,6 +105,10 @@ class Engine:
         self.trajectories = fm.Trajectories(K)  # the leaders' recorded paths, one row per copy
         self.leaders = Leaders(K, config.control.gains, config.control.limit_cycle, store=self.trajectories)
         self._space_kind = SharedSpace
+        # a one-copy engine on a fixed layout replays its leader from a tape (fleet_env.tape); None: always live
+        self.tape = LeaderTape() if K == 1 and self.fixed is not None else None
+        self._stale = False  # the live Leaders are behind the tape (rebuilt by sync_leader when needed)
+        self._pristine = False  # this episode's leader has matched the tape at every step so far
         self.spaces: list[SharedSpace | None] = [None] * -(-K // SharedSpace.SLOTS)  # the copies' pymunk Spaces
 
     # ------------------------------------------------------------------ reset
@@ -129,7 +134,7 @@ class Engine:
         world = World(sc.scene, sc.vehicle, sc.dt, shared=shared, slot=c % S)
         world.reset(sc.start_poses())
         self.leaders.reset_copy(c, sc, deadline=max_steps)
-        leader = Leader(batch=self.leaders, copy=c)
+        leader = Leader(batch=self.leaders, copy=c, sync=None if self.tape is None else self.sync_leader)
         channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
         self.copies[c] = Copy(sc, world, leader, channel, max_steps)
         self.pose[c], self.v[c], self.gamma[c] = world.pose, world.v, world.gamma
@@ -142,6 +147,12 @@ class Engine:
         self._set_obstacles(c, scene_ellipses(sc.scene))
         for s in self.sensors:
             s.set_scene(c, world.geometry)
+        if self.tape is not None:
+            self._stale = False
+            state = self._leader_state(self.pose, self.v, self.gamma)
+            self._pristine = self.tape.n < 0 or self.tape.matches(0, state)
+            if self.tape.n < 0:
+                self.tape.record(0, state, None, self.leaders, self)
 
     def _bind(self, params: vm.VehicleParams, dt: float, c: int) -> None:
         """Every copy shares one vehicle model and step (the kinematics run on all of them at once); a
@@ -200,7 +211,7 @@ class Engine:
         v_f, g_f = act.to_commands(actions, p)
         v_cmd, g_cmd = np.empty((K, V)), np.empty((K, V))
         v_cmd[:, 1:], g_cmd[:, 1:] = v_f, g_f
-        v_cmd[:, 0], g_cmd[:, 0] = self.leaders.command(self.pose[:, 0], self.v[:, 0], self.gamma[:, 0])
+        v_cmd[:, 0], g_cmd[:, 0] = leader_cmd = self._leader_command()
         self.prev_v, self.prev_gamma = self.v, self.gamma
         pose, v, gamma = vm.step(self.pose.reshape(-1, 3), self.v.ravel(), self.gamma.ravel(), v_cmd.ravel(), g_cmd.ravel(), p, dt)
         pose, v, gamma = pose.reshape(K, V, 3), v.reshape(K, V), gamma.reshape(K, V)
@@ -219,11 +230,67 @@ class Engine:
         self.pose, self.v, self.gamma = pose, v, gamma
         self.step_count += 1
         self.first[:] = False
-        self.leaders.after_step(pose[:, 0], v[:, 0], gamma[:, 0])  # as applied (clipped, or 0 if held)
-        self._set_targets(None, v[:, 0])
+        self._leader_after_step(pose, v, gamma, leader_cmd)  # as applied (clipped, or 0 if held)
         if not self.config.conditions.ideal_link:
             for c, cp in enumerate(self.copies):
                 cp.channel.transmit(self.target_pose[c], self.target_v[c], self.target_omega[c], self.preview[c], self.rngs[c])
+
+    # ------------------------------------------------------------------ the leader, live or from the tape
+    @staticmethod
+    def _leader_state(pose, v, gamma) -> np.ndarray:
+        return np.array([pose[0, 0, 0], pose[0, 0, 1], pose[0, 0, 2], v[0, 0], gamma[0, 0]])
+
+    def _leader_command(self) -> tuple[np.ndarray, np.ndarray]:
+        """The leaders' (v, gamma) commands (K,): the tape's next row while this episode follows it."""
+        tape = self.tape
+        if tape is not None and self._pristine and tape.n > self.step_count[0]:
+            self._stale = True  # (the live Leaders did not advance their waypoints and avoidance memory)
+            j = int(self.step_count[0]) + 1
+            return tape.command[j, :1].copy(), tape.command[j, 1:].copy()
+        self.sync_leader()
+        return self.leaders.command(self.pose[:, 0], self.v[:, 0], self.gamma[:, 0])
+
+    def _leader_after_step(self, pose, v, gamma, command) -> None:
+        """The leaders' bookkeeping and the targets after a step with the applied ``pose``, ``v``, ``gamma``
+        (step_count already advanced): the tape's row where the leader's applied state is the recorded one;
+        otherwise live (the live leader rebuilt first if it is behind), recorded if the episode is pristine."""
+        tape = self.tape
+        if tape is not None:
+            j = int(self.step_count[0])
+            state = self._leader_state(pose, v, gamma)
+            if self._stale:
+                if self._pristine and tape.matches(j, state):
+                    tape.play(j, self.leaders, self)
+                    return
+                self._pristine = False  # (a contact held the leader): live from here to the episode's end
+                self.sync_leader(j - 1)
+                prev = tape.state[j - 1]
+                self.leaders.command(prev[None, :3], prev[None, 3], prev[None, 4])  # step j's, as it ran
+        self.leaders.after_step(pose[:, 0], v[:, 0], gamma[:, 0])
+        self._set_targets(None, v[:, 0])
+        if tape is not None and self._pristine:
+            if self.hit[0, 0]:
+                self._pristine = False  # a leader in a contact is not recorded
+            elif tape.n == j - 1:
+                tape.record(j, state, (command[0][0], command[1][0]), self.leaders, self)
+
+    def sync_leader(self, through: int | None = None) -> None:
+        """Bring the live Leaders up to step ``through`` (default: now) where they are behind the tape:
+        copy 0's leader reset, then every recorded step again (each recomputed command checked against the
+        tape). What the tape does not hold (SFR, events, trajectory record) is then the live leader's."""
+        if not self._stale:
+            return
+        tape, cp = self.tape, self.copies[0]
+        through = int(self.step_count[0]) if through is None else through
+        L = self.leaders
+        L.reset_copy(0, cp.scenario, deadline=cp.max_steps)
+        for j in range(1, through + 1):
+            prev, now = tape.state[j - 1], tape.state[j]
+            v, g = L.command(prev[None, :3], prev[None, 3], prev[None, 4])
+            if v[0] != tape.command[j, 0] or g[0] != tape.command[j, 1]:
+                raise RuntimeError(f"the leader's tape disagrees with its live command at step {j}")
+            L.after_step(now[None, :3], now[None, 3], now[None, 4])
+        self._stale = False
 
     # ------------------------------------------------------------------ terms
     def _copy_ids(self, idx) -> list[int]:

@@ -453,32 +453,39 @@ def _put(arr: np.ndarray, c: int, values: np.ndarray) -> np.ndarray:
 
 class Leader:
     """One leader (copy ``copy`` of a :class:`Leaders`, or a leader of its own driving ``scenario``): the
-    batch's state seen for one copy. ``command`` and ``after_step`` step a leader of its own."""
+    batch's state seen for one copy. ``command`` and ``after_step`` step a leader of its own. ``sync`` (the
+    engine's, where a tape replays the leader: :mod:`fleet_env.tape`) brings the live objects up to date
+    before what only they hold is read (events, formation name, trajectory record, targets)."""
 
     def __init__(self, scenario: Scenario | None = None, gains: LyapunovGains | None = None, limit_cycle: LimitCycleConfig | None = None,
-                 deadline: int | None = None, *, batch: Leaders | None = None, copy: int = 0):
+                 deadline: int | None = None, *, batch: Leaders | None = None, copy: int = 0, sync=None):
         if batch is None:
             batch = Leaders(1, gains, limit_cycle)
             batch.reset_copy(0, scenario, deadline)
-        self._batch, self._c = batch, copy
+        self._batch, self._c, self._sync = batch, copy, sync
 
-    plan = property(lambda self: self._batch.plans[self._c])
-    sc = property(lambda self: self.plan.sc)
-    route = property(lambda self: self.plan.route)
-    zones = property(lambda self: self.plan.zones)
-    events = property(lambda self: self.plan.events)
-    formation_name = property(lambda self: self.plan.formation_name)
+    def _live(self) -> Leaders:
+        if self._sync is not None:
+            self._sync()
+        return self._batch
+
+    plan = property(lambda self: self._live().plans[self._c], doc="The episode's plan with its running SFR and events.")
+    sc = property(lambda self: self._batch.plans[self._c].sc)  # (fixed for the episode)
+    route = property(lambda self: self._batch.plans[self._c].route)
+    zones = property(lambda self: self._batch.plans[self._c].zones)
+    events = property(lambda self: self._live().plans[self._c].events)
+    formation_name = property(lambda self: self._live().plans[self._c].formation_name)
     formation = property(lambda self: self._batch.F[self._c].copy(), doc="The formation F (N, 2) now.")
     formation_rate = property(lambda self: self._batch.rate[self._c].copy(), doc="F' (N, 2): zeros when none runs.")
     reconfiguring = property(lambda self: bool(self._batch.reconfiguring[self._c]))
     done = property(lambda self: bool(self._batch.done[self._c]))
     progress = property(lambda self: float(self._batch.progress[self._c]))
     step_count = property(lambda self: int(self._batch.step_count[self._c]))
-    buffer = property(lambda self: fm.TrajectoryBuffer.view(self._batch.store, self._c), doc="The recorded trajectory.")
+    buffer = property(lambda self: fm.TrajectoryBuffer.view(self._live().store, self._c), doc="The recorded trajectory.")
 
     def limits(self) -> fm.LeaderLimits:
         """Eq. (29)-(30) with l_m over all the scenario's formations (fixed for the episode)."""
-        return self.plan.limits
+        return self._batch.plans[self._c].limits
 
     def _own(self) -> Leaders:
         if self._batch.n_copies != 1:
@@ -507,7 +514,7 @@ class Leader:
         """Where each target will be ``times`` [s] ahead (world frame, (N, K, 2)):
         :func:`fleet_env.formation.batch_preview` for this leader."""
         F, rate, _, goal = self.formation_state()
-        return fm.batch_preview(self._batch.store, np.array([self._c]), np.array([float(v_leader)]), F[None], rate[None], goal[None], times)[0]
+        return fm.batch_preview(self._live().store, np.array([self._c]), np.array([float(v_leader)]), F[None], rate[None], goal[None], times)[0]
 
     def targets(self, v_leader: float) -> fm.Targets:
         """The followers' virtual targets now (eq. (2)-(4))."""

@@ -1,0 +1,66 @@
+"""The leader's tape: a one-copy engine on a fixed layout records its leader once and replays it.
+
+The leader is scripted: its command at each step is a function of the layout and of its own states so far,
+never of the followers (they reach it only through a contact, which holds it). On a fixed layout
+(``paper`` and the courses) every episode's leader therefore drives the same steps until a contact holds it.
+The tape records, step by step, what the live :class:`fleet_env.leader.Leaders` and the targets computed
+(the leader's command and applied state, its formation and progress, the targets and their preview), and a
+later episode whose leader state matches the tape exactly reads those rows instead of computing them.
+
+* Exact by construction: a row is replayed only if the leader's applied (pose, v, gamma) equals the recorded
+  one bit for bit; the first step where it does not (a contact held the leader), the live leader is rebuilt
+  (:meth:`fleet_env.engine.Engine.sync_leader`: reset, then every recorded step again) and runs live to the
+  episode's end. The rebuild checks each recomputed command against the tape.
+* Only steps of episodes that matched the tape from their start and whose leader has not been in a contact
+  are recorded; the tape grows as episodes get further along the route.
+* What only the live objects hold (the SFR, the events, the trajectory record, the avoidance memory) is
+  rebuilt on demand: the :class:`fleet_env.leader.Leader` view of the copy asks for it before it reads them.
+
+A batched engine (K > 1) has no tape: its leaders cost one batched call per step for all copies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# what a step writes into the Leaders' row (arrays of copy 0) and into the engine's targets
+LEADER_FIELDS = ("F", "rate", "accel", "goal", "waypoint", "progress", "segment", "done", "step_count", "reconfiguring")
+TARGET_FIELDS = ("target_pose", "target_v", "target_omega", "preview")
+
+
+class LeaderTape:
+    """Rows 0 .. n of a fixed layout's leader: ``state[j]`` = (x, y, theta, v, gamma) after step j (row 0:
+    at reset), ``command[j]`` = the leader's (v, gamma) command at step j (j >= 1), ``row(j)``: the leader's
+    and targets' values after step j."""
+
+    def __init__(self, capacity: int = 256):
+        self.n = -1  # the last step recorded (-1: not even the reset)
+        self.state = np.zeros((capacity, 5))
+        self.command = np.zeros((capacity, 2))
+        self._rows: list[tuple] = []
+
+    def record(self, j: int, state: np.ndarray, command, leaders, engine) -> None:
+        """Step ``j``'s row (j = n + 1), read from copy 0 of the live ``leaders`` and ``engine``."""
+        if j != self.n + 1:
+            raise RuntimeError(f"the tape records step {self.n + 1} next, not {j}")
+        if j >= len(self.state):
+            self.state = np.concatenate([self.state, np.zeros_like(self.state)])
+            self.command = np.concatenate([self.command, np.zeros_like(self.command)])
+        self.state[j] = state
+        if command is not None:
+            self.command[j] = command
+        self._rows.append(tuple(np.copy(getattr(leaders, f)[0]) for f in LEADER_FIELDS)
+                          + tuple(np.copy(getattr(engine, f)[0]) for f in TARGET_FIELDS))
+        self.n = j
+
+    def matches(self, j: int, state: np.ndarray) -> bool:
+        """Step ``j`` is recorded and its state is ``state`` (5,) exactly."""
+        return j <= self.n and bool((self.state[j] == state).all())
+
+    def play(self, j: int, leaders, engine) -> None:
+        """Write step ``j``'s row into copy 0 of ``leaders`` and ``engine``."""
+        row = self._rows[j]
+        for f, value in zip(LEADER_FIELDS, row):
+            getattr(leaders, f)[0] = value
+        for f, value in zip(TARGET_FIELDS, row[len(LEADER_FIELDS):]):
+            getattr(engine, f)[0] = value

@@ -1,0 +1,75 @@
+"""The leader's tape (fleet_env.tape): a one-copy engine on a fixed layout replays its leader exactly."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+import fleet_env
+
+
+def _run(env, rng_seed: int, episodes: int, peek_every: int = 0):
+    """Every step's observations, rewards, ends and infos over ``episodes`` episodes of random actions
+    (followers' actions from their own generator), and per episode whether the leader left the tape."""
+    rng = np.random.default_rng(rng_seed)
+    out, left = [], []
+    for ep in range(episodes):
+        obs, infos = env.reset(seed=ep)
+        out.append((obs, infos))
+        while env.agents:
+            actions = {a: rng.uniform(-1, 1, 2).astype(np.float32) for a in env.agents}
+            out.append(env.step(actions))
+            if peek_every and env.engine.step_count[0] % peek_every == 0 and env.agents:
+                out.append((env.leader.formation_name, len(env.leader.events), env.leader.buffer.s_head))
+        out.append(([dict(e) for e in env.leader.events], env.leader.buffer.s_head, env.leader.formation_name))
+        left.append(env.engine.tape is not None and not env.engine._pristine)
+    return out, left
+
+
+def _equal(a, b) -> None:
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            _equal(a[k], b[k])
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            _equal(x, y)
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+    else:
+        assert a == b
+
+
+@pytest.mark.parametrize("peek_every", [0, 37])
+def test_a_taped_leader_gives_exactly_the_live_run_with_contacts_that_hold_it(peek_every):
+    kw = dict(termination={"end_on_collision": False}, max_steps=160)
+    taped, live = fleet_env.parallel_env("paper", **kw), fleet_env.parallel_env("paper", **kw)
+    live.engine.tape = None
+    a, left = _run(taped, 3, 8, peek_every)
+    b, _ = _run(live, 3, 8, peek_every)
+    _equal(a, b)
+    assert taped.engine.tape.n == 160  # the tape holds the whole horizon
+    assert any(left) and not all(left)  # some episodes' leaders were held (left the tape), others were not
+
+
+def test_the_tape_plays_on_a_later_episode_and_a_pickled_env_goes_on_alike():
+    env = fleet_env.parallel_env("paper", max_steps=80, termination={"end_on_collision": False})
+    zero = {a: np.zeros(2, dtype=np.float32) for a in env.possible_agents}  # the followers stand still
+    env.reset(seed=0)
+    while env.agents:
+        env.step(zero)
+    env.reset(seed=0)
+    for _ in range(30):
+        env.step(zero)
+    assert env.engine._stale and env.engine._pristine  # playing the tape: the live leader is behind it
+    twin = pickle.loads(pickle.dumps(env))
+    for _ in range(50):
+        _equal(env.step(zero), twin.step(zero))
+    _equal(env.leader.events, twin.leader.events)
+    assert not env.engine._stale  # (reading the events rebuilt the live leader)
+
+
+def test_a_random_layout_and_a_vector_env_have_no_tape():
+    assert fleet_env.parallel_env("random").engine.tape is None
+    assert fleet_env.vector_env(2, "paper").engine.tape is None
