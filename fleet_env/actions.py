@@ -7,6 +7,8 @@ box), for controllers that compute (v, gamma).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from fleet_env.vehicle import VehicleParams
@@ -28,6 +30,10 @@ def to_actions(v, gamma, params: VehicleParams) -> np.ndarray:
 def check_action(action, who: str) -> np.ndarray:
     """One agent's action as float64 (2,), or ValueError naming ``who``: strings, dicts, objects, bool and
     complex values, a wrong shape and non-finite values are rejected."""
+    if type(action) is np.ndarray and action.shape == (2,) and action.dtype.kind == "f":  # (the common case, fast)
+        arr = action.astype(float)
+        if math.isfinite(arr[0]) and math.isfinite(arr[1]):
+            return arr
     arr = np.asarray(action) if not isinstance(action, (str, bytes, dict)) else None
     if arr is None or arr.dtype.kind not in "fiu":
         kind = type(action).__name__ if arr is None else str(arr.dtype)

@@ -150,7 +150,7 @@ class Engine:
         if self.tape is not None:
             self._stale = False
             state = self._leader_state(self.pose, self.v, self.gamma)
-            self._pristine = self.tape.n < 0 or self.tape.matches(0, state)
+            self._pristine = self.tape.n < 0 or self.tape.matches(0, state[:3], state[3], state[4])
             if self.tape.n < 0:
                 self.tape.record(0, state, None, self.leaders, self)
 
@@ -257,9 +257,8 @@ class Engine:
         tape = self.tape
         if tape is not None:
             j = int(self.step_count[0])
-            state = self._leader_state(pose, v, gamma)
             if self._stale:
-                if self._pristine and tape.matches(j, state):
+                if self._pristine and tape.matches(j, pose[0, 0], v[0, 0], gamma[0, 0]):
                     tape.play(j, self.leaders, self)
                     return
                 self._pristine = False  # (a contact held the leader): live from here to the episode's end
@@ -272,19 +271,19 @@ class Engine:
             if self.hit[0, 0]:
                 self._pristine = False  # a leader in a contact is not recorded
             elif tape.n == j - 1:
-                tape.record(j, state, (command[0][0], command[1][0]), self.leaders, self)
+                tape.record(j, self._leader_state(pose, v, gamma), (command[0][0], command[1][0]), self.leaders, self)
 
     def sync_leader(self, through: int | None = None) -> None:
         """Bring the live Leaders up to step ``through`` (default: now) where they are behind the tape:
-        copy 0's leader reset, then every recorded step again (each recomputed command checked against the
-        tape). What the tape does not hold (SFR, events, trajectory record) is then the live leader's."""
+        the tape's saved leader before it, then the recorded steps after that again (each recomputed command
+        checked against the tape). What the tape does not hold (SFR, events, trajectory record) is then the
+        live leader's."""
         if not self._stale:
             return
-        tape, cp = self.tape, self.copies[0]
+        tape = self.tape
         through = int(self.step_count[0]) if through is None else through
         L = self.leaders
-        L.reset_copy(0, cp.scenario, deadline=cp.max_steps)
-        for j in range(1, through + 1):
+        for j in range(tape.restore(L, through) + 1, through + 1):
             prev, now = tape.state[j - 1], tape.state[j]
             v, g = L.command(prev[None, :3], prev[None, 3], prev[None, 4])
             if v[0] != tape.command[j, 0] or g[0] != tape.command[j, 1]:
@@ -307,11 +306,19 @@ class Engine:
         readings = {s.name: s.measure(z, u, idx, self.rngs) for s in self.sensors}  # noise: copy by copy
         zf, uf, thf = z[:, 1:], u[:, 1:], th[:, 1:]
         tp = self.target_pose[sel]
-        true_error = (tp[..., 0] + 1j * tp[..., 1] - zf) * uf.conjugate()
-        seen_pose, seen_v, seen_w, me, path = self._seen(sel, tp, pose)
-        origin = me[..., 0] + 1j * me[..., 1]
-        frame = np.cos(me[..., 2]) - 1j * np.sin(me[..., 2])
-        seen_error = (seen_pose[..., 0] + 1j * seen_pose[..., 1] - origin) * frame
+        true_frame = uf.conjugate()
+        true_error = (tp[..., 0] + 1j * tp[..., 1] - zf) * true_frame
+        true_heading_error = tp[..., 2] - thf
+        cond = self.config.conditions
+        if cond.ideal_link and cond.ideal_localisation:  # each follower sees its true pose and its target's
+            seen_v, seen_w, path = self.target_v[sel], self.target_omega[sel], self.preview[sel]
+            origin, frame, seen_error, seen_heading_error = zf, true_frame, true_error, true_heading_error
+        else:
+            seen_pose, seen_v, seen_w, me, path = self._seen(sel, tp, pose)
+            origin = me[..., 0] + 1j * me[..., 1]
+            frame = np.cos(me[..., 2]) - 1j * np.sin(me[..., 2])
+            seen_error = (seen_pose[..., 0] + 1j * seen_pose[..., 1] - origin) * frame
+            seen_heading_error = seen_pose[..., 2] - me[..., 2]
         path_rel = (path[..., 0] + 1j * path[..., 1] - origin[..., None]) * frame[..., None]
         first = self.first[sel][:, None]
         dv = (v[:, 1:] - self.prev_v[sel, 1:]) / p.v_max
@@ -321,18 +328,17 @@ class Engine:
         self._nearest = nearest
         reconf = self.leaders.reconfiguring[sel].astype(float)
         return terms.View(
-            seen_error=seen_error, seen_heading_error=seen_pose[..., 2] - me[..., 2], seen_speed=seen_v, seen_yaw_rate=seen_w,
+            seen_error=seen_error, seen_heading_error=seen_heading_error, seen_speed=seen_v, seen_yaw_rate=seen_w,
             path=path_rel, speed=v[:, 1:], steering=gamma[:, 1:],
             sensors=readings, neighbours=neighbours, reconfiguring=reconf,
-            true_distance=np.abs(true_error), true_cos_heading_error=np.cos(tp[..., 2] - thf), jerk=jerk,
+            true_distance=np.abs(true_error), true_cos_heading_error=np.cos(true_heading_error), jerk=jerk,
             collided=self.hit[sel, 1:],
         )
 
     def _seen(self, idx, tp: np.ndarray, pose: np.ndarray):
-        """What each follower knows of its target (pose, v, omega, path) and where it believes it is."""
+        """What each follower knows of its target (pose, v, omega, path) and where it believes it is
+        (conditions other than ideal: see :mod:`fleet_env.conditions`)."""
         cond = self.config.conditions
-        if cond.ideal_link and cond.ideal_localisation:
-            return tp, self.target_v[idx], self.target_omega[idx], pose[:, 1:], self.preview[idx]
         seen_pose, seen_v, seen_w, me, path = (np.empty_like(a) for a in (tp, self.target_v[idx], self.target_omega[idx], pose[:, 1:], self.preview[idx]))
         for j, c in enumerate(np.arange(self.n_copies)[idx].tolist()):
             ch = self.copies[c].channel
@@ -382,7 +388,7 @@ class Engine:
         return np.tile([D, 0.0, 0.0, 0.0], m)
 
     def _observe(self, view: terms.View) -> np.ndarray:
-        obs = terms.observe(view).astype(np.float32)
+        obs = terms.observe(view, np.empty(view.speed.shape + self.obs_low.shape, dtype=np.float32))
         return np.minimum(np.maximum(obs, self.obs_low, out=obs), self.obs_high, out=obs)
 
     def _ends(self, idx, first: bool):
@@ -407,7 +413,9 @@ class Engine:
         pose = self.pose[sel]
         k, V = pose.shape[:2]
         ellipses = frames_batch(self._ell_centre[sel], self._ell_shape[sel], pose[:, 1:, 0] + 1j * pose[:, 1:, 1], pose[:, 1:, 2])
-        np.nan_to_num(ellipses, copy=False, nan=0.0)  # rows past a copy's obstacles: zeros (equality checks see NaN != NaN)
+        pad = np.isnan(self._ell_centre[sel])
+        if pad.any():  # rows past a copy's obstacles: zeros (equality checks see NaN != NaN)
+            ellipses[np.broadcast_to(pad[:, None, :], ellipses.shape[:3])] = 0.0
         tv = np.empty((k, V - 1, 2))
         tv[..., 0], tv[..., 1] = self.target_v[sel], self.target_omega[sel]
         cmd = np.empty((k, V - 1, 2))

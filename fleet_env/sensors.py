@@ -97,24 +97,25 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     """
     k, S, B = origins.shape[0], origins.shape[1], beams.shape[1]
     T = ends.shape[1] // 2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # (C-ordered: the views as real pairs below need it, whatever the inputs' layouts)
-        pq = np.ascontiguousarray((ends - origins[:, None, :]) * rot[:, None, :])  # (k, 2T, S) ends in each sensor's frame
-        dots = (pq.view(float).reshape(-1, 2) @ normals).reshape(k, 2 * T, S, B)  # p . n and r . n
-        p_n, r_n = dots[:, :T], dots[:, T:]
-        cross = (np.conjugate(pq[:, :T]) * pq[:, T:]).imag + own  # cross(p, r); NaN: never a hit
-        t = cross[..., None] / (r_n - p_n)
-        hit = (p_n * r_n <= 0.0) & (t >= 0.0)
-        best = np.minimum.reduce(np.where(hit, t, np.inf), axis=1) if T else np.full((k, S, B), np.inf)
-        if circles.shape[1]:
-            m = np.ascontiguousarray(((circles[:, :, 0] + 1j * circles[:, :, 1])[:, :, None] - origins[:, None, :]) * rot[:, None, :])  # (k, C, S)
-            C = circles.shape[1]
-            b = (m.view(float).reshape(-1, 2) @ beams).reshape(k, C, S, B)  # c . d
-            out = (m * m.conjugate()).real - circles[:, :, 2:3] ** 2  # |c|^2 - r^2 >= 0: the sensor is outside
-            disc = b * b - out[..., None]
-            t = b - np.sqrt(np.maximum(disc, 0.0))
-            hit = (disc >= 0.0) & (out[..., None] >= 0.0) & (t >= 0.0)
-            np.minimum(best, np.minimum.reduce(np.where(hit, t, np.inf), axis=1), out=best)
+    # (C-ordered: the views as real pairs below need it, whatever the inputs' layouts)
+    pq = np.ascontiguousarray((ends - origins[:, None, :]) * rot[:, None, :])  # (k, 2T, S) ends in each sensor's frame
+    dots = (pq.view(float).reshape(-1, 2) @ normals).reshape(k, 2 * T, S, B)  # p . n and r . n
+    p_n, r_n = dots[:, :T], dots[:, T:]
+    cross = (np.conjugate(pq[:, :T]) * pq[:, T:]).imag + own  # cross(p, r); NaN: never a hit
+    denom = r_n - p_n
+    # (a beam along the segment's line: no crossing; inf, never the nearest)
+    t = np.divide(cross[..., None], denom, out=np.full(denom.shape, np.inf), where=denom != 0.0)
+    hit = (p_n * r_n <= 0.0) & (t >= 0.0)
+    best = np.minimum.reduce(t, axis=1, where=hit, initial=np.inf)
+    if circles.shape[1]:
+        m = np.ascontiguousarray(((circles[:, :, 0] + 1j * circles[:, :, 1])[:, :, None] - origins[:, None, :]) * rot[:, None, :])  # (k, C, S)
+        C = circles.shape[1]
+        b = (m.view(float).reshape(-1, 2) @ beams).reshape(k, C, S, B)  # c . d
+        out = (m * m.conjugate()).real - circles[:, :, 2:3] ** 2  # |c|^2 - r^2 >= 0: the sensor is outside
+        disc = b * b - out[..., None]
+        t = b - np.sqrt(np.maximum(disc, 0.0))
+        hit = (disc >= 0.0) & (out[..., None] >= 0.0) & (t >= 0.0)
+        np.minimum(best, np.minimum.reduce(t, axis=1, where=hit, initial=np.inf), out=best)
     return np.minimum(best, float(max_range), out=best)
 
 
@@ -240,6 +241,14 @@ class _Bound:
         local = params.footprint_local()  # corners rear-right, front-right, front-left, rear-left
         self.corners = local[:, 0] + 1j * local[:, 1]
         self.middle = 0.5 * (local[0, 0] + local[1, 0])  # the footprint's centre along the vehicle
+        # the facing edges' (starts, ends) by side code 2 front + left: (the front edge 1 -> 2 or the rear one
+        # 3 -> 0, the left edge 2 -> 3 or the right one 0 -> 1)
+        c = self.corners
+        front = {True: (1, 2), False: (3, 0)}
+        side = {True: (2, 3), False: (0, 1)}
+        pairs = [(front[f], side[lft]) for f in (False, True) for lft in (False, True)]
+        self._edge_starts = np.array([[c[a[0]], c[b[0]]] for a, b in pairs])  # (4, 2)
+        self._edge_ends = np.array([[c[a[1]], c[b[1]]] for a, b in pairs])
         self.others = np.array([[m for m in range(n_vehicles) if m != s] for s in sensors], dtype=int).reshape(len(sensors), -1)
         self.seg_start = np.zeros((n_copies, 0), dtype=complex)
         self.seg_end = np.zeros((n_copies, 0), dtype=complex)
@@ -268,10 +277,10 @@ class _Bound:
         the sensor, so its first hit is on one of these (and the range is what all four edges give)."""
         zm, um = z[:, self.others], u[:, self.others]  # (k, S, V - 1)
         q = (origins[:, :, None] - zm) * um.conjugate()  # each sensor in each other vehicle's frame
-        edge = np.stack([np.where(q.real > self.middle, 1, 3), np.where(q.imag > 0.0, 2, 0)], axis=-1)  # (k, S, V - 1, 2)
-        c = self.corners
-        start = um[..., None] * c[edge] + zm[..., None]
-        end = um[..., None] * c[(edge + 1) % 4] + zm[..., None]
+        code = (q.real > self.middle) * 2 + (q.imag > 0.0)  # (k, S, V - 1)
+        um, zm = um[..., None], zm[..., None]
+        start = um * self._edge_starts[code] + zm  # (k, S, V - 1, 2)
+        end = um * self._edge_ends[code] + zm
         k, S = origins.shape
         return (a.reshape(k, S, -1).transpose(0, 2, 1) for a in (start, end))
 

@@ -9,8 +9,9 @@ later episode whose leader state matches the tape exactly reads those rows inste
 
 * Exact by construction: a row is replayed only if the leader's applied (pose, v, gamma) equals the recorded
   one bit for bit; the first step where it does not (a contact held the leader), the live leader is rebuilt
-  (:meth:`fleet_env.engine.Engine.sync_leader`: reset, then every recorded step again) and runs live to the
-  episode's end. The rebuild checks each recomputed command against the tape.
+  (:meth:`fleet_env.engine.Engine.sync_leader`: a copy of the live leader saved every ``EVERY`` recorded
+  steps, then the recorded steps after it again) and runs live to the episode's end. The rebuild checks each
+  recomputed command against the tape.
 * Only steps of episodes that matched the tape from their start and whose leader has not been in a contact
   are recorded; the tape grows as episodes get further along the route.
 * What only the live objects hold (the SFR, the events, the trajectory record, the avoidance memory) is
@@ -21,11 +22,14 @@ A batched engine (K > 1) has no tape: its leaders cost one batched call per step
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 # what a step writes into the Leaders' row (arrays of copy 0) and into the engine's targets
 LEADER_FIELDS = ("F", "rate", "accel", "goal", "waypoint", "progress", "segment", "done", "step_count", "reconfiguring")
 TARGET_FIELDS = ("target_pose", "target_v", "target_omega", "preview")
+EVERY = 4  # steps between two saved copies of the live leader (a rebuild recomputes at most EVERY - 1 steps)
 
 
 class LeaderTape:
@@ -38,6 +42,7 @@ class LeaderTape:
         self.state = np.zeros((capacity, 5))
         self.command = np.zeros((capacity, 2))
         self._rows: list[tuple] = []
+        self._saved: list = []  # deep copies of the live Leaders after steps 0, EVERY, 2 EVERY, ...
 
     def record(self, j: int, state: np.ndarray, command, leaders, engine) -> None:
         """Step ``j``'s row (j = n + 1), read from copy 0 of the live ``leaders`` and ``engine``."""
@@ -51,11 +56,27 @@ class LeaderTape:
             self.command[j] = command
         self._rows.append(tuple(np.copy(getattr(leaders, f)[0]) for f in LEADER_FIELDS)
                           + tuple(np.copy(getattr(engine, f)[0]) for f in TARGET_FIELDS))
+        if j % EVERY == 0:
+            self._saved.append(copy.deepcopy(leaders))
         self.n = j
 
-    def matches(self, j: int, state: np.ndarray) -> bool:
-        """Step ``j`` is recorded and its state is ``state`` (5,) exactly."""
-        return j <= self.n and bool((self.state[j] == state).all())
+    def restore(self, leaders, through: int) -> int:
+        """Make ``leaders`` (in place, its trajectory record too) the saved live leader of the latest saved
+        step <= ``through``; that step."""
+        i = min(through // EVERY, len(self._saved) - 1)
+        saved = copy.deepcopy(self._saved[i])
+        store = leaders.store
+        store.__dict__.update(saved.store.__dict__)
+        leaders.__dict__.update(saved.__dict__)
+        leaders.store = store
+        return i * EVERY
+
+    def matches(self, j: int, pose: np.ndarray, v: float, gamma: float) -> bool:
+        """Step ``j`` is recorded and its state is ``pose`` (3,), ``v``, ``gamma`` exactly."""
+        if j > self.n:
+            return False
+        row = self.state[j]
+        return bool(row[3] == v and row[4] == gamma and row[0] == pose[0] and row[1] == pose[1] and row[2] == pose[2])
 
     def play(self, j: int, leaders, engine) -> None:
         """Write step ``j``'s row into copy 0 of ``leaders`` and ``engine``."""

@@ -107,7 +107,7 @@ OBSERVATION: tuple[ObsTerm, ...] = (
                            [oc.max_vehicle_distance, oc.max_vehicle_distance, _v2(p), _v2(p)] * oc.k_nearest),
             lambda w: w.neighbours),
     ObsTerm("reconfiguring", "1 while the SFR changes the formation, else 0", "[0, 1]", lambda oc: 1,
-            lambda p, oc: ([0.0], [1.0]), lambda w: np.broadcast_to(w.reconfiguring[:, None, None], w.speed.shape + (1,))),
+            lambda p, oc: ([0.0], [1.0]), lambda w: w.reconfiguring[:, None, None]),  # (one for all followers)
 )
 
 
@@ -131,9 +131,18 @@ def bounds(params: VehicleParams, oc) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(low, dtype=np.float32), np.asarray(high, dtype=np.float32)
 
 
-def observe(view: View) -> np.ndarray:
-    """The observations (k, N, D) float64, before clipping to the bounds."""
-    return np.concatenate([term.value(view) for term in OBSERVATION], axis=-1)
+def observe(view: View, out: np.ndarray) -> np.ndarray:
+    """The observations, before clipping to the bounds, written into ``out`` (k, N, D) (each term's values
+    cast to ``out``'s dtype as they are written; a term's value may broadcast over the followers)."""
+    j = 0
+    for term in OBSERVATION:
+        value = term.value(view)
+        n = value.shape[-1]
+        out[..., j : j + n] = value
+        j += n
+    if j != out.shape[-1]:
+        raise ValueError(f"the observation terms give {j} values, out has {out.shape[-1]}")
+    return out
 
 
 def observation_table(oc) -> str:

@@ -168,14 +168,13 @@ FLEET_KEYS = ("step", "reconfiguring", "route_progress", "leader_done", "leader_
 def agent_infos(b: dict, c: int, agents) -> dict:
     """Copy ``c``'s infos as the single env gives them, {agent: {name: number or fixed-shape array}}, from
     a batch of numeric infos (the fleet's entries repeated for every agent)."""
-    fleet = {k: b[k][c] for k in FLEET_KEYS}
-    fleet = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in fleet.items()}
-    per = {k: v[c] for k, v in b.items() if k not in FLEET_KEYS}
-    lists = {k: v.tolist() for k, v in per.items() if v.ndim == 1}  # one number per agent
-    return {
-        a: {**{k: (lists[k][i] if k in lists else per[k][i]) for k in per}, **fleet}
-        for i, a in enumerate(agents)
-    }
+    per, fleet = [], {}
+    for k, v in b.items():
+        if k in FLEET_KEYS:
+            fleet[k] = v[c].item() if v.ndim == 1 else v[c]
+        else:  # one number per agent: Python numbers; else each agent's row
+            per.append((k, v[c].tolist() if v.ndim == 2 else v[c]))
+    return {a: {**{k: rows[i] for k, rows in per}, **fleet} for i, a in enumerate(agents)}
 
 
 def _merge_rows(dst: dict, src: dict, rows: np.ndarray) -> dict:

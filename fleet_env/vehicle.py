@@ -151,16 +151,13 @@ def clip_commands(v, gamma, params: VehicleParams):
 def apply_actuator_limits(v_cmd, gamma_cmd, v_prev, gamma_prev, params: VehicleParams, dt: float):
     """Commands after the optional acceleration and steering-rate limits (identity when they are off)."""
     limits = params.actuator
-    v_prev = np.asarray(v_prev, dtype=float)
-    gamma_prev = np.asarray(gamma_prev, dtype=float)
-    v_cmd = np.asarray(v_cmd, dtype=float)
-    gamma_cmd = np.asarray(gamma_cmd, dtype=float)
+    v_cmd, gamma_cmd = np.asarray(v_cmd, dtype=float), np.asarray(gamma_cmd, dtype=float)
     if limits.max_accel is not None:
         dv = limits.max_accel * dt
-        v_cmd = np.clip(v_cmd, v_prev - dv, v_prev + dv)
+        v_cmd = np.minimum(np.maximum(v_cmd, np.subtract(v_prev, dv)), np.add(v_prev, dv))
     if limits.max_steer_rate is not None:
         dg = limits.max_steer_rate * dt
-        gamma_cmd = np.clip(gamma_cmd, gamma_prev - dg, gamma_prev + dg)
+        gamma_cmd = np.minimum(np.maximum(gamma_cmd, np.subtract(gamma_prev, dg)), np.add(gamma_prev, dg))
     return v_cmd, gamma_cmd
 
 
