@@ -9,10 +9,12 @@
 Each figure is the median over ``--repeats`` windows (with the slowest and the fastest): timings on a shared
 machine vary from run to run, and noise only ever adds time. fleet_env and its peer take turns window by
 window, so both see the same load. Resets are included (auto-reset in the vector
-envs). MPE2 and VMAS come with the ``bench`` extra (``pip install -e '.[bench]'``); a peer that is not
+envs). Each system first runs ``--warmup`` seconds untimed: the figures are a long run's steady state (a
+single env on a fixed layout such as ``paper`` records its leader on its first episodes, :mod:`fleet_env.tape`,
+and replays it after). MPE2 and VMAS come with the ``bench`` extra (``pip install -e '.[bench]'``); a peer that is not
 installed is reported as missing.
 
-Run: python benchmarks/env_speed.py [--seconds S] [--repeats R]
+Run: python benchmarks/env_speed.py [--seconds S] [--repeats R] [--warmup S] [--groups single,vector32,...]
 """
 
 from __future__ import annotations
@@ -123,28 +125,38 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=6.0, help="seconds per measurement, split into --repeats windows")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--warmup", type=float, default=10.0, help="seconds each system runs before it is timed")
+    ap.add_argument("--groups", default="single,vector32,vector256,expert,expert256", help="which comparisons to run (comma-separated)")
     args = ap.parse_args()
     import torch
 
     print(f"machine: {platform.machine()}, {platform.system()}, python {platform.python_version()}, numpy {np.__version__}, torch {torch.__version__}")
     print(f"{'system':58s} {'env-steps/s':>12} {'agent-steps/s':>14}   (slowest, fastest window: agent-steps/s)")
-    groups = [  # each group measured together, windows taking turns
-        [("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None)),
-         ("MPE2 simple_spread N=3, 1 env, random", mpe2_single)],
-        [("fleet_env vector_env random N=3, 32 copies, random", lambda: fleet_vector(32, None)),
-         ("VMAS navigation 3 agents, 32 envs, CPU, 1 thread", lambda: vmas_vector(32))],
-        [("fleet_env vector_env random N=3, 256 copies, random", lambda: fleet_vector(256, None)),
-         ("VMAS navigation 3 agents, 256 envs, CPU, 1 thread", lambda: vmas_vector(256))],
-        [("fleet_env parallel_env paper, expert (oracle)", lambda: fleet_single("expert"))],
-        [("fleet_env vector_env random N=3, 256 copies, expert", lambda: fleet_vector(256, "expert"))],
-    ]
-    for group in groups:
+    groups = {  # each group measured together, windows taking turns
+        "single": [("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None)),
+                   ("MPE2 simple_spread N=3, 1 env, random", mpe2_single)],
+        "vector32": [("fleet_env vector_env random N=3, 32 copies, random", lambda: fleet_vector(32, None)),
+                     ("VMAS navigation 3 agents, 32 envs, CPU, 1 thread", lambda: vmas_vector(32))],
+        "vector256": [("fleet_env vector_env random N=3, 256 copies, random", lambda: fleet_vector(256, None)),
+                      ("VMAS navigation 3 agents, 256 envs, CPU, 1 thread", lambda: vmas_vector(256))],
+        "expert": [("fleet_env parallel_env paper, expert (oracle)", lambda: fleet_single("expert"))],
+        "expert256": [("fleet_env vector_env random N=3, 256 copies, expert", lambda: fleet_vector(256, "expert"))],
+    }
+    print(f"(each system runs {args.warmup:g} s before it is timed)")
+    for name in args.groups.split(","):
+        if name not in groups:
+            raise SystemExit(f"unknown group {name!r}; groups are {list(groups)}")
         made = []
-        for label, make in group:
+        for label, make in groups[name]:
             try:
-                made.append((label, *make()))
+                step, agents = make()
             except ImportError as exc:
                 print(f"{label:58s} not installed ({exc.name}): pip install -e '.[bench]'")
+                continue
+            t0 = time.perf_counter()
+            while time.perf_counter() - t0 < args.warmup:
+                step()
+            made.append((label, step, agents))
         for (label, _, agents), (median, slowest, fastest) in zip(made, windows([m[1] for m in made], args.seconds, args.repeats)):
             copies = agents // 3 if "vector" in label or "VMAS" in label else 1
             print(f"{label:58s} {median * copies:12.0f} {median * agents:14.0f}   ({slowest * agents:.0f}, {fastest * agents:.0f})")

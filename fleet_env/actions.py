@@ -16,7 +16,7 @@ from fleet_env.vehicle import VehicleParams
 
 def to_commands(actions: np.ndarray, params: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     """(v, gamma), each of shape ``actions.shape[:-1]``, for actions (..., 2) (clipped to [-1, 1] first)."""
-    a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+    a = np.minimum(np.maximum(np.asarray(actions, dtype=float), -1.0), 1.0)
     return (a[..., 0] + 1.0) * (0.5 * params.v_max), a[..., 1] * params.gamma_max
 
 
