@@ -133,6 +133,8 @@ class Engine:
             shared = self.spaces[g]
         world = World(sc.scene, sc.vehicle, sc.dt, shared=shared, slot=c % S)
         world.reset(sc.start_poses())
+        if shared is None:
+            self.spaces[0] = world.home
         self.leaders.reset_copy(c, sc, deadline=max_steps)
         leader = Leader(batch=self.leaders, copy=c, sync=None if self.tape is None else self.sync_leader)
         channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
@@ -216,11 +218,8 @@ class Engine:
         pose, v, gamma = vm.step(self.pose.reshape(-1, 3), self.v.ravel(), self.gamma.ravel(), v_cmd.ravel(), g_cmd.ravel(), p, dt)
         pose, v, gamma = pose.reshape(K, V, 3), v.reshape(K, V), gamma.reshape(K, V)
         self.hit = np.zeros((K, V), dtype=bool)
-        if K == 1:
-            results = {0: self.copies[0].world.move(pose[0], v[0], gamma[0])}
-        else:
-            S = self._space_kind.SLOTS
-            results = {g * S + j: r for g, sp in enumerate(self.spaces) for j, r in sp.move(pose[g * S : (g + 1) * S], v[g * S : (g + 1) * S], gamma[g * S : (g + 1) * S]).items()}
+        S = self._space_kind.SLOTS  # (a single env: its world's own Space)
+        results = {g * S + j: r for g, sp in enumerate(self.spaces) for j, r in sp.move(pose[g * S : (g + 1) * S], v[g * S : (g + 1) * S], gamma[g * S : (g + 1) * S]).items()}
         for c, result in results.items():
             if result.contacts:  # held vehicles are back at their last free pose, with v = gamma = 0
                 world = self.copies[c].world
@@ -307,6 +306,7 @@ class Engine:
         zf, uf, thf = z[:, 1:], u[:, 1:], th[:, 1:]
         tp = self.target_pose[sel]
         true_frame = uf.conjugate()
+        self._frames = zf, true_frame
         true_error = (tp[..., 0] + 1j * tp[..., 1] - zf) * true_frame
         true_heading_error = tp[..., 2] - thf
         cond = self.config.conditions
@@ -412,7 +412,8 @@ class Engine:
         L = self.leaders
         pose = self.pose[sel]
         k, V = pose.shape[:2]
-        ellipses = frames_batch(self._ell_centre[sel], self._ell_shape[sel], pose[:, 1:, 0] + 1j * pose[:, 1:, 1], pose[:, 1:, 2])
+        zf, rot = self._frames  # (the view's: the followers' positions and exp(-i theta))
+        ellipses = frames_batch(self._ell_centre[sel], self._ell_shape[sel], zf, pose[:, 1:, 2], rot)
         pad = np.isnan(self._ell_centre[sel])
         if pad.any():  # rows past a copy's obstacles: zeros (equality checks see NaN != NaN)
             ellipses[np.broadcast_to(pad[:, None, :], ellipses.shape[:3])] = 0.0

@@ -229,7 +229,7 @@ class FleetParallelEnv(ParallelEnv):
             if unknown:
                 raise ValueError(f"actions for unknown or inactive agent(s) {unknown}; active agents are {self.agents}")
             raise ValueError(f"missing actions for agent(s) {[a for a in self.agents if a not in actions]}")
-        batch = np.stack([act.check_action(actions[a], a) for a in self.agents])[None]
+        batch = np.array([[act.check_action(actions[a], a) for a in self.agents]])
         out = self.engine.step(batch)
         obs, infos = self._per_agent(out.obs), self._agent_infos(out.infos)
         rewards = dict(zip(self.agents, out.reward[0].tolist()))

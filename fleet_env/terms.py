@@ -9,8 +9,10 @@ terms by name. Adding a term is one entry here (plus its test).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
-from typing import Callable
+from types import MappingProxyType
+from typing import Callable, Mapping
 
 import numpy as np
 
@@ -167,9 +169,10 @@ REWARD: dict[str, tuple[str, Callable]] = {
 }
 
 
-def reward_weights(rc) -> dict[str, float]:
-    """The weights of :data:`REWARD`'s terms, by the same names."""
-    return {"tracking": rc.w_tracking, "heading": rc.w_heading, "smoothness": rc.w_smoothness, "collision": rc.collision_penalty}
+@functools.lru_cache(maxsize=16)  # (a frozen config: read every step)
+def reward_weights(rc) -> Mapping[str, float]:
+    """The weights of :data:`REWARD`'s terms, by the same names (read-only)."""
+    return MappingProxyType({"tracking": rc.w_tracking, "heading": rc.w_heading, "smoothness": rc.w_smoothness, "collision": rc.collision_penalty})
 
 
 def rewards(view: View, rc) -> tuple[np.ndarray, dict[str, np.ndarray]]:

@@ -231,6 +231,11 @@ class World:
     def n_vehicles(self) -> int:
         return len(self.pose)
 
+    @property
+    def home(self) -> "SharedSpace | None":
+        """The :class:`SharedSpace` that holds this world after reset (its own, or the one it shares)."""
+        return self._home
+
     # the state (N, 3) and (N,), copies of this world's rows of its SharedSpace's arrays (where it lives)
     pose = property(lambda self: self._state(0), lambda self, value: self._home.pose.__setitem__(self._slot, value))
     v = property(lambda self: self._state(1), lambda self, value: self._home.v.__setitem__(self._slot, value))
@@ -425,6 +430,7 @@ class SharedSpace:
         self.pose = self.v = self.gamma = None  # the worlds' state (SLOTS, V, 3), (SLOTS, V): row = slot
         self.touched: set[int] = set()  # slots with a contact in this step
         self._order = None  # the bodies' rows in move()'s (slot, vehicle) arrays, in the Space's own order
+        self._vel = None  # move()'s velocity rows (slot, vehicle), and a zero row for static bodies
 
     def attach(self, world: World, slot: int, pose: np.ndarray, v: np.ndarray, gamma: np.ndarray) -> None:
         """Give ``world`` slot ``slot`` (a world already there is taken out) and its state."""
@@ -490,12 +496,15 @@ class SharedSpace:
         # at the old pose up to pymunk's rounding of p + v dt (~1e-16 m per step, not compounding: each step
         # aims at the exact pose again), so the pose arrays stand in for reading every body back.
         inv_dt = 1.0 / self.dt
-        vel = np.zeros((self.SLOTS * V + 1, 3))
+        vel = self._vel
+        if vel is None or len(vel) != self.SLOTS * V + 1:
+            vel = self._vel = np.zeros((self.SLOTS * V + 1, 3))  # rows past k V (and the last: static bodies) stay zero
         d = (new_pose - old).reshape(-1, 3)
         vel[: k * V, :2] = d[:, :2] * inv_dt
         vel[: k * V, 2] = vm.wrap_angle(d[:, 2]) * inv_dt
+        vel[k * V : -1] = 0.0
         buf = self._buffer("_vel_buf")
-        buf.set_float_buf(np.ascontiguousarray(vel[self._rows(V)]).data.cast("B"))
+        buf.set_float_buf(vel[self._rows(V)].data.cast("B"))  # (a fancy index: a fresh C-ordered array)
         pmb.set_space_bodies(self.space, self._FIELDS, buf)
         self.touched = set()
         self.space.step(self.dt)

@@ -101,13 +101,15 @@ def to_frames(ellipses, poses) -> np.ndarray:
     return frames_batch((e[:, 0] + 1j * e[:, 1])[None], e[None, :, 2:5], (poses[:, 0] + 1j * poses[:, 1])[None], poses[None, :, 2])[0]
 
 
-def frames_batch(centres: np.ndarray, shapes: np.ndarray, z: np.ndarray, theta: np.ndarray) -> np.ndarray:
+def frames_batch(centres: np.ndarray, shapes: np.ndarray, z: np.ndarray, theta: np.ndarray, rot: np.ndarray | None = None) -> np.ndarray:
     """Ellipses in vehicle frames for k worlds at once: centres (k, M) complex (x + iy), shapes (k, M, 3)
     rows (A, B, Omega), frames with origins ``z`` (k, N) complex and headings ``theta`` (k, N); returns
     (k, N, M, 5) rows (x, y, A, B, Omega) with Omega wrapped to [-pi/2, pi/2) (an ellipse is symmetric
     under Omega + pi). The centre offset (c - z) exp(-i theta) gives both coordinates in one complex
-    multiply."""
-    rel = (centres[:, None, :] - z[..., None]) * (np.cos(theta) - 1j * np.sin(theta))[..., None]  # (k, N, M)
+    multiply; ``rot`` (k, N): exp(-i theta) as cos(theta) - i sin(theta) where the caller has it."""
+    if rot is None:
+        rot = np.cos(theta) - 1j * np.sin(theta)
+    rel = (centres[:, None, :] - z[..., None]) * rot[..., None]  # (k, N, M)
     out = np.empty(rel.shape + (5,))
     out[..., 0], out[..., 1] = rel.real, rel.imag
     out[..., 2:4] = shapes[:, None, :, 0:2]
