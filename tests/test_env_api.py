@@ -195,13 +195,14 @@ def test_a_leader_contact_truncates_every_follower(monkeypatch):
 
     env = fleet_env.parallel_env("paper", max_steps=300)
     env.reset(seed=0)
-    real = env.world.move
+    home = env.world.home  # (the world's Space: the engine moves every world through its Space)
+    real = home.move
 
     def leader_hits_the_box(pose, v, g):
-        res = real(pose, v, g)
-        return StepResult([Contact("obstacle", 0, 0, (0.0, 0.0))], res.held)
+        res = real(pose, v, g).get(0, StepResult([], np.zeros(3, dtype=bool)))
+        return {0: StepResult([Contact("obstacle", 0, 0, (0.0, 0.0))], res.held)}
 
-    monkeypatch.setattr(env.world, "move", leader_hits_the_box)
+    monkeypatch.setattr(home, "move", leader_hits_the_box)
     _, rewards, terms, truncs, infos = env.step({a: np.zeros(2) for a in env.agents})
     assert not any(terms.values()) and all(truncs.values()) and not env.agents
     assert all(not i["collision"] for i in infos.values()) and all(r >= 0 for r in rewards.values())
