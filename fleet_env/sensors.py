@@ -103,8 +103,8 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     p_n, r_n = dots[:, :T], dots[:, T:]
     cross = (np.conjugate(pq[:, :T]) * pq[:, T:]).imag + own  # cross(p, r); NaN: never a hit
     denom = r_n - p_n
-    # (a beam along the segment's line: no crossing; inf, never the nearest)
-    t = np.divide(cross[..., None], denom, out=np.full(denom.shape, np.inf), where=denom != 0.0)
+    denom[denom == 0.0] = np.nan  # a beam along the segment's line: no crossing (NaN: never a hit, no warning)
+    t = cross[..., None] / denom
     hit = (p_n * r_n <= 0.0) & (t >= 0.0)
     best = np.minimum.reduce(t, axis=1, where=hit, initial=np.inf)
     if circles.shape[1]:
@@ -125,9 +125,6 @@ _CHUNK = 64  # copies cast together (measured on 256 copies: 64 at a time took a
 _FACING_FROM = 8  # from this many copies cast together, each sensor casts at the 2 facing edges of every other
 # footprint only (less arithmetic); below it, at all 4 edges of every footprint (fewer array calls; the
 # extra edges are hit farther than the facing ones, if at all, so the ranges are the same)
-
-
-_NEXT = np.array([1, 2, 3, 0])  # each footprint edge runs from corner j to corner j + 1 (mod 4)
 
 
 def _near_circles(circles: np.ndarray, origins: np.ndarray, max_range: float) -> np.ndarray:
@@ -222,11 +219,11 @@ class Lidar:
             ends[:, :M], ends[:, M:T], ends[:, T : T + M], ends[:, T + M :] = a[:, :, None], va, b[:, :, None], vb
             own = np.zeros((k, T, S))
         else:  # every footprint's 4 edges, the same for every sensor (its own masked)
-            corners = u[..., None] * bd.corners + z[..., None]  # (k, V, 4)
+            corners = u[..., None] * bd.edge_corners + z[..., None]  # (k, V, 8): each edge's start, then its end
             T = M + corners.shape[1] * 4
             ends = np.empty((k, 2 * T, 1), dtype=complex)
             ends[:, :M, 0], ends[:, T : T + M, 0] = a, b
-            ends[:, M:T, 0], ends[:, T + M :, 0] = corners.reshape(k, -1), corners[..., _NEXT].reshape(k, -1)
+            ends[:, M:T, 0], ends[:, T + M :, 0] = corners[..., :4].reshape(k, -1), corners[..., 4:].reshape(k, -1)
             own = np.empty((k, T, S))
             own[:, M:] = bd.own_edges
         own[:, :M] = pad[:, :, None]
@@ -265,6 +262,7 @@ class _Bound:
         self._edge_starts = np.array([[c[a[0]], c[b[0]]] for a, b in pairs])  # (4, 2)
         self._edge_ends = np.array([[c[a[1]], c[b[1]]] for a, b in pairs])
         self.others = np.array([[m for m in range(n_vehicles) if m != s] for s in sensors], dtype=int).reshape(len(sensors), -1)
+        self.edge_corners = np.concatenate([self.corners, np.roll(self.corners, -1)])  # edge j: corner j to j + 1 (mod 4)
         self.own_edges = np.zeros((4 * n_vehicles, len(sensors)))  # NaN: a sensor's own footprint edges (never hit)
         for j, s in enumerate(sensors):
             self.own_edges[4 * s : 4 * s + 4, j] = np.nan
