@@ -91,13 +91,17 @@ def mpe2_single():
 
     env = simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=True)
     env.reset(seed=0)
-    for a in env.possible_agents:
-        env.action_space(a).seed(0)
+    low, high = env.action_space(env.possible_agents[0]).low, env.action_space(env.possible_agents[0]).high
+    rng = np.random.default_rng(0)
+    state = {"k": 1000}
 
-    def step():
+    def step():  # random actions from blocks drawn ahead, as fleet_single's
         if not env.agents:
             env.reset()
-        env.step({a: env.action_space(a).sample() for a in env.agents})
+        if state["k"] == 1000:
+            state["block"], state["k"] = rng.uniform(low, high, (1000, 3, len(low))).astype(np.float32), 0
+        env.step({a: state["block"][state["k"], j] for j, a in enumerate(env.agents)})
+        state["k"] += 1
 
     return step, 3
 

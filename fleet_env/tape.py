@@ -41,7 +41,8 @@ class LeaderTape:
         self.n = -1  # the last step recorded (-1: not even the reset)
         self.state = np.zeros((capacity, 5))
         self.command = np.zeros((capacity, 2))
-        self._rows: list[tuple] = []
+        self._last: list = []  # the last recorded step's values, (owner, field, value) for every field
+        self._rows: list[list] = []  # the same, only those that changed since the step before
         self._saved: list = []  # deep copies of the live Leaders after steps 0, EVERY, 2 EVERY, ...
 
     def record(self, j: int, state: np.ndarray, command, leaders, engine) -> None:
@@ -54,8 +55,12 @@ class LeaderTape:
         self.state[j] = state
         if command is not None:
             self.command[j] = command
-        self._rows.append(tuple(np.copy(getattr(leaders, f)[0]) for f in LEADER_FIELDS)
-                          + tuple(np.copy(getattr(engine, f)[0]) for f in TARGET_FIELDS))
+        row = [("leaders", f, np.copy(getattr(leaders, f)[0])) for f in LEADER_FIELDS]
+        row += [("engine", f, np.copy(getattr(engine, f)[0])) for f in TARGET_FIELDS]
+        # what changed since the step before (a step is played after the one before it, or after the reset,
+        # whose values are row 0's: a fixed layout's reset is the same every episode)
+        self._rows.append(row if j == 0 else [r for r, before in zip(row, self._last) if not np.array_equal(r[2], before[2])])
+        self._last = row
         if j % EVERY == 0:
             self._saved.append(copy.deepcopy(leaders))
         self.n = j
@@ -79,9 +84,7 @@ class LeaderTape:
         return bool(row[3] == v and row[4] == gamma and row[0] == pose[0] and row[1] == pose[1] and row[2] == pose[2])
 
     def play(self, j: int, leaders, engine) -> None:
-        """Write step ``j``'s row into copy 0 of ``leaders`` and ``engine``."""
-        row = self._rows[j]
-        for f, value in zip(LEADER_FIELDS, row):
-            getattr(leaders, f)[0] = value
-        for f, value in zip(TARGET_FIELDS, row[len(LEADER_FIELDS):]):
-            getattr(engine, f)[0] = value
+        """Write step ``j``'s row into copy 0 of ``leaders`` and ``engine``, which hold step j - 1's (only
+        what changed is written)."""
+        for owner, f, value in self._rows[j]:
+            getattr(leaders if owner == "leaders" else engine, f)[0] = value

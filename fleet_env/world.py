@@ -489,7 +489,7 @@ class SharedSpace:
         ``v``, ``gamma`` (k, V) applied (see :meth:`World.move`); the results of the worlds that had a
         contact, by slot (the others moved freely)."""
         k, V = new_pose.shape[:2]
-        if sorted(self.worlds) != list(range(k)):
+        if len(self.worlds) != k or (k and max(self.worlds) != k - 1):  # (distinct slots: 0 .. k - 1 exactly)
             raise ValueError(f"move() carries the worlds of slots 0 .. {k - 1}; the Space holds slots {sorted(self.worlds)}")
         old = self.pose[:k].copy()
         # Velocities that carry each body from its pose to the exact arc end pose in one step. The body sits
@@ -509,6 +509,8 @@ class SharedSpace:
         self.touched = set()
         self.space.step(self.dt)
         self.pose[:k], self.v[:k], self.gamma[:k] = new_pose, v, gamma
+        if not self.touched:
+            return {}
         return {j: self.worlds[j]._settle(old[j]) for j in sorted(self.touched)}
 
     @staticmethod
