@@ -4,7 +4,8 @@ State: poses (K, V, 3), speeds and steering (K, V) (V = N + 1 vehicles, the lead
 (K, N, ...), every copy's generator. One :meth:`Engine.step` runs named stages:
 
 1. ``_simulate``: actions (K, N, 2) -> commands (:mod:`fleet_env.actions`), the leaders' commands
-   (:class:`fleet_env.leader.Leaders`), the kinematics of every vehicle of every copy in one call
+   (:class:`fleet_env.leader.Leaders`; a one-copy engine on a fixed layout replays them from its tape,
+   :mod:`fleet_env.tape`), the kinematics of every vehicle of every copy in one call
    (:func:`fleet_env.vehicle.step`), contacts in the shared pymunk Spaces
    (:meth:`fleet_env.world.SharedSpace.move`; a single env: its own Space), the leaders' bookkeeping
    (trajectory records, SFR), the targets and their preview, the conditions' link;

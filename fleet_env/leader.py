@@ -219,6 +219,10 @@ class Leaders:
     State in arrays: waypoint index, route progress, done, the formation F with its rate F', F'' and the
     formation it changes to (K, N, 2), ``reconfiguring`` (K,), the avoidance selector's memory. Each copy's
     running SFR (rare) is its plan's Python object. All copies share one vehicle model and one step.
+
+    A one-copy engine on a fixed layout replays these arrays from a tape (:mod:`fleet_env.tape`): a new
+    array that changes during an episode and is read outside this class goes into
+    ``fleet_env.tape.LEADER_FIELDS`` (``tests/test_tape.py`` fails until it is sorted).
     """
 
     def __init__(self, n_copies: int, gains: LyapunovGains, limit_cycle: LimitCycleConfig, store: fm.Trajectories | None = None):

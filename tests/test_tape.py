@@ -73,3 +73,36 @@ def test_the_tape_plays_on_a_later_episode_and_a_pickled_env_goes_on_alike():
 def test_a_random_layout_and_a_vector_env_have_no_tape():
     assert fleet_env.parallel_env("random").engine.tape is None
     assert fleet_env.vector_env(2, "paper").engine.tape is None
+
+
+def test_every_leader_array_others_read_is_on_the_tape():
+    """While the tape plays, the live Leaders' arrays must still read as the live run's: every per-copy array
+    is either on the tape (fleet_env.tape.LEADER_FIELDS), fixed for the episode, or internal to the live
+    leader (rebuilt by sync_leader before it is used). A new per-step array fails here until it is sorted."""
+    from fleet_env.tape import LEADER_FIELDS
+
+    internal = {"at_narrow"}  # read only by the live leader's own steps
+    kw = dict(termination={"end_on_collision": False})
+    taped, live = fleet_env.parallel_env("paper", **kw), fleet_env.parallel_env("paper", **kw)
+    live.engine.tape = None
+    still = {a: np.array([-1.0, 0.0], dtype=np.float32) for a in taped.possible_agents}  # the followers stand still
+    taped.reset(seed=0)
+    while taped.agents:  # a first episode records the tape
+        taped.step(still)
+    taped.reset(seed=0)
+    live.reset(seed=0)
+    changed, first = set(), None
+    while taped.agents:  # the second plays it
+        taped.step(still)
+        live.step(still)
+        if taped.engine.step_count[0] % 50 == 0:
+            assert taped.engine._stale  # (playing: the live leader is behind)
+            a, b = vars(taped.engine.leaders), vars(live.engine.leaders)
+            arrays = {k for k, v in a.items() if isinstance(v, np.ndarray)}
+            assert set(LEADER_FIELDS) <= arrays
+            for k in sorted(arrays - internal):
+                assert np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f"), k
+            first = first or {k: a[k].copy() for k in LEADER_FIELDS}
+            changed |= {k for k in LEADER_FIELDS if not np.array_equal(a[k], first[k])}
+    assert taped.engine.step_count[0] == taped.max_steps
+    assert {"waypoint", "segment", "progress", "F", "reconfiguring"} <= changed  # (the check had something to see)
