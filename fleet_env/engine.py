@@ -291,6 +291,16 @@ class Engine:
             L.after_step(now[None, :3], now[None, 3], now[None, 4])
         self._stale = False
 
+    def __getstate__(self):
+        """A pickle without the tape (a few MB on ``paper``): the live leader is brought up to date first,
+        and the copy records a tape of its own from its next episode."""
+        if self.tape is not None:
+            self.sync_leader()
+        state = self.__dict__.copy()
+        if self.tape is not None:
+            state["tape"], state["_stale"], state["_pristine"] = LeaderTape(), False, False
+        return state
+
     # ------------------------------------------------------------------ terms
     def _copy_ids(self, idx) -> list[int]:
         return list(range(self.n_copies)) if idx is None else np.asarray(idx).tolist()

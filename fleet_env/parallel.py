@@ -105,7 +105,8 @@ ValueError, each listing the valid ones.
   fixed count); a global ``state()``; observations, rewards and dynamics unchanged.
 * v2 (issue 12): the same env on the batched engine (:mod:`fleet_env.engine`; :func:`fleet_env.vector_env`
   steps many copies at once); observations, rewards and infos unchanged (checked against outputs recorded
-  before it), so v2 models carry over.
+  before it), so v2 models carry over. On a fixed layout the env replays its scripted leader from a tape
+  recorded on its first episodes (:mod:`fleet_env.tape`; the same numbers bit for bit).
 * v2: the observation gains ``target_path`` (the target's previewed positions, indices 6-13 by default;
   everything after it moves by 8); actuator limits on every vehicle by default (3 m/s^2, 1 rad/s); the
   leader and the targets reworked (issue 11): the SFR on a smooth time scale, targets that never move

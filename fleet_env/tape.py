@@ -17,6 +17,9 @@ later episode whose leader state matches the tape exactly reads those rows inste
 * What only the live objects hold (the SFR, the events, the trajectory record, the avoidance memory) is
   rebuilt on demand: the :class:`fleet_env.leader.Leader` view of the copy asks for it before it reads them.
 
+Memory: on ``paper`` (1,400 steps) about 5 MB, most of it the saved copies of the live leader. A pickled
+engine leaves its tape behind (it brings the live leader up to date first) and records its own.
+
 A batched engine (K > 1) has no tape: its leaders cost one batched call per step for all copies.
 """
 
