@@ -107,7 +107,7 @@ class Engine:
         self.leaders = Leaders(K, config.control.gains, config.control.limit_cycle, store=self.trajectories)
         self._space_kind = SharedSpace
         # a one-copy engine on a fixed layout replays its leader from a tape (fleet_env.tape); None: always live
-        self.tape = LeaderTape() if K == 1 and self.fixed is not None else None
+        self._tape = LeaderTape() if K == 1 and self.fixed is not None else None
         self._stale = False  # the live Leaders are behind the tape (rebuilt by sync_leader when needed)
         self._pristine = False  # this episode's leader has matched the tape at every step so far
         self.spaces: list[SharedSpace | None] = [None] * -(-K // SharedSpace.SLOTS)  # the copies' pymunk Spaces
@@ -137,7 +137,7 @@ class Engine:
         if shared is None:
             self.spaces[0] = world.home
         self.leaders.reset_copy(c, sc, deadline=max_steps)
-        leader = Leader(batch=self.leaders, copy=c, sync=None if self.tape is None else self.sync_leader)
+        leader = Leader(batch=self.leaders, copy=c, sync=self.sync_leader)
         channel = Channel(self.config.conditions, self.n_followers, sc.vehicle.r_c_min)
         self.copies[c] = Copy(sc, world, leader, channel, max_steps)
         self.pose[c], self.v[c], self.gamma[c] = world.pose, world.v, world.gamma
@@ -236,6 +236,21 @@ class Engine:
                 cp.channel.transmit(self.target_pose[c], self.target_v[c], self.target_omega[c], self.preview[c], self.rngs[c])
 
     # ------------------------------------------------------------------ the leader, live or from the tape
+    @property
+    def tape(self) -> LeaderTape | None:
+        """The leader's tape (:mod:`fleet_env.tape`; None: the leader always runs live). Setting it (None:
+        live from now on, a new :class:`LeaderTape`: recorded from the next episode) first brings the live
+        leader up to date."""
+        return self._tape
+
+    @tape.setter
+    def tape(self, value: LeaderTape | None) -> None:
+        if value is not None and not isinstance(value, LeaderTape):
+            raise ValueError(f"tape must be a LeaderTape or None, got {type(value).__name__}")
+        if value is not None and (self.n_copies != 1 or self.fixed is None):
+            raise ValueError("only a one-copy engine on a fixed layout can replay its leader from a tape")
+        self.sync_leader()
+        self._tape, self._pristine = value, False
     @staticmethod
     def _leader_state(pose, v, gamma) -> np.ndarray:
         return np.array([pose[0, 0, 0], pose[0, 0, 1], pose[0, 0, 2], v[0, 0], gamma[0, 0]])
@@ -290,16 +305,6 @@ class Engine:
                 raise RuntimeError(f"the leader's tape disagrees with its live command at step {j}")
             L.after_step(now[None, :3], now[None, 3], now[None, 4])
         self._stale = False
-
-    def __getstate__(self):
-        """A pickle without the tape (a few MB on ``paper``): the live leader is brought up to date first,
-        and the copy records a tape of its own from its next episode."""
-        if self.tape is not None:
-            self.sync_leader()
-        state = self.__dict__.copy()
-        if self.tape is not None:
-            state["tape"], state["_stale"], state["_pristine"] = LeaderTape(), False, False
-        return state
 
     # ------------------------------------------------------------------ terms
     def _copy_ids(self, idx) -> list[int]:

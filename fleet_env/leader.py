@@ -459,7 +459,9 @@ class Leader:
     """One leader (copy ``copy`` of a :class:`Leaders`, or a leader of its own driving ``scenario``): the
     batch's state seen for one copy. ``command`` and ``after_step`` step a leader of its own. ``sync`` (the
     engine's, where a tape replays the leader: :mod:`fleet_env.tape`) brings the live objects up to date
-    before what only they hold is read (events, formation name, trajectory record, targets)."""
+    before what only they hold is read (events, formation name, trajectory record, targets): read those
+    again after a step rather than keeping them. An env's leader is stepped by the env, not by
+    :meth:`command` / :meth:`after_step`."""
 
     def __init__(self, scenario: Scenario | None = None, gains: LyapunovGains | None = None, limit_cycle: LimitCycleConfig | None = None,
                  deadline: int | None = None, *, batch: Leaders | None = None, copy: int = 0, sync=None):
@@ -492,8 +494,9 @@ class Leader:
         return self._batch.plans[self._c].limits
 
     def _own(self) -> Leaders:
-        if self._batch.n_copies != 1:
-            raise RuntimeError("a Leader of a batch is stepped with the batch (Leaders.command / after_step)")
+        if self._batch.n_copies != 1 or self._sync is not None:
+            raise RuntimeError("this Leader is a view of a batch (an env's leader): the batch steps it "
+                               "(Leaders.command / after_step); for a leader of your own, Leader(scenario, gains, limit_cycle)")
         return self._batch
 
     def command(self, pose, v_prev: float = 0.0, gamma_prev: float = 0.0) -> tuple[float, float]:

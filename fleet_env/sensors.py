@@ -122,9 +122,6 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
 _CULL_FROM = 24  # scene segments beyond this many are culled by distance before the ray casts
 _CULL_CIRCLES_FROM = 4  # ... and circles beyond this many (measured on 256 copies of random, 3 followers)
 _CHUNK = 64  # copies cast together (measured on 256 copies: 64 at a time took a third of all at once)
-_FACING_FROM = 8  # from this many copies cast together, each sensor casts at the 2 facing edges of every other
-# footprint only (less arithmetic); below it, at all 4 edges of every footprint (fewer array calls; the
-# extra edges are hit farther than the facing ones, if at all, so the ranges are the same)
 
 
 def _near_circles(circles: np.ndarray, origins: np.ndarray, max_range: float) -> np.ndarray:
@@ -212,20 +209,11 @@ class Lidar:
         else:
             a, b, pad = bd.seg_start[rows], bd.seg_end[rows], bd.seg_pad[rows]
         k, M, S = len(a), a.shape[1], len(bd.sensors)
-        if k >= _FACING_FROM:
-            va, vb = bd.facing_edges(z, u, origins)
-            T = M + va.shape[1]
-            ends = np.empty((k, 2 * T, S), dtype=complex)
-            ends[:, :M], ends[:, M:T], ends[:, T : T + M], ends[:, T + M :] = a[:, :, None], va, b[:, :, None], vb
-            own = np.zeros((k, T, S))
-        else:  # every footprint's 4 edges, the same for every sensor (its own masked)
-            corners = u[..., None] * bd.edge_corners + z[..., None]  # (k, V, 8): each edge's start, then its end
-            T = M + corners.shape[1] * 4
-            ends = np.empty((k, 2 * T, 1), dtype=complex)
-            ends[:, :M, 0], ends[:, T : T + M, 0] = a, b
-            ends[:, M:T, 0], ends[:, T + M :, 0] = corners[..., :4].reshape(k, -1), corners[..., 4:].reshape(k, -1)
-            own = np.empty((k, T, S))
-            own[:, M:] = bd.own_edges
+        va, vb = bd.facing_edges(z, u, origins)
+        T = M + va.shape[1]
+        ends = np.empty((k, 2 * T, S), dtype=complex)
+        ends[:, :M], ends[:, M:T], ends[:, T : T + M], ends[:, T + M :] = a[:, :, None], va, b[:, :, None], vb
+        own = np.zeros((k, T, S))
         own[:, :M] = pad[:, :, None]
         if circles.shape[1] > _CULL_CIRCLES_FROM:
             circles = _near_circles(circles, origins, c.max_range)
@@ -262,10 +250,6 @@ class _Bound:
         self._edge_starts = np.array([[c[a[0]], c[b[0]]] for a, b in pairs])  # (4, 2)
         self._edge_ends = np.array([[c[a[1]], c[b[1]]] for a, b in pairs])
         self.others = np.array([[m for m in range(n_vehicles) if m != s] for s in sensors], dtype=int).reshape(len(sensors), -1)
-        self.edge_corners = np.concatenate([self.corners, np.roll(self.corners, -1)])  # edge j: corner j to j + 1 (mod 4)
-        self.own_edges = np.zeros((4 * n_vehicles, len(sensors)))  # NaN: a sensor's own footprint edges (never hit)
-        for j, s in enumerate(sensors):
-            self.own_edges[4 * s : 4 * s + 4, j] = np.nan
         self.seg_start = np.zeros((n_copies, 0), dtype=complex)
         self.seg_end = np.zeros((n_copies, 0), dtype=complex)
         self.seg_pad = np.zeros((n_copies, 0))

@@ -17,8 +17,10 @@ later episode whose leader state matches the tape exactly reads those rows inste
 * What only the live objects hold (the SFR, the events, the trajectory record, the avoidance memory) is
   rebuilt on demand: the :class:`fleet_env.leader.Leader` view of the copy asks for it before it reads them.
 
-Memory: on ``paper`` (1,400 steps) about 5 MB, most of it the saved copies of the live leader. A pickled
-engine leaves its tape behind (it brings the live leader up to date first) and records its own.
+Memory: on ``paper`` (1,400 steps) about 5 MB, most of it the saved copies of the live leader; a pickled
+engine carries its tape (so a copy made at any point, of any part of the env, stays consistent). Objects
+read from ``env.leader`` (its trajectory record, events, plan) are the live leader's at the time they are
+read: read them again after a step rather than keeping them.
 
 A batched engine (K > 1) has no tape: its leaders cost one batched call per step for all copies.
 """
@@ -33,6 +35,12 @@ import numpy as np
 LEADER_FIELDS = ("F", "rate", "accel", "goal", "waypoint", "progress", "segment", "done", "step_count", "reconfiguring")
 TARGET_FIELDS = ("target_pose", "target_v", "target_omega", "preview")
 EVERY = 4  # steps between two saved copies of the live leader (a rebuild recomputes at most EVERY - 1 steps)
+
+
+def _shared(leaders) -> dict:
+    """A deepcopy memo that keeps the episode's scenarios shared, not copied (fixed for the episode; the
+    restored leader's ``sc`` is the env's ``scenario``)."""
+    return {id(p.sc): p.sc for p in leaders.plans if p is not None}
 
 
 class LeaderTape:
@@ -65,14 +73,14 @@ class LeaderTape:
         self._rows.append(row if j == 0 else [r for r, before in zip(row, self._last) if not np.array_equal(r[2], before[2])])
         self._last = row
         if j % EVERY == 0:
-            self._saved.append(copy.deepcopy(leaders))
+            self._saved.append(copy.deepcopy(leaders, _shared(leaders)))
         self.n = j
 
     def restore(self, leaders, through: int) -> int:
         """Make ``leaders`` (in place, its trajectory record too) the saved live leader of the latest saved
         step <= ``through``; that step."""
         i = min(through // EVERY, len(self._saved) - 1)
-        saved = copy.deepcopy(self._saved[i])
+        saved = copy.deepcopy(self._saved[i], _shared(leaders))
         store = leaders.store
         store.__dict__.update(saved.store.__dict__)
         leaders.__dict__.update(saved.__dict__)

@@ -168,12 +168,8 @@ FLEET_KEYS = ("step", "reconfiguring", "route_progress", "leader_done", "leader_
 def agent_infos(b: dict, c: int, agents) -> dict:
     """Copy ``c``'s infos as the single env gives them, {agent: {name: number or fixed-shape array}}, from
     a batch of numeric infos (the fleet's entries repeated for every agent)."""
-    per, fleet = [], {}
-    for k, v in b.items():
-        if k in FLEET_KEYS:
-            fleet[k] = v[c].item() if v.ndim == 1 else v[c]
-        else:  # one number per agent: Python numbers; else each agent's row
-            per.append((k, v[c].tolist() if v.ndim == 2 else v[c]))
+    per = [(k, v[c].tolist() if v.ndim == 2 else v[c]) for k, v in b.items() if k not in FLEET_KEYS]  # (one number per agent: Python numbers)
+    fleet = {k: (b[k][c].item() if b[k].ndim == 1 else b[k][c]) for k in FLEET_KEYS}
     return {a: {**{k: rows[i] for k, rows in per}, **fleet} for i, a in enumerate(agents)}
 
 

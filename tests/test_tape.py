@@ -1,5 +1,6 @@
 """The leader's tape (fleet_env.tape): a one-copy engine on a fixed layout replays its leader exactly."""
 
+import copy
 import pickle
 
 import numpy as np
@@ -106,3 +107,50 @@ def test_every_leader_array_others_read_is_on_the_tape():
             changed |= {k for k in LEADER_FIELDS if not np.array_equal(a[k], first[k])}
     assert taped.engine.step_count[0] == taped.max_steps
     assert {"waypoint", "segment", "progress", "F", "reconfiguring"} <= changed  # (the check had something to see)
+
+
+def _played(steps: int = 40):
+    """A paper env whose second episode has played ``steps`` steps of the tape (followers standing still)."""
+    env = fleet_env.parallel_env("paper", max_steps=120, termination={"end_on_collision": False})
+    still = {a: np.array([-1.0, 0.0], dtype=np.float32) for a in env.possible_agents}
+    env.reset(seed=0)
+    while env.agents:
+        env.step(still)
+    env.reset(seed=0)
+    for _ in range(steps):
+        env.step(still)
+    assert env.engine._stale
+    return env, still
+
+
+def test_the_tape_turned_off_while_it_plays_leaves_the_env_exact_and_usable():
+    env, still = _played()
+    live, _ = _played()
+    live.engine.tape = None  # (brings its live leader up to date, then runs live)
+    env.engine.tape = None
+    for _ in range(30):
+        _equal(env.step(still), live.step(still))
+    _equal(env.leader.events, live.leader.events)
+    _equal(env.reset(seed=1), live.reset(seed=1))
+    _equal(env.step(still), live.step(still))
+    with pytest.raises(ValueError, match="LeaderTape or None"):
+        env.engine.tape = "on"
+
+
+def test_a_copy_made_through_the_leader_first_goes_on_exactly():
+    env, still = _played()
+    leader_first = copy.deepcopy((env.leader, env))[1]
+    pickled = pickle.loads(pickle.dumps((env.leader.buffer, env)))[1]
+    for _ in range(60):
+        out = env.step(still)
+        _equal(out, leader_first.step(still))
+        _equal(out, pickled.step(still))
+    _equal(env.leader.events, leader_first.leader.events)
+
+
+def test_the_rebuilt_leader_keeps_the_envs_scenario_and_an_envs_leader_is_not_stepped_by_hand():
+    env, _ = _played()
+    assert env.leader.events is not None and not env.engine._stale  # (rebuilt)
+    assert env.leader.sc is env.scenario
+    with pytest.raises(RuntimeError, match="the batch steps it"):
+        env.leader.command(env.world.pose[0])
