@@ -15,6 +15,9 @@ and replays it after). MPE2 and VMAS come with the ``bench`` extra (``pip instal
 installed is reported as missing.
 
 Run: python benchmarks/env_speed.py [--seconds S] [--repeats R] [--warmup S] [--groups single,vector32,...]
+
+``--groups fleet,expert`` times only the single env (random actions, the expert), which also runs on a
+checkout from before the batched engine: ``PYTHONPATH=DIR python benchmarks/env_speed.py --groups fleet,expert``.
 """
 
 from __future__ import annotations
@@ -144,6 +147,7 @@ def main() -> None:
         "vector256": [("fleet_env vector_env random N=3, 256 copies, random", lambda: fleet_vector(256, None)),
                       ("VMAS navigation 3 agents, 256 envs, CPU, 1 thread", lambda: vmas_vector(256))],
         "expert": [("fleet_env parallel_env paper, expert (oracle)", lambda: fleet_single("expert"))],
+        "fleet": [("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None))],  # (no peer)
         "expert256": [("fleet_env vector_env random N=3, 256 copies, expert", lambda: fleet_vector(256, "expert"))],
     }
     print(f"(each system runs {args.warmup:g} s before it is timed)")
