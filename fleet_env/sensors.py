@@ -103,10 +103,12 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     p_n, r_n = dots[:, :T], dots[:, T:]
     cross = (np.conjugate(pq[:, :T]) * pq[:, T:]).imag + own  # cross(p, r); NaN: never a hit
     denom = r_n - p_n
-    denom[denom == 0.0] = np.nan  # a beam along the segment's line: no crossing (NaN: never a hit, no warning)
-    t = cross[..., None] / denom
+    t = np.empty(denom.shape)
+    t.fill(np.inf)  # a beam along the segment's line (denominator 0): no crossing, never the nearest
+    np.divide(cross[..., None], denom, out=t, where=denom != 0.0)
     hit = (p_n * r_n <= 0.0) & (t >= 0.0)
-    best = np.minimum.reduce(t, axis=1, where=hit, initial=np.inf)
+    # (np.where, then the reduction: on 64 copies twice as fast as a reduction with where=)
+    best = np.minimum.reduce(np.where(hit, t, np.inf), axis=1) if T else np.full((k, S, B), np.inf)
     if circles.shape[1]:
         m = np.ascontiguousarray(((circles[:, :, 0] + 1j * circles[:, :, 1])[:, :, None] - origins[:, None, :]) * rot[:, None, :])  # (k, C, S)
         C = circles.shape[1]
@@ -115,7 +117,7 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
         disc = b * b - out[..., None]
         t = b - np.sqrt(np.maximum(disc, 0.0))
         hit = (disc >= 0.0) & (out[..., None] >= 0.0) & (t >= 0.0)
-        np.minimum(best, np.minimum.reduce(t, axis=1, where=hit, initial=np.inf), out=best)
+        np.minimum(best, np.minimum.reduce(np.where(hit, t, np.inf), axis=1), out=best)
     return np.minimum(best, float(max_range), out=best)
 
 
