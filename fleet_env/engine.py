@@ -251,6 +251,7 @@ class Engine:
             raise ValueError("only a one-copy engine on a fixed layout can replay its leader from a tape")
         self.sync_leader()
         self._tape, self._pristine = value, False
+
     @staticmethod
     def _leader_state(pose, v, gamma) -> np.ndarray:
         return np.array([pose[0, 0, 0], pose[0, 0, 1], pose[0, 0, 2], v[0, 0], gamma[0, 0]])

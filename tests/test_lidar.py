@@ -152,6 +152,16 @@ def test_one_lidar_over_moving_vehicles_equals_fresh_scans():
         )
 
 
+def _bound_lidar(cfg, worlds, n):
+    """A Lidar bound to one copy per world (vehicles 1 .. n - 1 sensing) and the worlds' (z, u) arrays."""
+    lidar = Lidar(cfg)
+    lidar.bind(len(worlds), P, n, range(1, n))
+    for c, w in enumerate(worlds):
+        lidar.set_scene(c, w.geometry)
+    pose = np.stack([w.pose for w in worlds])
+    return lidar, pose[..., 0] + 1j * pose[..., 1], np.exp(1j * pose[..., 2])
+
+
 def test_many_copies_at_once_equal_each_copy_alone():
     """A Lidar bound to more copies than it casts together (several chunks, one partial), every copy with
     its own scene and vehicles: all copies at once, and a scattered subset, give each copy's own scan."""
@@ -161,12 +171,7 @@ def test_many_copies_at_once_equal_each_copy_alone():
     K, n = 2 * sm._CHUNK + 5, 3
     worlds = [_random_world(rng, n_vehicles=n) for _ in range(K)]
     cfg = LidarConfig(n_beams=12, max_range=12.0)
-    lidar = Lidar(cfg)
-    lidar.bind(K, P, n, range(1, n))
-    for c, w in enumerate(worlds):
-        lidar.set_scene(c, w.geometry)
-    pose = np.stack([w.pose for w in worlds])
-    z, u = pose[..., 0] + 1j * pose[..., 1], np.exp(1j * pose[..., 2])
+    lidar, z, u = _bound_lidar(cfg, worlds, n)
     alone = np.stack([Lidar(cfg).scan(w.pose, P, w.geometry, sensors=range(1, n)) for w in worlds])
     np.testing.assert_allclose(lidar.measure(z, u, None, None), alone, rtol=0, atol=1e-12)
     some = np.array([K - 1, 0, sm._CHUNK, 7])
@@ -185,12 +190,7 @@ def test_a_single_circle_in_many_copies_is_seen():
         w.reset([[0.0, 0.0, 0.0], [0.0, 4.0, 0.0], [0.0, -4.0, 0.3]])
         worlds.append(w)
     cfg = LidarConfig(n_beams=8, max_range=9.0)
-    lidar = Lidar(cfg)
-    lidar.bind(K, P, n, range(1, n))
-    for c, w in enumerate(worlds):
-        lidar.set_scene(c, w.geometry)
-    pose = np.stack([w.pose for w in worlds])
-    z, u = pose[..., 0] + 1j * pose[..., 1], np.exp(1j * pose[..., 2])
+    lidar, z, u = _bound_lidar(cfg, worlds, n)
     got = lidar.measure(z, u, None, None)
     for c, w in enumerate(worlds):
         np.testing.assert_allclose(got[c], Lidar(cfg).scan(w.pose, P, w.geometry, sensors=range(1, n)), rtol=0, atol=1e-12)
