@@ -122,6 +122,7 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
 
 
 _CULL_FROM = 24  # scene segments beyond this many are culled by distance before the ray casts
+_SKIN = 2.0  # [m] a copy's neighbour list of scene segments serves until a sensor has moved this far
 _CULL_CIRCLES_FROM = 4  # ... and circles beyond this many (measured on 256 copies of random, 3 followers)
 _CHUNK = 64  # copies cast together (measured on 256 copies: 64 at a time took a third of all at once)
 
@@ -186,9 +187,14 @@ class Lidar:
             raise ValueError(f"the lidar was bound to {bd.n_vehicles} vehicles, got {V}")
         ids = np.arange(bd.n_copies) if copies is None else np.asarray(copies).reshape(-1)
         out = np.empty((k, len(bd.sensors), self.size))
+        us = u[:, bd.sensors]
+        origins = z[:, bd.sensors] + bd.params.center_offset * us  # footprint centres of the sensing vehicles
+        cull = bd.seg_start.shape[1] > _CULL_FROM  # many scene segments: keep those within range of a sensor
+        if cull:
+            bd.update_lists(origins, ids, self.config.max_range)
         for s in range(0, k, _CHUNK):
             part = slice(s, s + _CHUNK)
-            out[part] = self._cast(z[part], u[part], part if copies is None else ids[part])
+            out[part] = self._cast(z[part], u[part], us[part], origins[part], part if copies is None else ids[part], cull)
         c = self.config
         if c.noise_std > 0.0:
             for j, copy in enumerate(ids.tolist()):
@@ -198,16 +204,14 @@ class Lidar:
                 out[j] = np.clip(out[j] + rng.normal(0.0, c.noise_std, out[j].shape), 0.0, c.max_range)
         return out
 
-    def _cast(self, z, u, rows) -> np.ndarray:
+    def _cast(self, z, u, us, origins, rows, cull: bool) -> np.ndarray:
         """Noise-free ranges of the copies ``rows`` (a slice of all copies, or an index array): the scene's
         segments (culled to those in range when there are many) and, for each sensor, the two edges of
         every other vehicle's footprint that can face it (:meth:`_Bound.facing_edges`)."""
         bd, c = self._bound, self.config
-        us = u[:, bd.sensors]
-        origins = z[:, bd.sensors] + bd.params.center_offset * us  # footprint centres of the sensing vehicles
         circles = bd.circles[rows]
-        if bd.seg_start.shape[1] > _CULL_FROM:  # many scene segments: keep those within range of a sensor
-            a, b, pad = bd.near_segments(origins, rows, c.max_range)
+        if cull:
+            a, b, pad = bd.near_segments(rows)
         else:
             a, b, pad = bd.seg_start[rows], bd.seg_end[rows], bd.seg_pad[rows]
         k, M, S = len(a), a.shape[1], len(bd.sensors)
@@ -256,6 +260,11 @@ class _Bound:
         self.seg_end = np.zeros((n_copies, 0), dtype=complex)
         self.seg_pad = np.zeros((n_copies, 0))
         self.circles = np.zeros((n_copies, 0, 3))
+        # near_segments' neighbour lists (Verlet lists): per copy, the sensors' origins when its list was made
+        # (NaN: make it at the next cast), its segments within the range + _SKIN of them (near first) and their count
+        self.near_at = np.full((n_copies, len(sensors)), np.nan, dtype=complex)
+        self.near_order = np.zeros((n_copies, 0), dtype=int)
+        self.near_count = np.zeros(n_copies, dtype=int)
 
     def set_scene(self, copy: int, geometry: StaticGeometry) -> None:
         segs = geometry.segments[:, :, 0] + 1j * geometry.segments[:, :, 1]  # (M, 2) complex
@@ -265,12 +274,15 @@ class _Bound:
             self.seg_start = np.pad(self.seg_start, ((0, 0), (0, grow)))
             self.seg_end = np.pad(self.seg_end, ((0, 0), (0, grow)))
             self.seg_pad = np.pad(self.seg_pad, ((0, 0), (0, grow)), constant_values=np.nan)
+            self.near_order = np.zeros((self.n_copies, M), dtype=int)
+            self.near_at[:] = np.nan  # every list is made again
         if C > self.circles.shape[1]:
             self.circles = np.pad(self.circles, ((0, 0), (0, C - self.circles.shape[1]), (0, 0)), constant_values=np.nan)
         self.seg_start[copy], self.seg_end[copy], self.seg_pad[copy] = 0.0, 0.0, np.nan
         self.seg_start[copy, :M], self.seg_end[copy, :M], self.seg_pad[copy, :M] = segs[:, 0], segs[:, 1], 0.0
         self.circles[copy] = np.nan
         self.circles[copy, :C] = geometry.circles
+        self.near_at[copy] = np.nan
 
     def facing_edges(self, z: np.ndarray, u: np.ndarray, origins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Starts and ends (k, 2 (V - 1), S) of the footprint edges that can face each sensor at
@@ -286,21 +298,36 @@ class _Bound:
         k, S = origins.shape
         return (a.reshape(k, S, -1).transpose(0, 2, 1) for a in (start, end))
 
-    def near_segments(self, origins: np.ndarray, rows, max_range: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The scene segments' starts, ends (k, Mn) and padding (NaN) of the copies ``rows`` that come
-        within ``max_range`` of one of a copy's sensors at ``origins`` (k, S) (the others cannot be hit
-        inside the range, so the ranges are the same), packed to the most of any copy."""
-        a, b, pad = self.seg_start[rows], self.seg_end[rows], self.seg_pad[rows]
+    def update_lists(self, origins: np.ndarray, ids: np.ndarray, max_range: float) -> None:
+        """Bring the neighbour lists of the copies ``ids`` up to date for sensors at ``origins`` (k, S): a
+        copy's list holds the scene segments within ``max_range`` + ``_SKIN`` of its sensors where it was
+        made, so it is made again once a sensor has moved more than ``_SKIN`` from there (until then every
+        segment within ``max_range`` of a sensor is on it)."""
+        moved = ~(np.abs(origins - self.near_at[ids]) <= _SKIN).all(axis=1)  # (NaN: no list yet)
+        if not moved.any():
+            return
+        ids, origins = ids[moved], origins[moved]
+        a, b, pad = self.seg_start[ids], self.seg_end[ids], self.seg_pad[ids]
         ab = b[:, None, :] - a[:, None, :]
         rel = origins[:, :, None] - a[:, None, :]  # (k, S, M): sensors on an outer axis (reduced over cheaply)
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.clip((rel * ab.conjugate()).real / (ab * ab.conjugate()).real, 0.0, 1.0)
         dist = np.abs(rel - t * ab)
-        near = np.minimum.reduce(dist, axis=1) <= max_range
+        near = np.minimum.reduce(dist, axis=1) <= max_range + _SKIN
         near &= pad == 0.0
-        count = near.sum(axis=1)
+        self.near_order[ids] = np.argsort(~near, axis=1, kind="stable")  # (near first)
+        self.near_count[ids] = near.sum(axis=1)
+        self.near_at[ids] = origins
+
+    def near_segments(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The starts, ends (k, Mn) and padding (NaN) of the segments on the neighbour lists of the copies
+        ``rows`` (:meth:`update_lists`), packed to the most of any of them: every segment within the range
+        of a sensor and maybe a few more (a segment out of range cannot be hit inside it, so the ranges
+        are the same with or without them)."""
+        ids = np.arange(self.n_copies)[rows]
+        count = self.near_count[ids]
         Mn = int(count.max()) if len(count) else 0
-        order = np.argsort(~near, axis=1, kind="stable")[:, :Mn]
+        order = self.near_order[ids, :Mn]
         packed = np.where(np.arange(Mn)[None, :] < count[:, None], 0.0, np.nan)
-        each = np.arange(len(a))[:, None]
-        return a[each, order], b[each, order], packed
+        each = ids[:, None]
+        return self.seg_start[each, order], self.seg_end[each, order], packed

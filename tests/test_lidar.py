@@ -195,3 +195,39 @@ def test_a_single_circle_in_many_copies_is_seen():
     for c, w in enumerate(worlds):
         np.testing.assert_allclose(got[c], Lidar(cfg).scan(w.pose, P, w.geometry, sensors=range(1, n)), rtol=0, atol=1e-12)
     assert (got < cfg.max_range).any()
+
+
+def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch):
+    """Scenes with more segments than the lidar casts against unculled: the per-copy neighbour lists,
+    kept while the sensors move less than their skin and made again after, give at every step of a long
+    drive through the scene the ranges of casting against every segment."""
+    from fleet_env import sensors as sm
+
+    rng = np.random.default_rng(5)
+    K, n = 3, 3
+    worlds = [World(Scene(obstacles=tuple(Box((float(x), float(y)), (1.5, 1.0), float(rng.uniform(0, 3))) for x, y in rng.uniform([-5, -12], [80, 12], (20, 2)))), P)
+              for _ in range(K)]
+    assert len(worlds[0].geometry.segments) > sm._CULL_FROM
+
+    def bound():
+        lidar = Lidar(LidarConfig(n_beams=16, max_range=10.0))
+        lidar.bind(K, P, n, range(1, n))
+        for c, w in enumerate(worlds):
+            lidar.set_scene(c, w.geometry)
+        return lidar
+
+    culled = bound()
+    z = np.array([[-20.0 + 2j * c, -23.0 + (2 * c + 3) * 1j, -23.0 + (2 * c - 3) * 1j] for c in range(K)])
+    u = np.ones((K, n), dtype=complex)
+    made = 0
+    for _ in range(300):
+        z = z + 0.35 * u  # ahead through the boxes, turning a little (the lidar alone: no physics)
+        u = u * np.exp(1j * rng.uniform(-0.05, 0.05, u.shape))
+        before = culled._bound.near_at.copy()
+        got = culled.measure(z, u, None, None)
+        made += int((culled._bound.near_at != before).any(axis=1).sum())
+        with monkeypatch.context() as m:
+            m.setattr(sm, "_CULL_FROM", 10**9)
+            np.testing.assert_array_equal(got, bound().measure(z, u, None, None))
+    assert (got < 10.0).any()
+    assert 3 * K < made < 300 * K // 2  # the lists were made again as the sensors moved, and kept in between
