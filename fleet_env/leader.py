@@ -78,13 +78,13 @@ class TimeScale:
 
     def step(self, dt: float, unscaled_rate: np.ndarray, v_leader: float) -> tuple[float, float]:
         """Advance by ``dt`` [s]; returns (sigma, sigma')."""
-        fastest = float(np.max(np.abs(unscaled_rate)))
+        fastest = float(np.abs(unscaled_rate).max())
         goal = SIGMA_MAX if fastest == 0.0 else min(SIGMA_MAX, RATE_FRACTION * self.max_rate / fastest)
         w = SCALE_BANDWIDTH
         self.rate += (w * w * (goal - self.sigma) - 2.0 * w * self.rate) * dt
         self.sigma = max(0.0, self.sigma + self.rate * dt)
         hard = math.inf if fastest == 0.0 else self.max_rate / fastest  # the design bound itself
-        back = float(np.max(-unscaled_rate[:, 0]))
+        back = -float(unscaled_rate[:, 0].min())
         if back > 0.0:
             hard = min(hard, max(v_leader, 0.0) / back)
         if self.sigma > hard:

@@ -142,17 +142,18 @@ def pair_condition(A, E, F_to, d_min: float, i: int = 0, j: int = 1) -> tuple[bo
 
 
 _TAYLOR_TERMS = 24  # expm(A sigma dt) as a power series in sigma: exact to ~1e-16 while sigma |A dt| <= 2
+_POWERS = np.arange(_TAYLOR_TERMS).reshape(1, -1)
 
 
 @functools.lru_cache(maxsize=512)
 def _series(a_bytes: bytes, n: int, dt: float) -> tuple[np.ndarray, float]:
-    """(A dt)^k / k! for k < _TAYLOR_TERMS, (K, n, n), so that expm(A sigma dt) = sum_k sigma^k (A dt)^k / k!
+    """(A dt)^k / k! for k < _TAYLOR_TERMS, rows (K, n * n), so that expm(A sigma dt) = sum_k sigma^k (A dt)^k / k!
     without a matrix exponential per step, and |A dt|_1 (the series serves while sigma |A dt|_1 <= 2)."""
     M = np.frombuffer(a_bytes, dtype=float).reshape(n, n) * dt
     terms = [np.eye(n)]
     for k in range(1, _TAYLOR_TERMS):
         terms.append(terms[-1] @ M / k)
-    out = np.stack(terms)
+    out = np.stack(terms).reshape(_TAYLOR_TERMS, n * n)
     out.setflags(write=False)
     return out, float(np.abs(M).sum(axis=0).max())
 
@@ -236,7 +237,7 @@ class Reconfiguration:
             elif self.speed == 1.0:
                 phi = _transition(self.A.tobytes(), len(self.A), float(dt))
             else:
-                phi = np.tensordot(self.speed ** np.arange(len(series)), series, 1)
+                phi = np.dot(self.speed ** _POWERS, series).reshape(self.E.shape[0], -1)  # (1, K) x (K, n * n)
             self._set_error(phi @ self.E)
             self.time += dt * self.speed
             if self.done:
