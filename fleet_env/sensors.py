@@ -103,9 +103,8 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     p_n, r_n = dots[:, :T], dots[:, T:]
     cross = (np.conjugate(pq[:, :T]) * pq[:, T:]).imag + own  # cross(p, r); NaN: never a hit
     denom = r_n - p_n
-    t = np.empty(denom.shape)
-    t.fill(np.inf)  # a beam along the segment's line (denominator 0): no crossing, never the nearest
-    np.divide(cross[..., None], denom, out=t, where=denom != 0.0)
+    # (a beam along the segment's line, denominator 0, gives +-inf or NaN: never a hit nearer than inf)
+    t = np.divide(cross[..., None], denom, out=denom)
     hit = (p_n * r_n <= 0.0) & (t >= 0.0)
     # (np.where, then the reduction: on 64 copies twice as fast as a reduction with where=)
     best = np.minimum.reduce(np.where(hit, t, np.inf), axis=1) if T else np.full((k, S, B), np.inf)
@@ -192,9 +191,10 @@ class Lidar:
         cull = bd.seg_start.shape[1] > _CULL_FROM  # many scene segments: keep those within range of a sensor
         if cull:
             bd.update_lists(origins, ids, self.config.max_range)
-        for s in range(0, k, _CHUNK):
-            part = slice(s, s + _CHUNK)
-            out[part] = self._cast(z[part], u[part], us[part], origins[part], part if copies is None else ids[part], cull)
+        with np.errstate(divide="ignore", invalid="ignore"):  # (_first_hits divides by zero for beams along a segment)
+            for s in range(0, k, _CHUNK):
+                part = slice(s, s + _CHUNK)
+                out[part] = self._cast(z[part], u[part], us[part], origins[part], part if copies is None else ids[part], cull)
         c = self.config
         if c.noise_std > 0.0:
             for j, copy in enumerate(ids.tolist()):
