@@ -97,10 +97,10 @@ class Engine:
         self.max_steps = np.ones(K, dtype=int)
         self.hit = np.zeros((K, V), dtype=bool)
         # the obstacles' enclosing ellipses, rows for the most obstacles a layout of this spec can hold (so
-        # the infos keep one shape; NaN rows: padding, zeros in the infos)
+        # the infos keep one shape; rows past a copy's n_obstacles: zeros, not NaN, which slows the angle wrap ~6x)
         self.n_obstacles = np.zeros(K, dtype=int)
         cap = len(self.fixed.scene.obstacles) if self.fixed is not None else int(getattr(self.spec, "max_obstacles", 0))
-        self._ell_centre, self._ell_shape = np.full((K, cap), np.nan, dtype=complex), np.full((K, cap, 3), np.nan)
+        self._ell_centre, self._ell_shape = np.zeros((K, cap), dtype=complex), np.zeros((K, cap, 3))
         self._bound_params = None
         self.dt = vm.T_S
         self.trajectories = fm.Trajectories(K)  # the leaders' recorded paths, one row per copy
@@ -173,10 +173,10 @@ class Engine:
         M = len(ellipses)
         if M > self._ell_centre.shape[1]:
             grow = M - self._ell_centre.shape[1]
-            self._ell_centre = np.pad(self._ell_centre, ((0, 0), (0, grow)), constant_values=np.nan)
-            self._ell_shape = np.pad(self._ell_shape, ((0, 0), (0, grow), (0, 0)), constant_values=np.nan)
+            self._ell_centre = np.pad(self._ell_centre, ((0, 0), (0, grow)))
+            self._ell_shape = np.pad(self._ell_shape, ((0, 0), (0, grow), (0, 0)))
         self.n_obstacles[c] = M
-        self._ell_centre[c], self._ell_shape[c] = np.nan, np.nan
+        self._ell_centre[c], self._ell_shape[c] = 0.0, 0.0
         self._ell_centre[c, :M] = ellipses[:, 0] + 1j * ellipses[:, 1]
         self._ell_shape[c, :M] = ellipses[:, 2:5]
 
@@ -431,9 +431,9 @@ class Engine:
         k, V = pose.shape[:2]
         zf, rot = self._frames  # (the view's: the followers' positions and exp(-i theta))
         ellipses = frames_batch(self._ell_centre[sel], self._ell_shape[sel], zf, pose[:, 1:, 2], rot)
-        pad = np.isnan(self._ell_centre[sel])
-        if pad.any():  # rows past a copy's obstacles: zeros (equality checks see NaN != NaN)
-            ellipses[np.broadcast_to(pad[:, None, :], ellipses.shape[:3])] = 0.0
+        pad = np.arange(ellipses.shape[2]) >= self.n_obstacles[sel][:, None]
+        if pad.any():  # rows past a copy's obstacles: zeros
+            np.copyto(ellipses, 0.0, where=pad[:, None, :, None])
         tv = np.empty((k, V - 1, 2))
         tv[..., 0], tv[..., 1] = self.target_v[sel], self.target_omega[sel]
         cmd = np.empty((k, V - 1, 2))
