@@ -123,13 +123,14 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
 _CULL_FROM = 24  # scene segments beyond this many are culled by distance before the ray casts
 _SKIN = 2.0  # [m] a copy's neighbour list of scene segments serves until a sensor has moved this far
 _CULL_CIRCLES_FROM = 4  # ... and circles beyond this many (measured on 256 copies of random, 3 followers)
-_CHUNK = 64  # copies cast together (measured on 256 copies: 64 at a time took a third of all at once)
+_CHUNK = 128  # copies cast together (measured on 256 copies of random: 128 at a time beat 64, 32 and all 256 at once)
 
 
 def _near_circles(circles: np.ndarray, origins: np.ndarray, max_range: float) -> np.ndarray:
     """The circles (k, C, 3) that come within ``max_range`` of a sensor, packed (NaN rows: padding)."""
     centre = circles[:, :, 0] + 1j * circles[:, :, 1]
-    gap = np.minimum.reduce(np.abs(centre[:, None, :] - origins[:, :, None]), axis=1) - circles[:, :, 2]  # (sensors: an outer axis)
+    # (sensors on an outer axis; fmin: minimum's reduction runs ~4x slower over the NaN padding, which is NaN for every sensor alike)
+    gap = np.fmin.reduce(np.abs(centre[:, None, :] - origins[:, :, None]), axis=1) - circles[:, :, 2]
     near = gap <= max_range  # NaN padding is never near
     count = near.sum(axis=1)
     order = np.argsort(~near, axis=1, kind="stable")[:, : int(count.max()) if len(count) else 0]
@@ -313,7 +314,7 @@ class _Bound:
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.clip((rel * ab.conjugate()).real / (ab * ab.conjugate()).real, 0.0, 1.0)
         dist = np.abs(rel - t * ab)
-        near = np.minimum.reduce(dist, axis=1) <= max_range + _SKIN
+        near = np.fmin.reduce(dist, axis=1) <= max_range + _SKIN  # (NaN for every sensor alike on padding: fmin, as in _near_circles)
         near &= pad == 0.0
         self.near_order[ids] = np.argsort(~near, axis=1, kind="stable")  # (near first)
         self.near_count[ids] = near.sum(axis=1)
