@@ -77,19 +77,30 @@ class TimeScale:
         self.sigma, self.rate = 0.0, 0.0
 
     def step(self, dt: float, unscaled_rate: np.ndarray, v_leader: float) -> tuple[float, float]:
-        """Advance by ``dt`` [s]; returns (sigma, sigma')."""
-        fastest = float(np.abs(unscaled_rate).max())
-        goal = SIGMA_MAX if fastest == 0.0 else min(SIGMA_MAX, RATE_FRACTION * self.max_rate / fastest)
-        w = SCALE_BANDWIDTH
-        self.rate += (w * w * (goal - self.sigma) - 2.0 * w * self.rate) * dt
-        self.sigma = max(0.0, self.sigma + self.rate * dt)
-        hard = math.inf if fastest == 0.0 else self.max_rate / fastest  # the design bound itself
-        back = -float(unscaled_rate[:, 0].min())
-        if back > 0.0:
-            hard = min(hard, max(v_leader, 0.0) / back)
-        if self.sigma > hard:
-            self.sigma, self.rate = hard, min(self.rate, 0.0)
+        """Advance by ``dt`` [s] (:func:`step_scales` with this one); returns (sigma, sigma')."""
+        step_scales([self], dt, np.asarray(unscaled_rate, dtype=float)[None], np.array([float(v_leader)]))
         return self.sigma, self.rate
+
+
+def step_scales(scales, dt: float, unscaled_rate: np.ndarray, v_leader: np.ndarray) -> None:
+    """Advance each TimeScale of ``scales`` by ``dt`` [s], with its SFR's unscaled rates (k, N, 2) and
+    its leader's speed (k,), all at once."""
+    max_rate = np.array([s.max_rate for s in scales])
+    sigma, rate = np.array([s.sigma for s in scales]), np.array([s.rate for s in scales])
+    fastest = np.abs(unscaled_rate).max(axis=(1, 2))
+    still = fastest == 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):  # (where np.where drops the quotient)
+        goal = np.where(still, SIGMA_MAX, np.minimum(SIGMA_MAX, RATE_FRACTION * max_rate / fastest))
+        w = SCALE_BANDWIDTH
+        rate = rate + (w * w * (goal - sigma) - 2.0 * w * rate) * dt
+        sigma = np.maximum(0.0, sigma + rate * dt)
+        hard = np.where(still, math.inf, max_rate / fastest)  # the design bound itself
+        back = -unscaled_rate[:, :, 0].min(axis=1)
+        hard = np.where(back > 0.0, np.minimum(hard, np.maximum(v_leader, 0.0) / back), hard)
+    over = sigma > hard
+    sigma, rate = np.where(over, hard, sigma), np.where(over, np.minimum(rate, 0.0), rate)
+    for s, sg, r in zip(scales, sigma.tolist(), rate.tolist()):
+        s.sigma, s.rate = sg, r
 
 
 @functools.lru_cache(maxsize=256)
@@ -359,22 +370,49 @@ class Leaders:
         self.step_count += 1
         self.store.extend(vm.curvature(gamma, self.params.wheelbase), v * dt)
         self._project(pose[:, 0], pose[:, 1])
-        for c in np.flatnonzero(self.reconfiguring).tolist():
+        running = np.flatnonzero(self.reconfiguring).tolist()
+        fm.step_all([self.plans[c].sfr for c in running], dt)
+        for c in running:
             plan = self.plans[c]
-            F = plan.sfr.step(dt)
             if plan.sfr.done:
+                F = plan.sfr.formation
                 plan.formation_name = plan.sfr_target
                 plan.events[-1]["end_step"] = int(self.step_count[c])
                 plan.sfr, plan.sfr_target = None, None
                 self.reconfiguring[c] = False
                 self.at_narrow[c] = plan.formation_name == plan.sc.narrow
-            self._set_formation(c, F)
+                self._set_formation(c, F)
+        # (the formations of the copies still reconfiguring are set below, with their new time scales)
         for c in np.flatnonzero(self._changes()).tolist():
             self._start(c)
-        for c in np.flatnonzero(self.reconfiguring).tolist():
-            sfr = self.plans[c].sfr
-            sfr.set_speed(*self.plans[c].scale.step(dt, sfr.unscaled_rate, float(v[c])))
-            self._set_formation(c, sfr.formation)  # with its (scaled) rate
+        running = np.flatnonzero(self.reconfiguring)
+        if len(running):
+            self._scale(running, v[running])
+
+    def _scale(self, rows: np.ndarray, v: np.ndarray) -> None:
+        """The SFRs running in the copies ``rows`` (all of one size) set their time scales for the next
+        step from their leaders' speeds ``v`` (k,); their formations, rates f' = -sigma A E,
+        accelerations f'' = -sigma^2 A^2 E - sigma' A E and goals go into the arrays."""
+        plans = [self.plans[c] for c in rows.tolist()]
+        sfrs = [p.sfr for p in plans]
+        A, E = np.stack([r.A for r in sfrs]), np.stack([r.E for r in sfrs])
+        unscaled = np.matmul(-A, E)  # f' at sigma = 1 (eq. (19)-(20)), as Reconfiguration.unscaled_rate
+        done = np.array([r.done for r in sfrs])
+        if done.any():
+            unscaled[done] = 0.0
+        step_scales([p.scale for p in plans], self.dt, unscaled, v)
+        for r, p, u in zip(sfrs, plans, unscaled):
+            r.set_speed(p.scale.sigma, p.scale.rate)
+            r._rate = u
+        speed = np.array([r.speed for r in sfrs])[:, None, None]
+        square = np.array([r.speed**2 for r in sfrs])[:, None, None]
+        speed_rate = np.array([r.speed_rate for r in sfrs])[:, None, None]
+        AE = -unscaled
+        accel = -square * np.matmul(A, AE) - speed_rate * AE  # as Reconfiguration.acceleration
+        if done.any():
+            accel[done] = 0.0
+        F_to = np.stack([r.F_to for r in sfrs])
+        self.F[rows], self.rate[rows], self.accel[rows], self.goal[rows] = F_to - E, speed * unscaled, accel, F_to
 
     def _project(self, x: np.ndarray, y: np.ndarray) -> None:
         """Progress: the arc length of the closest point on route segments k .. k + 2 from the last one k

@@ -81,6 +81,34 @@ def test_reconfiguration_steps_follow_the_closed_form_and_complete():
     assert 60 < r.time < 90
 
 
+def test_step_all_steps_each_reconfiguration_as_alone_and_as_the_closed_form():
+    """A batch of reconfigurations of two sizes at speeds 0, 1, in the power series' reach and beyond
+    it, one already done: step_all gives each, bit for bit, what stepping it alone gives, and each error
+    follows E <- expm(A sigma dt) E."""
+    A3 = fm.reconfiguration_matrix([-0.3, -0.4, -0.5], {(0, 1): 0.1, (1, 2): -0.2})
+    TRI3, LINE3 = fm.triangle(3), fm.line(3)
+
+    def batch():
+        rs = [fm.Reconfiguration(A, TRI, LINE, speed=sg) for sg in (0.0, 1.0, 0.37, 2.5, 60.0)]
+        rs += [fm.Reconfiguration(A3, TRI3, LINE3, speed=sg) for sg in (1.0, 4.2)]
+        rs.append(fm.Reconfiguration(A, LINE, LINE, speed=1.0))  # done from the start
+        return rs
+
+    together, alone = batch(), batch()
+    for _ in range(30):
+        before = [r.E.copy() for r in together]
+        fm.step_all(together, 0.1)
+        for r in alone:
+            fm.step_all([r], 0.1)
+        for r, a, E0 in zip(together, alone, before):
+            np.testing.assert_array_equal(r.E, a.E)
+            assert r.elapsed == a.elapsed and r.time == a.time
+            if not r.done:
+                np.testing.assert_allclose(r.E, expm(r.A * 0.1 * r.speed) @ E0, atol=1e-12)
+    assert together[0].time == 0.0 and together[0].elapsed == pytest.approx(3.0)  # speed 0: the clock stands
+    np.testing.assert_array_equal(together[-1].E, 0.0)
+
+
 def test_m12_for_the_fig9_gains():
     A9 = fm.reconfiguration_matrix([-0.5, -1.0], {(0, 1): -0.5})
     np.testing.assert_array_equal(A9, [[-0.5, -0.5], [0.5, -1.0]])

@@ -16,6 +16,7 @@ from fleet_env.formation.sfr import (
     pair_condition,
     propagate,
     reconfiguration_matrix,
+    step_all,
     time_to_reach,
     validate_matrix,
 )
@@ -70,6 +71,7 @@ __all__ = [
     "pairwise_distances",
     "propagate",
     "reconfiguration_matrix",
+    "step_all",
     "batch_preview",
     "batch_targets",
     "target_poses",

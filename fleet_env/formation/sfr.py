@@ -229,17 +229,42 @@ class Reconfiguration:
         return self.error_norm <= self.tol
 
     def step(self, dt: float) -> np.ndarray:
-        self.elapsed += dt
-        if not self.done and self.speed > 0.0:
-            series, norm = _series(self.A.tobytes(), len(self.A), float(dt))
-            if self.speed * norm > 2.0:  # beyond the series' reach: scipy (not cached per sigma)
-                phi = expm(self.A * (dt * self.speed))
-            elif self.speed == 1.0:
-                phi = _transition(self.A.tobytes(), len(self.A), float(dt))
-            else:
-                phi = np.dot(self.speed ** _POWERS, series).reshape(self.E.shape[0], -1)  # (1, K) x (K, n * n)
-            self._set_error(phi @ self.E)
-            self.time += dt * self.speed
-            if self.done:
-                self._set_error(np.zeros_like(self.E))
+        """Advance by ``dt`` [s] on the scaled clock (:func:`step_all` with this one); the new formation."""
+        step_all([self], dt)
         return self.formation
+
+
+def step_all(sfrs, dt: float) -> None:
+    """Advance each Reconfiguration of ``sfrs`` by ``dt`` [s]: E <- expm(A sigma dt) E (eq. (7) on the
+    scaled clock), then snapped to 0 once |E| <= tol. The transition matrices are the cached power series
+    in sigma (scipy beyond its reach, the cached expm(A dt) at sigma = 1); those of all the running ones
+    of one size are summed in one batched product and applied in another (the same products, bit for
+    bit, as one at a time)."""
+    dt = float(dt)
+    groups: dict[int, list] = {}
+    for r in sfrs:
+        r.elapsed += dt
+        if not r.done and r.speed > 0.0:
+            groups.setdefault(len(r.A), []).append(r)
+    for n, run in groups.items():
+        phis, summed = [None] * len(run), []
+        for j, r in enumerate(run):
+            key = r.A.tobytes()
+            series, norm = _series(key, n, dt)
+            if r.speed * norm > 2.0:  # beyond the series' reach: scipy (not cached per sigma)
+                phis[j] = expm(r.A * (dt * r.speed))
+            elif r.speed == 1.0:
+                phis[j] = _transition(key, n, dt)
+            else:
+                summed.append((j, series))
+        if summed:
+            speeds = np.array([run[j].speed for j, _ in summed])[:, None, None]
+            phi = np.matmul(speeds**_POWERS, np.stack([series for _, series in summed])).reshape(-1, n, n)  # (m, 1, K) x (m, K, n * n)
+            for (j, _), p in zip(summed, phi):
+                phis[j] = p
+        E = np.matmul(np.stack(phis), np.stack([r.E for r in run]))
+        for r, e in zip(run, E):
+            r._set_error(e)
+            r.time += dt * r.speed
+            if r.done:
+                r._set_error(np.zeros_like(r.E))
