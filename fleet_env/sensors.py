@@ -123,7 +123,7 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
 _CULL_FROM = 24  # scene segments beyond this many are culled by distance before the ray casts
 _SKIN = 2.0  # [m] a copy's neighbour list of scene segments serves until a sensor has moved this far
 _CULL_CIRCLES_FROM = 4  # ... and circles beyond this many (measured on 256 copies of random, 3 followers)
-_CHUNK = 128  # copies cast together (measured on 256 copies of random: 128 at a time beat 64, 32 and all 256 at once)
+_CHUNK = 64  # copies cast together (measured inside 256-copy steps of random: 64 at a time beat 32, 128 and 256)
 
 
 def _near_circles(circles: np.ndarray, origins: np.ndarray, max_range: float) -> np.ndarray:
