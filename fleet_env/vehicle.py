@@ -115,33 +115,10 @@ class VehicleParams:
 
 
 def wrap_angle(angle):
-    """Wrap angles to [-pi, pi) (floats stay floats): (angle + pi) mod 2 pi - pi."""
-    if isinstance(angle, float):
-        return (angle + math.pi) % (2.0 * math.pi) - math.pi
-    return wrap_shifted(np.asarray(angle, dtype=float) + math.pi, math.pi)
-
-
-_WRAP_FROM = 64  # arrays from this size take wrap_shifted's branches (below: numpy's remainder, fewer calls)
-
-
-def wrap_shifted(y: np.ndarray, half: float) -> np.ndarray:
-    """``y % (2 half) - half`` for float arrays, bit for bit, faster on large ones: numpy's float
-    remainder (fmod, then + 2 half where negative) costs ~10x an addition, while for y in
-    [-2 half, 4 half) it is y + 2 half, y or y - 2 half (fmod is exact there, and so is the last
-    subtraction), so only the values beyond that range (and NaN, inf) take it."""
-    period = 2.0 * half
-    if y.size < _WRAP_FROM:
-        return y % period - half
-    low, high = y < 0.0, y >= period
-    out = y - half
-    if low.any():
-        np.copyto(out, (y + period) - half, where=low)
-    if high.any():
-        np.copyto(out, (y - period) - half, where=high)
-    far = ~((y >= -period) & (y < 2.0 * period))  # (NaN and inf too)
-    if far.any():
-        out[far] = y[far] % period - half
-    return out
+    """Wrap angles to [-pi, pi) (floats stay floats)."""
+    if not isinstance(angle, float):
+        angle = np.asarray(angle, dtype=float)
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def arc_pose(x, y, theta, kappa, ds):

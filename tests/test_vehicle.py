@@ -132,19 +132,3 @@ def test_footprint_geometry():
     np.testing.assert_allclose(np.sort(corners[:, 0]), [-0.65, -0.65, 0.65, 0.65], atol=1e-12)
     np.testing.assert_allclose(np.sort(corners[:, 1]), [-0.165, -0.165, 1.795, 1.795], atol=1e-12)
     np.testing.assert_allclose(vm.footprint_centres(pose, P)[0], [0.0, 0.815], atol=1e-12)
-
-
-@pytest.mark.parametrize("half", [math.pi, math.pi / 2])
-def test_wrap_shifted_is_the_remainder_bit_for_bit(half):
-    """wrap_shifted's branches give y % (2 half) - half to the bit (signed zeros included) on values
-    inside its shortcut ranges, on their edges, far beyond them, and on NaN and inf."""
-    from fleet_env.vehicle import wrap_shifted
-
-    rng = np.random.default_rng(1)
-    edges = [0.0, -0.0, half, 2 * half, -2 * half, 4 * half, -4 * half, np.nextafter(4 * half, 0), np.nextafter(-2 * half, 0)]
-    y = np.concatenate([edges, rng.uniform(-3, 5, 5000) * half, rng.uniform(-1e6, 1e6, 500)])
-    with np.errstate(invalid="ignore"):
-        for values in (y, np.append(y, [np.nan, np.inf, -np.inf])):
-            want, got = values % (2 * half) - half, wrap_shifted(values.copy(), half)
-            assert np.array_equal(np.isnan(want), np.isnan(got))
-            np.testing.assert_array_equal(want[~np.isnan(want)].view(np.int64), got[~np.isnan(got)].view(np.int64))

@@ -11,7 +11,6 @@ import math
 
 import numpy as np
 
-from fleet_env.vehicle import wrap_shifted
 from fleet_env.world import Box, Circle, Polygon, Scene
 
 _MIN_AXIS = 0.1  # [m] thinnest ellipse fitted to a scan
@@ -114,7 +113,7 @@ def frames_batch(centres: np.ndarray, shapes: np.ndarray, z: np.ndarray, theta: 
     out = np.empty(rel.shape + (5,))
     out[..., 0], out[..., 1] = rel.real, rel.imag
     out[..., 2:4] = shapes[:, None, :, 0:2]
-    out[..., 4] = wrap_shifted(shapes[:, None, :, 2] - theta[..., None] + math.pi / 2, math.pi / 2)
+    out[..., 4] = (shapes[:, None, :, 2] - theta[..., None] + math.pi / 2) % math.pi - math.pi / 2
     return out
 
 
