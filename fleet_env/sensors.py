@@ -121,22 +121,9 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
 
 
 _CULL_FROM = 24  # scene segments beyond this many are culled by distance before the ray casts
-_SKIN = 2.0  # [m] a copy's neighbour list of scene segments serves until a sensor has moved this far
 _CULL_CIRCLES_FROM = 4  # ... and circles beyond this many (measured on 256 copies of random, 3 followers)
+_SKIN = 2.0  # [m] a copy's neighbour lists of scene segments and circles serve until a sensor has moved this far
 _CHUNK = 64  # copies cast together (measured inside 256-copy steps of random: 64 at a time beat 32, 128 and 256)
-
-
-def _near_circles(circles: np.ndarray, origins: np.ndarray, max_range: float) -> np.ndarray:
-    """The circles (k, C, 3) that come within ``max_range`` of a sensor, packed (NaN rows: padding)."""
-    centre = circles[:, :, 0] + 1j * circles[:, :, 1]
-    # (sensors on an outer axis; fmin: minimum's reduction runs ~4x slower over the NaN padding, which is NaN for every sensor alike)
-    gap = np.fmin.reduce(np.abs(centre[:, None, :] - origins[:, :, None]), axis=1) - circles[:, :, 2]
-    near = gap <= max_range  # NaN padding is never near
-    count = near.sum(axis=1)
-    order = np.argsort(~near, axis=1, kind="stable")[:, : int(count.max()) if len(count) else 0]
-    out = circles[np.arange(len(circles))[:, None], order]
-    out[np.arange(out.shape[1])[None, :] >= count[:, None]] = np.nan
-    return out
 
 
 class Lidar:
@@ -189,8 +176,9 @@ class Lidar:
         out = np.empty((k, len(bd.sensors), self.size))
         us = u[:, bd.sensors]
         origins = z[:, bd.sensors] + bd.params.center_offset * us  # footprint centres of the sensing vehicles
-        cull = bd.seg_start.shape[1] > _CULL_FROM  # many scene segments: keep those within range of a sensor
-        if cull:
+        # many scene segments or circles: cast against those on neighbour lists (the ones near a sensor)
+        cull = bd.seg_start.shape[1] > _CULL_FROM, bd.circles.shape[1] > _CULL_CIRCLES_FROM
+        if any(cull):
             bd.update_lists(origins, ids, self.config.max_range)
         with np.errstate(divide="ignore", invalid="ignore"):  # (_first_hits divides by zero for beams along a segment)
             for s in range(0, k, _CHUNK):
@@ -205,13 +193,13 @@ class Lidar:
                 out[j] = np.clip(out[j] + rng.normal(0.0, c.noise_std, out[j].shape), 0.0, c.max_range)
         return out
 
-    def _cast(self, z, u, us, origins, rows, cull: bool) -> np.ndarray:
+    def _cast(self, z, u, us, origins, rows, cull: tuple[bool, bool]) -> np.ndarray:
         """Noise-free ranges of the copies ``rows`` (a slice of all copies, or an index array): the scene's
-        segments (culled to those in range when there are many) and, for each sensor, the two edges of
-        every other vehicle's footprint that can face it (:meth:`_Bound.facing_edges`)."""
+        segments and circles (those on the neighbour lists where ``cull`` says so) and, for each sensor,
+        the two edges of every other vehicle's footprint that can face it (:meth:`_Bound.facing_edges`)."""
         bd, c = self._bound, self.config
-        circles = bd.circles[rows]
-        if cull:
+        circles = bd.near_circles(rows) if cull[1] else bd.circles[rows]
+        if cull[0]:
             a, b, pad = bd.near_segments(rows)
         else:
             a, b, pad = bd.seg_start[rows], bd.seg_end[rows], bd.seg_pad[rows]
@@ -222,8 +210,6 @@ class Lidar:
         ends[:, :M], ends[:, M:T], ends[:, T : T + M], ends[:, T + M :] = a[:, :, None], va, b[:, :, None], vb
         own = np.zeros((k, T, S))
         own[:, :M] = pad[:, :, None]
-        if circles.shape[1] > _CULL_CIRCLES_FROM:
-            circles = _near_circles(circles, origins, c.max_range)
         return _first_hits(ends, own, origins, us.conjugate(), self._beams, self._normals, circles, c.max_range)
 
     # ------------------------------------------------------------------ one world
@@ -261,11 +247,13 @@ class _Bound:
         self.seg_end = np.zeros((n_copies, 0), dtype=complex)
         self.seg_pad = np.zeros((n_copies, 0))
         self.circles = np.zeros((n_copies, 0, 3))
-        # near_segments' neighbour lists (Verlet lists): per copy, the sensors' origins when its list was made
-        # (NaN: make it at the next cast), its segments within the range + _SKIN of them (near first) and their count
+        # neighbour lists (Verlet lists): per copy, the sensors' origins when its lists were made (NaN: make
+        # them at the next cast), its segments and circles within the range + _SKIN of them (near first) and their counts
         self.near_at = np.full((n_copies, len(sensors)), np.nan, dtype=complex)
         self.near_order = np.zeros((n_copies, 0), dtype=int)
         self.near_count = np.zeros(n_copies, dtype=int)
+        self.near_circle_order = np.zeros((n_copies, 0), dtype=int)
+        self.near_circle_count = np.zeros(n_copies, dtype=int)
 
     def set_scene(self, copy: int, geometry: StaticGeometry) -> None:
         segs = geometry.segments[:, :, 0] + 1j * geometry.segments[:, :, 1]  # (M, 2) complex
@@ -279,6 +267,8 @@ class _Bound:
             self.near_at[:] = np.nan  # every list is made again
         if C > self.circles.shape[1]:
             self.circles = np.pad(self.circles, ((0, 0), (0, C - self.circles.shape[1]), (0, 0)), constant_values=np.nan)
+            self.near_circle_order = np.zeros((self.n_copies, C), dtype=int)
+            self.near_at[:] = np.nan
         self.seg_start[copy], self.seg_end[copy], self.seg_pad[copy] = 0.0, 0.0, np.nan
         self.seg_start[copy, :M], self.seg_end[copy, :M], self.seg_pad[copy, :M] = segs[:, 0], segs[:, 1], 0.0
         self.circles[copy] = np.nan
@@ -301,20 +291,26 @@ class _Bound:
 
     def update_lists(self, origins: np.ndarray, ids: np.ndarray, max_range: float) -> None:
         """Bring the neighbour lists of the copies ``ids`` up to date for sensors at ``origins`` (k, S): a
-        copy's list holds the scene segments within ``max_range`` + ``_SKIN`` of its sensors where it was
-        made, so it is made again once a sensor has moved more than ``_SKIN`` from there (until then every
-        segment within ``max_range`` of a sensor is on it)."""
+        copy's lists hold the scene segments and circles within ``max_range`` + ``_SKIN`` of its sensors
+        where they were made, so they are made again once a sensor has moved more than ``_SKIN`` from
+        there (until then every segment and circle within ``max_range`` of a sensor is on them)."""
         moved = ~(np.abs(origins - self.near_at[ids]) <= _SKIN).all(axis=1)  # (NaN: no list yet)
         if not moved.any():
             return
         ids, origins = ids[moved], origins[moved]
+        circles = self.circles[ids]
+        # (sensors on an outer axis; fmin: minimum's reduction runs ~4x slower over the NaN padding, which is NaN for every sensor alike)
+        gap = np.fmin.reduce(np.abs(circles[:, None, :, 0] + 1j * circles[:, None, :, 1] - origins[:, :, None]), axis=1) - circles[:, :, 2]
+        near = gap <= max_range + _SKIN  # (NaN padding is never near)
+        self.near_circle_order[ids] = np.argsort(~near, axis=1, kind="stable")
+        self.near_circle_count[ids] = near.sum(axis=1)
         a, b, pad = self.seg_start[ids], self.seg_end[ids], self.seg_pad[ids]
         ab = b[:, None, :] - a[:, None, :]
         rel = origins[:, :, None] - a[:, None, :]  # (k, S, M): sensors on an outer axis (reduced over cheaply)
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.clip((rel * ab.conjugate()).real / (ab * ab.conjugate()).real, 0.0, 1.0)
         dist = np.abs(rel - t * ab)
-        near = np.fmin.reduce(dist, axis=1) <= max_range + _SKIN  # (NaN for every sensor alike on padding: fmin, as in _near_circles)
+        near = np.fmin.reduce(dist, axis=1) <= max_range + _SKIN  # (NaN for every sensor alike on padding: fmin, as above)
         near &= pad == 0.0
         self.near_order[ids] = np.argsort(~near, axis=1, kind="stable")  # (near first)
         self.near_count[ids] = near.sum(axis=1)
@@ -332,3 +328,13 @@ class _Bound:
         packed = np.where(np.arange(Mn)[None, :] < count[:, None], 0.0, np.nan)
         each = ids[:, None]
         return self.seg_start[each, order], self.seg_end[each, order], packed
+
+    def near_circles(self, rows) -> np.ndarray:
+        """The circles (k, Cn, 3) on the neighbour lists of the copies ``rows``, packed to the most of any
+        of them (NaN rows: padding)."""
+        ids = np.arange(self.n_copies)[rows]
+        count = self.near_circle_count[ids]
+        Cn = int(count.max()) if len(count) else 0
+        out = self.circles[ids[:, None], self.near_circle_order[ids, :Cn]]
+        out[np.arange(Cn)[None, :] >= count[:, None]] = np.nan
+        return out

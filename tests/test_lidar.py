@@ -198,16 +198,19 @@ def test_a_single_circle_in_many_copies_is_seen():
 
 
 def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch):
-    """Scenes with more segments than the lidar casts against unculled: the per-copy neighbour lists,
+    """Scenes with more segments and circles than the lidar casts against unculled: the per-copy neighbour lists,
     kept while the sensors move less than their skin and made again after, give at every step of a long
     drive through the scene the ranges of casting against every segment."""
     from fleet_env import sensors as sm
 
     rng = np.random.default_rng(5)
     K, n = 3, 3
-    worlds = [World(Scene(obstacles=tuple(Box((float(x), float(y)), (1.5, 1.0), float(rng.uniform(0, 3))) for x, y in rng.uniform([-5, -12], [80, 12], (20, 2)))), P)
-              for _ in range(K)]
-    assert len(worlds[0].geometry.segments) > sm._CULL_FROM
+    def obstacles():
+        boxes = [Box((float(x), float(y)), (1.5, 1.0), float(rng.uniform(0, 3))) for x, y in rng.uniform([-5, -12], [80, 12], (20, 2))]
+        return tuple(boxes + [Circle((float(x), float(y)), 0.8) for x, y in rng.uniform([-5, -12], [80, 12], (8, 2))])
+
+    worlds = [World(Scene(obstacles=obstacles()), P) for _ in range(K)]
+    assert len(worlds[0].geometry.segments) > sm._CULL_FROM and len(worlds[0].geometry.circles) > sm._CULL_CIRCLES_FROM
 
     def bound():
         lidar = Lidar(LidarConfig(n_beams=16, max_range=10.0))
@@ -228,6 +231,7 @@ def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch)
         made += int((culled._bound.near_at != before).any(axis=1).sum())
         with monkeypatch.context() as m:
             m.setattr(sm, "_CULL_FROM", 10**9)
+            m.setattr(sm, "_CULL_CIRCLES_FROM", 10**9)
             np.testing.assert_array_equal(got, bound().measure(z, u, None, None))
     assert (got < 10.0).any()
     assert 3 * K < made < 300 * K // 2  # the lists were made again as the sensors moved, and kept in between
