@@ -206,13 +206,13 @@ def test_records_extended_together_equal_each_record_alone():
         store.extend(np.zeros(K), [0.1, 0.1, 0.1, -0.1, 0.1])
 
 
-def test_queries_over_many_copies_bisect_to_what_each_copy_finds():
-    """Enough copies for the batched bisection: every copy's poses and curvatures at arc lengths along
+def test_queries_over_many_copies_find_what_each_copy_finds():
+    """Enough copies for the batched search: every copy's poses and curvatures at arc lengths along
     and behind its record, exactly what a query of that copy alone gives (its own search)."""
     from fleet_env.formation.trajectory import Trajectories
 
     rng = np.random.default_rng(8)
-    K = Trajectories._BISECT_FROM + 9
+    K = Trajectories._BATCH_FROM + 9
     store = Trajectories(K, capacity=8)
     for c in range(K):
         store.reset(c, rng.uniform(-5, 5, 3), prefill=5.0, keep=float(rng.uniform(3.0, 30.0)))
@@ -220,6 +220,7 @@ def test_queries_over_many_copies_bisect_to_what_each_copy_finds():
         store.extend(rng.choice([0.0, 0.15, -0.1], K), rng.uniform(0.0, 0.4, K))
     s = store.s_head[:, None] - rng.uniform(0.0, 40.0, (K, 30))
     s[:, 0] = store.s_head  # at the head itself
+    s[:, 1] = store.s0[np.arange(K), store.hi - 1]  # exactly at a segment's start
     pose, kappa = store.query(s)
     for c in range(K):
         p1, k1 = store.query(s[c : c + 1], np.array([c]))

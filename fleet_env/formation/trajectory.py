@@ -131,21 +131,24 @@ class Trajectories:
         out[..., 0], out[..., 1], out[..., 2] = arc_pose(row[..., 0], row[..., 1], row[..., 2], kappa, s - self.s0.reshape(-1)[flat])
         return out, kappa
 
-    _BISECT_FROM = 16  # copies from which one bisection over all of them beats a search per copy
+    _BATCH_FROM = 16  # copies from which one search over all of them beats a search per copy
 
     def _search(self, ids: np.ndarray, hi: np.ndarray, s: np.ndarray) -> np.ndarray:
         """For each query s[j, q]: how many of copy ids[j]'s segment starts (its first hi[j] rows, sorted)
         are <= it (``searchsorted(..., side="right")``), (k, Q)."""
-        if len(ids) < self._BISECT_FROM:
+        if len(ids) < self._BATCH_FROM:
             return np.stack([np.searchsorted(self.s0[c, :n], s[j], side="right") for j, (c, n) in enumerate(zip(ids.tolist(), hi.tolist()))]) if len(ids) else np.zeros(s.shape, dtype=int)
-        starts, L = self.s0.reshape(-1), self.s0.shape[1]
-        base = (ids * L)[:, None]
-        below, above = np.zeros(s.shape, dtype=int), np.broadcast_to(hi[:, None], s.shape)
-        for _ in range(int(L).bit_length()):  # bisection on every copy's rows at once
-            mid = (below + above) >> 1
-            right = (starts[base + np.minimum(mid, L - 1)] <= s) & (below < above)
-            below, above = np.where(right, mid + 1, below), np.where(right | (below >= above), above, mid)
-        return below
+        # one search over every copy's rows at once, ordered by (copy, segment start) as complex numbers
+        # (numpy orders them by the real part, then the imaginary): the rows past hi hold inf, never <= s
+        K, L = self.s0.shape
+        key = getattr(self, "_key", None)
+        if key is None or key.shape != (K, L):
+            key = self._key = np.empty((K, L), dtype=complex)
+            key.real = np.arange(K)[:, None]
+        key.imag = self.s0
+        q = np.empty(s.shape, dtype=complex)
+        q.real, q.imag = ids[:, None], s
+        return np.searchsorted(key.reshape(-1), q.reshape(-1), side="right").reshape(s.shape) - (ids * L)[:, None]
 
     def segments(self, c: int) -> np.ndarray:
         """Copy ``c``'s stored segments (M, 5): columns s, x, y, theta, kappa (a copy)."""
