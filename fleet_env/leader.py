@@ -19,7 +19,8 @@ Each step the leader
    and the episode's ``deadline``.
 
 :class:`Leaders` steps the leaders of K copies together on arrays (waypoints, progress, limits, avoidance,
-the decisions to reconfigure); a running SFR is its copy's own object. :class:`Leader` is one copy's view
+the decisions to reconfigure); a running SFR is its copy's own object, and all running ones advance together
+(:func:`fleet_env.formation.step_all`, :func:`step_scales`). :class:`Leader` is one copy's view
 (or a leader of its own).
 
 The SFR runs on a scaled clock (:class:`fleet_env.formation.Reconfiguration`, :class:`TimeScale`): it
@@ -229,7 +230,8 @@ class Leaders:
 
     State in arrays: waypoint index, route progress, done, the formation F with its rate F', F'' and the
     formation it changes to (K, N, 2), ``reconfiguring`` (K,), the avoidance selector's memory. Each copy's
-    running SFR (rare) is its plan's Python object. All copies share one vehicle model and one step.
+    running SFR is its plan's Python object (the running ones are stepped together, :meth:`_scale`). All
+    copies share one vehicle model and one step.
 
     A one-copy engine on a fixed layout replays these arrays from a tape (:mod:`fleet_env.tape`): a new
     array that changes during an episode and is read outside this class goes into
