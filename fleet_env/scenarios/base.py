@@ -162,17 +162,27 @@ def _certified(A: bytes, n: int, F_from: bytes, F_to: bytes, d_min: float) -> fm
 def check_formation(F, name: str, vehicle: VehicleParams, d_min: float, min_leader_speed: float) -> None:
     """Raise ValueError if formation ``F`` is infeasible: targets (or a target and the leader, at (0, 0))
     closer than d_min, or lateral offsets so large that the leader bound of eq. (29) falls below
-    ``min_leader_speed``."""
+    ``min_leader_speed`` (the verdict is cached: random layouts draw their formations from a few)."""
+    F = np.ascontiguousarray(F, dtype=float)
+    problem = _formation_problem(F.tobytes(), F.shape, str(name), float(vehicle.v_max), float(vehicle.r_c_min), float(d_min), float(min_leader_speed))
+    if problem is not None:
+        raise ValueError(problem)
+
+
+@functools.lru_cache(maxsize=1024)
+def _formation_problem(f_bytes: bytes, shape: tuple, name: str, v_max: float, r_c_min: float, d_min: float, min_leader_speed: float) -> str | None:
+    F = np.frombuffer(f_bytes, dtype=float).reshape(shape)
     d, pair = fm.min_pair(F)
     if d < d_min:
-        raise ValueError(f"formation {name!r} is infeasible: targets {pair} are {d:.2f} m apart < d_T_min = {d_min} m")
+        return f"formation {name!r} is infeasible: targets {pair} are {d:.2f} m apart < d_T_min = {d_min} m"
     to_leader = np.hypot(F[:, 0], F[:, 1])
     if to_leader.min() < d_min:
         i = int(np.argmin(to_leader))
-        raise ValueError(f"formation {name!r} is infeasible: target {i} is {to_leader[i]:.2f} m from the leader < d_T_min")
-    lim = fm.leader_limits(F, vehicle.v_max, vehicle.r_c_min)
+        return f"formation {name!r} is infeasible: target {i} is {to_leader[i]:.2f} m from the leader < d_T_min"
+    lim = fm.leader_limits(F, v_max, r_c_min)
     if lim.v_max < min_leader_speed:
-        raise ValueError(
+        return (
             f"formation {name!r} is infeasible for the vehicle limits: l_m = {lim.l_m:.2f} m gives a leader bound "
             f"v_L_max = {lim.v_max:.2f} m/s (eq. (29)) < min_leader_speed = {min_leader_speed} m/s"
         )
+    return None
