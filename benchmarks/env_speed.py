@@ -4,7 +4,8 @@
   random actions;
 * ``fleet_env.vector_env`` on ``random`` with 3 followers at 32 and 256 copies against VMAS ``navigation``
   with 3 agents at 32 and 256 envs on the CPU with one torch thread, random actions;
-* the expert (oracle) on one env and on 256 copies (the batched expert).
+* the expert (oracle) on one env and on 256 copies (the batched expert);
+* ``--groups random1``: one env on ``random`` with 3 followers (no tape: its leader runs live), random actions.
 
 Each figure is the median over ``--repeats`` windows (with the slowest and the fastest): timings on a shared
 machine vary from run to run, and noise only ever adds time. fleet_env and its peer take turns window by
@@ -46,11 +47,12 @@ def windows(steps, seconds: float, repeats: int) -> list[tuple[float, float, flo
     return [(float(np.median(r)), min(r), max(r)) for r in rates]
 
 
-def fleet_single(policy: str | None):
-    env = fleet_env.parallel_env("paper")
+def fleet_single(policy: str | None, scenario: str = "paper", **options):
+    env = fleet_env.parallel_env(scenario, **options)
     pol = None if policy is None else make_policy(policy, env)
     rng = np.random.default_rng(0)
-    state = {"obs": None, "infos": None, "block": rng.uniform(-1, 1, (1000, 2, 2)).astype(np.float32), "k": 0}
+    N = len(env.possible_agents)
+    state = {"obs": None, "infos": None, "block": rng.uniform(-1, 1, (1000, N, 2)).astype(np.float32), "k": 0}
 
     def step():
         if not env.agents:
@@ -59,7 +61,7 @@ def fleet_single(policy: str | None):
                 pol.reset()
         if pol is None:
             if state["k"] == 1000:
-                state["block"], state["k"] = rng.uniform(-1, 1, (1000, 2, 2)).astype(np.float32), 0
+                state["block"], state["k"] = rng.uniform(-1, 1, (1000, N, 2)).astype(np.float32), 0
             actions = {a: state["block"][state["k"], j] for j, a in enumerate(env.agents)}
             state["k"] += 1
         else:
@@ -148,6 +150,7 @@ def main() -> None:
                       ("VMAS navigation 3 agents, 256 envs, CPU, 1 thread", lambda: vmas_vector(256))],
         "expert": [("fleet_env parallel_env paper, expert (oracle)", lambda: fleet_single("expert"))],
         "fleet": [("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None))],  # (no peer)
+        "random1": [("fleet_env parallel_env random (3 followers), random", lambda: fleet_single(None, "random", scenario_options={"n_followers": 3}))],
         "expert256": [("fleet_env vector_env random N=3, 256 copies, expert", lambda: fleet_vector(256, "expert"))],
     }
     print(f"(each system runs {args.warmup:g} s before it is timed)")
