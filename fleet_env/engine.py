@@ -433,7 +433,7 @@ class Engine:
         ellipses = frames_batch(self._ell_centre[sel], self._ell_shape[sel], zf, pose[:, 1:, 2], rot)
         pad = np.arange(ellipses.shape[2]) >= self.n_obstacles[sel][:, None]
         if pad.any():  # rows past a copy's obstacles: zeros
-            np.copyto(ellipses, 0.0, where=pad[:, None, :, None])
+            ellipses.transpose(0, 2, 1, 3)[pad] = 0.0  # (a mask over (copy, obstacle): faster than a broadcast where)
         tv = np.empty((k, V - 1, 2))
         tv[..., 0], tv[..., 1] = self.target_v[sel], self.target_omega[sel]
         cmd = np.empty((k, V - 1, 2))
