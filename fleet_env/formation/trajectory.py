@@ -31,7 +31,7 @@ class Trajectories:
 
     def __init__(self, n_copies: int, capacity: int = 64):
         K, L = int(n_copies), int(capacity)
-        self.s0 = np.full((K, L), np.inf)  # segment starts; inf past the last row
+        self._keys(np.full((K, L), np.inf))  # segment starts s0; inf past the last row
         self.rows = np.zeros((K, L, 4))  # x, y, theta, kappa at each start
         self.lo = np.zeros(K, dtype=int)
         self.hi = np.zeros(K, dtype=int)
@@ -100,7 +100,7 @@ class Trajectories:
         """Copy ``c``'s rows moved to the front (or every copy's arrays doubled); its new ``hi``."""
         lo, hi = int(self.lo[c]), int(self.hi[c])
         if lo == 0:  # full of live rows: double the capacity of every copy
-            self.s0 = np.concatenate([self.s0, np.full_like(self.s0, np.inf)], axis=1)
+            self._keys(np.concatenate([self.s0, np.full_like(self.s0, np.inf)], axis=1))
             self.rows = np.concatenate([self.rows, np.zeros_like(self.rows)], axis=1)
             return hi
         n = hi - lo
@@ -108,6 +108,23 @@ class Trajectories:
         self.s0[c, n:] = np.inf
         self.lo[c], self.hi[c] = 0, n
         return n
+
+    def _keys(self, s0: np.ndarray) -> None:
+        """Store the segment starts ``s0`` (K, L) as the imaginary parts of complex keys (copy index + i s0),
+        ``self.s0`` a view of them: :meth:`_search` searches all copies' rows at once in that order."""
+        K, L = s0.shape
+        self._key = np.empty((K, L), dtype=complex)
+        self._key.real, self._key.imag = np.arange(K)[:, None], s0
+        self.s0 = self._key.imag
+
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        del state["s0"]  # (a view of the keys: made again on unpickling)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self.s0 = self._key.imag
 
     # --------------------------------------------------------------- queries
     def query(self, s, copies=None) -> tuple[np.ndarray, np.ndarray]:
@@ -140,15 +157,10 @@ class Trajectories:
             return np.stack([np.searchsorted(self.s0[c, :n], s[j], side="right") for j, (c, n) in enumerate(zip(ids.tolist(), hi.tolist()))]) if len(ids) else np.zeros(s.shape, dtype=int)
         # one search over every copy's rows at once, ordered by (copy, segment start) as complex numbers
         # (numpy orders them by the real part, then the imaginary): the rows past hi hold inf, never <= s
-        K, L = self.s0.shape
-        key = getattr(self, "_key", None)
-        if key is None or key.shape != (K, L):
-            key = self._key = np.empty((K, L), dtype=complex)
-            key.real = np.arange(K)[:, None]
-        key.imag = self.s0
+        L = self.s0.shape[1]
         q = np.empty(s.shape, dtype=complex)
         q.real, q.imag = ids[:, None], s
-        return np.searchsorted(key.reshape(-1), q.reshape(-1), side="right").reshape(s.shape) - (ids * L)[:, None]
+        return np.searchsorted(self._key.reshape(-1), q.reshape(-1), side="right").reshape(s.shape) - (ids * L)[:, None]
 
     def segments(self, c: int) -> np.ndarray:
         """Copy ``c``'s stored segments (M, 5): columns s, x, y, theta, kappa (a copy)."""
