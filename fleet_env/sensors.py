@@ -180,10 +180,11 @@ class Lidar:
         cull = bd.seg_start.shape[1] > _CULL_FROM, bd.circles.shape[1] > _CULL_CIRCLES_FROM
         if any(cull):
             bd.update_lists(origins, ids, self.config.max_range)
+        va, vb = bd.facing_edges(z, u, origins)  # (every copy's at once: elementwise, then cast in chunks)
         with np.errstate(divide="ignore", invalid="ignore"):  # (_first_hits divides by zero for beams along a segment)
             for s in range(0, k, _CHUNK):
                 part = slice(s, s + _CHUNK)
-                out[part] = self._cast(z[part], u[part], us[part], origins[part], part if copies is None else ids[part], cull)
+                out[part] = self._cast(va[part], vb[part], us[part], origins[part], part if copies is None else ids[part], cull)
         c = self.config
         if c.noise_std > 0.0:
             for j, copy in enumerate(ids.tolist()):
@@ -193,10 +194,11 @@ class Lidar:
                 out[j] = np.clip(out[j] + rng.normal(0.0, c.noise_std, out[j].shape), 0.0, c.max_range)
         return out
 
-    def _cast(self, z, u, us, origins, rows, cull: tuple[bool, bool]) -> np.ndarray:
+    def _cast(self, va, vb, us, origins, rows, cull: tuple[bool, bool]) -> np.ndarray:
         """Noise-free ranges of the copies ``rows`` (a slice of all copies, or an index array): the scene's
         segments and circles (those on the neighbour lists where ``cull`` says so) and, for each sensor,
-        the two edges of every other vehicle's footprint that can face it (:meth:`_Bound.facing_edges`)."""
+        the two edges of every other vehicle's footprint that can face it, from ``va`` to ``vb``
+        (:meth:`_Bound.facing_edges`)."""
         bd, c = self._bound, self.config
         circles = bd.near_circles(rows) if cull[1] else bd.circles[rows]
         if cull[0]:
@@ -204,7 +206,6 @@ class Lidar:
         else:
             a, b, pad = bd.seg_start[rows], bd.seg_end[rows], bd.seg_pad[rows]
         k, M, S = len(a), a.shape[1], len(bd.sensors)
-        va, vb = bd.facing_edges(z, u, origins)
         T = M + va.shape[1]
         ends = np.empty((k, 2 * T, S), dtype=complex)
         ends[:, :M], ends[:, M:T], ends[:, T : T + M], ends[:, T + M :] = a[:, :, None], va, b[:, :, None], vb
