@@ -85,21 +85,26 @@ class TimeScale:
 
 def step_scales(scales, dt: float, unscaled_rate: np.ndarray, v_leader: np.ndarray) -> None:
     """Advance each TimeScale of ``scales`` by ``dt`` [s], with its SFR's unscaled rates (k, N, 2) and
-    its leader's speed (k,), all at once."""
+    its leader's speed (k,), all at once. (Each min / max is an ``np.where`` that picks as Python's
+    ``min(a, b)`` / ``max(a, b)`` do, b only if strictly smaller / larger: the same zeros' signs and
+    NaN handling as the scalar rule.)"""
     max_rate = np.array([s.max_rate for s in scales])
     sigma, rate = np.array([s.sigma for s in scales]), np.array([s.rate for s in scales])
     fastest = np.abs(unscaled_rate).max(axis=(1, 2))
     still = fastest == 0.0
     with np.errstate(divide="ignore", invalid="ignore"):  # (where np.where drops the quotient)
-        goal = np.where(still, SIGMA_MAX, np.minimum(SIGMA_MAX, RATE_FRACTION * max_rate / fastest))
+        wanted = RATE_FRACTION * max_rate / fastest
+        goal = np.where(still, SIGMA_MAX, np.where(wanted < SIGMA_MAX, wanted, SIGMA_MAX))
         w = SCALE_BANDWIDTH
         rate = rate + (w * w * (goal - sigma) - 2.0 * w * rate) * dt
-        sigma = np.maximum(0.0, sigma + rate * dt)
+        sigma = sigma + rate * dt
+        sigma = np.where(sigma > 0.0, sigma, 0.0)
         hard = np.where(still, math.inf, max_rate / fastest)  # the design bound itself
         back = -unscaled_rate[:, :, 0].min(axis=1)
-        hard = np.where(back > 0.0, np.minimum(hard, np.maximum(v_leader, 0.0) / back), hard)
+        ahead = np.where(v_leader < 0.0, 0.0, v_leader) / back  # (max(v_leader, 0.0))
+        hard = np.where(back > 0.0, np.where(ahead < hard, ahead, hard), hard)
     over = sigma > hard
-    sigma, rate = np.where(over, hard, sigma), np.where(over, np.minimum(rate, 0.0), rate)
+    sigma, rate = np.where(over, hard, sigma), np.where(over, np.where(0.0 < rate, 0.0, rate), rate)
     for s, sg, r in zip(scales, sigma.tolist(), rate.tolist()):
         s.sigma, s.rate = sg, r
 
@@ -230,8 +235,9 @@ class Leaders:
 
     State in arrays: waypoint index, route progress, done, the formation F with its rate F', F'' and the
     formation it changes to (K, N, 2), ``reconfiguring`` (K,), the avoidance selector's memory. Each copy's
-    running SFR is its plan's Python object (the running ones are stepped together, :meth:`_scale`). All
-    copies share one vehicle model and one step.
+    running SFR is its plan's Python object; the running ones advance together (:func:`fleet_env.formation.step_all`),
+    and their time scales, rates and accelerations are set together (:meth:`_scale`). All copies share one
+    vehicle model and one step.
 
     A one-copy engine on a fixed layout replays these arrays from a tape (:mod:`fleet_env.tape`): a new
     array that changes during an episode and is read outside this class goes into

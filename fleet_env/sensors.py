@@ -93,7 +93,9 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     hit needs t >= 0. Ray t d meets the circle of centre c and radius r at t = b - sqrt(b^2 - |c|^2 +
     r^2), b = c . d, for a sensor outside it (|c| >= r). Hits beyond ``max_range`` need no test: the final
     minimum with it drops them. The (copy, primitive, sensor, beam) layout reduces over primitives on an
-    outer axis (several times cheaper than over the last).
+    outer axis (several times cheaper than over the last). A beam along a segment's line divides by zero
+    (inf or NaN, never a hit): call it under ``np.errstate(divide="ignore", invalid="ignore")``, as
+    :meth:`Lidar.measure` does.
     """
     k, S, B = origins.shape[0], origins.shape[1], beams.shape[1]
     T = ends.shape[1] // 2

@@ -161,3 +161,43 @@ def test_paper_formations_clear_d_min_on_every_turn():
     lim = fm.leader_limits(list(sc.formations.values()), sc.vehicle.v_max, sc.vehicle.r_c_min)
     c = curved_clearance(scenario_formations(sc.formations, sc.matrices), lim.kappa_max)
     assert c.distance >= sc.d_min
+
+
+def _time_scale_rule(ts, dt, unscaled_rate, v_leader):
+    """The scalar TimeScale step as written before the batched one (frozen here as the reference)."""
+    from fleet_env.leader import RATE_FRACTION, SCALE_BANDWIDTH, SIGMA_MAX
+
+    fastest = float(np.max(np.abs(unscaled_rate)))
+    goal = SIGMA_MAX if fastest == 0.0 else min(SIGMA_MAX, RATE_FRACTION * ts.max_rate / fastest)
+    w = SCALE_BANDWIDTH
+    ts.rate += (w * w * (goal - ts.sigma) - 2.0 * w * ts.rate) * dt
+    ts.sigma = max(0.0, ts.sigma + ts.rate * dt)
+    hard = math.inf if fastest == 0.0 else ts.max_rate / fastest
+    back = float(np.max(-unscaled_rate[:, 0]))
+    if back > 0.0:
+        hard = min(hard, max(v_leader, 0.0) / back)
+    if ts.sigma > hard:
+        ts.sigma, ts.rate = hard, min(ts.rate, 0.0)
+
+
+def test_step_scales_is_the_scalar_rule_bit_for_bit():
+    """A batch of time scales stepped together (zeros of both signs, tiny and large values, rates
+    that stand still, leaders at rest or backing) lands every sigma and sigma' on the scalar rule's bits."""
+    from fleet_env.leader import TimeScale, step_scales
+
+    rng = np.random.default_rng(4)
+    special = [0.0, -0.0, 1e-300, -1e-300, 0.3, -0.3, 2.0]
+    k = 600
+    rates = rng.choice(special + list(rng.normal(size=8)), size=(k, 3, 2))
+    v = rng.choice(special + [1.5], size=k)
+    batch, alone = [TimeScale(0.7) for _ in range(k)], [TimeScale(0.7) for _ in range(k)]
+    for a, b, sg, r in zip(batch, alone, rng.choice(special + [5.0, 12.0], size=k), rng.choice(special + [0.5, -0.5], size=k)):
+        a.sigma = b.sigma = float(sg)
+        a.rate = b.rate = float(r)
+    for _ in range(3):
+        step_scales(batch, 0.1, rates, v)
+        for b, U, vl in zip(alone, rates, v.tolist()):
+            _time_scale_rule(b, 0.1, U, vl)
+        got = np.array([[a.sigma, a.rate] for a in batch])
+        want = np.array([[b.sigma, b.rate] for b in alone])
+        np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))

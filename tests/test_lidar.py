@@ -198,18 +198,21 @@ def test_a_single_circle_in_many_copies_is_seen():
 
 
 def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch):
-    """Scenes with more segments and circles than the lidar casts against unculled: the per-copy neighbour lists,
-    kept while the sensors move less than their skin and made again after, give at every step of a long
-    drive through the scene the ranges of casting against every segment."""
+    """Scenes with more segments and circles than the lidar casts against unculled, more copies than one
+    chunk: the per-copy neighbour lists, kept while the sensors move less than their skin and made again
+    after, give the ranges of casting against every segment and circle at every step of a long drive
+    through the scenes, also for subsets of copies, after a copy gets a new scene, and after a scene
+    with more segments than any before grows every copy's padding."""
     from fleet_env import sensors as sm
 
     rng = np.random.default_rng(5)
-    K, n = 3, 3
-    def obstacles():
-        boxes = [Box((float(x), float(y)), (1.5, 1.0), float(rng.uniform(0, 3))) for x, y in rng.uniform([-5, -12], [80, 12], (20, 2))]
-        return tuple(boxes + [Circle((float(x), float(y)), 0.8) for x, y in rng.uniform([-5, -12], [80, 12], (8, 2))])
+    K, n = sm._CHUNK + 3, 3
 
-    worlds = [World(Scene(obstacles=obstacles()), P) for _ in range(K)]
+    def scene(boxes=20):
+        obstacles = [Box((float(x), float(y)), (1.5, 1.0), float(rng.uniform(0, 3))) for x, y in rng.uniform([-5, -12], [80, 12], (boxes, 2))]
+        return World(Scene(obstacles=tuple(obstacles + [Circle((float(x), float(y)), 0.8) for x, y in rng.uniform([-5, -12], [80, 12], (8, 2))])), P)
+
+    worlds = [scene() for _ in range(K)]
     assert len(worlds[0].geometry.segments) > sm._CULL_FROM and len(worlds[0].geometry.circles) > sm._CULL_CIRCLES_FROM
 
     def bound():
@@ -220,18 +223,27 @@ def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch)
         return lidar
 
     culled = bound()
-    z = np.array([[-20.0 + 2j * c, -23.0 + (2 * c + 3) * 1j, -23.0 + (2 * c - 3) * 1j] for c in range(K)])
+    z = np.array([[-20.0 + 2j * (c % 7), -23.0 + (2 * (c % 7) + 3) * 1j, -23.0 + (2 * (c % 7) - 3) * 1j] for c in range(K)])
     u = np.ones((K, n), dtype=complex)
     made = 0
-    for _ in range(300):
+    some = np.array([K - 1, 2, sm._CHUNK, 0])
+    for step in range(120):
         z = z + 0.35 * u  # ahead through the boxes, turning a little (the lidar alone: no physics)
         u = u * np.exp(1j * rng.uniform(-0.05, 0.05, u.shape))
+        if step == 40:
+            worlds[1] = scene()  # a copy reset onto a new scene
+            culled.set_scene(1, worlds[1].geometry)
+        if step == 80:
+            worlds[2] = scene(boxes=30)  # more segments than any scene before: every copy's padding grows
+            culled.set_scene(2, worlds[2].geometry)
         before = culled._bound.near_at.copy()
-        got = culled.measure(z, u, None, None)
+        rows = some if step % 5 == 0 else None
+        got = culled.measure(z, u, None, None) if rows is None else culled.measure(z[rows], u[rows], rows, None)
         made += int((culled._bound.near_at != before).any(axis=1).sum())
         with monkeypatch.context() as m:
             m.setattr(sm, "_CULL_FROM", 10**9)
             m.setattr(sm, "_CULL_CIRCLES_FROM", 10**9)
-            np.testing.assert_array_equal(got, bound().measure(z, u, None, None))
+            full = bound().measure(z, u, None, None)
+        np.testing.assert_array_equal(got, full if rows is None else full[rows])
     assert (got < 10.0).any()
-    assert 3 * K < made < 300 * K // 2  # the lists were made again as the sensors moved, and kept in between
+    assert 3 * K < made < 120 * K // 2  # the lists were made again as the sensors moved, and kept in between

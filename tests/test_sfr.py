@@ -83,8 +83,8 @@ def test_reconfiguration_steps_follow_the_closed_form_and_complete():
 
 def test_step_all_steps_each_reconfiguration_as_alone_and_as_the_closed_form():
     """A batch of reconfigurations of two sizes at speeds 0, 1, in the power series' reach and beyond
-    it, one already done: step_all gives each, bit for bit, what stepping it alone gives, and each error
-    follows E <- expm(A sigma dt) E."""
+    it, one already done: step_all gives each, bit for bit, what the per-object step gave (tensordot of
+    the series, then phi @ E, frozen below), and each error follows E <- expm(A sigma dt) E."""
     A3 = fm.reconfiguration_matrix([-0.3, -0.4, -0.5], {(0, 1): 0.1, (1, 2): -0.2})
     TRI3, LINE3 = fm.triangle(3), fm.line(3)
 
@@ -94,12 +94,29 @@ def test_step_all_steps_each_reconfiguration_as_alone_and_as_the_closed_form():
         rs.append(fm.Reconfiguration(A, LINE, LINE, speed=1.0))  # done from the start
         return rs
 
+    def one_at_a_time(r, dt):  # the per-object step as written before step_all (frozen as the reference)
+        from fleet_env.formation.sfr import _series, _transition
+
+        r.elapsed += dt
+        if not r.done and r.speed > 0.0:
+            series, norm = _series(r.A.tobytes(), len(r.A), dt)
+            if r.speed * norm > 2.0:
+                phi = expm(r.A * (dt * r.speed))
+            elif r.speed == 1.0:
+                phi = _transition(r.A.tobytes(), len(r.A), dt)
+            else:
+                phi = np.tensordot(r.speed ** np.arange(len(series)), series.reshape(len(series), len(r.A), len(r.A)), 1)
+            r._set_error(phi @ r.E)
+            r.time += dt * r.speed
+            if r.done:
+                r._set_error(np.zeros_like(r.E))
+
     together, alone = batch(), batch()
     for _ in range(30):
         before = [r.E.copy() for r in together]
         fm.step_all(together, 0.1)
         for r in alone:
-            fm.step_all([r], 0.1)
+            one_at_a_time(r, 0.1)
         for r, a, E0 in zip(together, alone, before):
             np.testing.assert_array_equal(r.E, a.E)
             assert r.elapsed == a.elapsed and r.time == a.time

@@ -226,3 +226,14 @@ def test_queries_over_many_copies_find_what_each_copy_finds():
         p1, k1 = store.query(s[c : c + 1], np.array([c]))
         np.testing.assert_array_equal(pose[c], p1[0])
         np.testing.assert_array_equal(kappa[c], k1[0])
+    nan = s.copy()
+    nan[3, 4] = np.nan  # never another copy's row: rejected, naming the copy
+    with pytest.raises(ValueError, match="copy 3"):
+        store.query(nan)
+    import pickle
+
+    again = pickle.loads(pickle.dumps(store))  # the starts stay the search keys' view
+    again.extend(np.full(K, 0.05), np.full(K, 0.3))
+    store.extend(np.full(K, 0.05), np.full(K, 0.3))
+    for a, b in zip(again.query(s), store.query(s)):
+        np.testing.assert_array_equal(a, b)

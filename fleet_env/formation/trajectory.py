@@ -123,6 +123,12 @@ class Trajectories:
         return state
 
     def __setstate__(self, state):
+        if "_key" not in state:  # (pickled before the keys held the starts)
+            state = dict(state)
+            s0 = state.pop("s0")
+            self.__dict__.update(state)
+            self._keys(s0)
+            return
         self.__dict__.update(state)
         self.s0 = self._key.imag
 
@@ -133,10 +139,10 @@ class Trajectories:
         s = np.asarray(s, dtype=float)
         ids = np.arange(len(self.s0)) if copies is None else np.asarray(copies)
         s_head, lo, hi = self.s_head[ids], self.lo[ids], self.hi[ids]
-        ahead = s > s_head[:, None] + 1e-9
-        if ahead.any():
-            c, q = np.argwhere(ahead)[0]
-            raise ValueError(f"arc length {float(s[c, q])} lies ahead of the leader (s_head = {float(s_head[c])})")
+        bad = ~(s <= s_head[:, None] + 1e-9)  # ahead of the head, or NaN
+        if bad.any():
+            c, q = np.argwhere(bad)[0]
+            raise ValueError(f"arc length {float(s[c, q])} lies ahead of the leader or is not a number (copy {int(ids[c])}, s_head = {float(s_head[c])})")
         L = self.s0.shape[1]
         flat = self._search(ids, hi, s) + (ids * L - 1)[:, None]
         first = (ids * L + lo)[:, None]
