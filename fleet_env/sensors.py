@@ -122,8 +122,8 @@ def _first_hits(ends, own, origins, rot, beams, normals, circles, max_range):
     return np.minimum(best, float(max_range), out=best)
 
 
-_CULL_FROM = 24  # scene segments beyond this many are culled by distance before the ray casts
-_CULL_CIRCLES_FROM = 4  # ... and circles beyond this many (measured on 256 copies of random, 3 followers)
+_CULL_FROM = 24  # with more scene segments than this, each copy casts against those on its neighbour list
+_CULL_CIRCLES_FROM = 4  # ... and with more circles than this (measured on 256 copies of random, 3 followers)
 _SKIN = 2.0  # [m] a copy's neighbour lists of scene segments and circles serve until a sensor has moved this far
 _CHUNK = 64  # copies cast together (measured inside 256-copy steps of random: 64 at a time beat 32, 128 and 256)
 
