@@ -305,13 +305,9 @@ class Leaders:
         self._set_formation(c, sc.formations[sc.nominal].copy())
 
     def _set_formation(self, c: int, F: np.ndarray) -> None:
-        """Copy c's formation, with its SFR's (scaled) rate, acceleration and goal (zeros and F when none runs)."""
-        sfr = self.plans[c].sfr
-        self.F[c] = F
-        if sfr is None:
-            self.rate[c], self.accel[c], self.goal[c] = 0.0, 0.0, F
-        else:
-            self.rate[c], self.accel[c], self.goal[c] = sfr.rate, sfr.acceleration, sfr.F_to
+        """Copy c's formation F where no SFR runs: at rest (zero rate and acceleration), its own goal (a
+        running SFR's arrays are set by :meth:`_scale`)."""
+        self.F[c], self.rate[c], self.accel[c], self.goal[c] = F, 0.0, 0.0, F
 
     # ------------------------------------------------------------------ control
     def command(self, pose: np.ndarray, v_prev: np.ndarray, gamma_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -398,29 +394,15 @@ class Leaders:
             self._scale(running, v[running])
 
     def _scale(self, rows: np.ndarray, v: np.ndarray) -> None:
-        """The SFRs running in the copies ``rows`` (all of one size) set their time scales for the next
-        step from their leaders' speeds ``v`` (k,); their formations, rates f' = -sigma A E,
-        accelerations f'' = -sigma^2 A^2 E - sigma' A E and goals go into the arrays."""
+        """The SFRs running in the copies ``rows`` set their time scales for the next step from their
+        leaders' speeds ``v`` (k,); their formations, rates, accelerations and goals
+        (:func:`fleet_env.formation.motion_all`) go into the arrays."""
         plans = [self.plans[c] for c in rows.tolist()]
         sfrs = [p.sfr for p in plans]
-        A, E = np.stack([r.A for r in sfrs]), np.stack([r.E for r in sfrs])
-        unscaled = np.matmul(-A, E)  # f' at sigma = 1 (eq. (19)-(20)), as Reconfiguration.unscaled_rate
-        done = np.array([r.done for r in sfrs])
-        if done.any():
-            unscaled[done] = 0.0
-        step_scales([p.scale for p in plans], self.dt, unscaled, v)
-        for r, p, u in zip(sfrs, plans, unscaled):
+        step_scales([p.scale for p in plans], self.dt, fm.unscaled_rates(sfrs), v)
+        for r, p in zip(sfrs, plans):
             r.set_speed(p.scale.sigma, p.scale.rate)
-            r._rate = u
-        speed = np.array([r.speed for r in sfrs])[:, None, None]
-        square = np.array([r.speed**2 for r in sfrs])[:, None, None]
-        speed_rate = np.array([r.speed_rate for r in sfrs])[:, None, None]
-        AE = -unscaled
-        accel = -square * np.matmul(A, AE) - speed_rate * AE  # as Reconfiguration.acceleration
-        if done.any():
-            accel[done] = 0.0
-        F_to = np.stack([r.F_to for r in sfrs])
-        self.F[rows], self.rate[rows], self.accel[rows], self.goal[rows] = F_to - E, speed * unscaled, accel, F_to
+        self.F[rows], self.rate[rows], self.accel[rows], self.goal[rows] = fm.motion_all(sfrs)
 
     def _project(self, x: np.ndarray, y: np.ndarray) -> None:
         """Progress: the arc length of the closest point on route segments k .. k + 2 from the last one k

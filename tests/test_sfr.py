@@ -126,6 +126,34 @@ def test_step_all_steps_each_reconfiguration_as_alone_and_as_the_closed_form():
     np.testing.assert_array_equal(together[-1].E, 0.0)
 
 
+def test_motion_all_rates_and_accelerations_are_the_derivatives_of_the_formation():
+    """motion_all on a batch at several time scales sigma (and rates sigma'): f' is the central
+    difference of the formation F_to - E(t) with E(t) = expm(A int sigma) E0, f'' that of f'
+    (f' = -sigma A E, so f'' = -sigma^2 A^2 E - sigma' A E); a finished one is at rest."""
+    sfrs = [fm.Reconfiguration(A, TRI, LINE, speed=0.0) for _ in range(3)]
+    for r, (sg, sg_dot) in zip(sfrs, [(1.0, 0.0), (0.4, 0.3), (2.5, -0.8)]):
+        r.set_speed(sg, sg_dot)
+    F, rate, accel, goal = fm.motion_all(sfrs)
+    h = 1e-4
+    for r, f, f1, f2, g in zip(sfrs, F, rate, accel, goal):
+        sg, sg_dot = r.speed, r.speed_rate
+
+        def E_at(t):  # the clock advanced by int_0^t (sg + sg_dot s) ds
+            return expm(A * (sg * t + 0.5 * sg_dot * t * t)) @ r.E
+
+        def rate_at(t):
+            return -(sg + sg_dot * t) * (A @ E_at(t))
+
+        np.testing.assert_array_equal(f, LINE - r.E)
+        np.testing.assert_array_equal(g, LINE)
+        np.testing.assert_allclose(f1, -(E_at(h) - E_at(-h)) / (2 * h), atol=1e-7)
+        np.testing.assert_allclose(f2, (rate_at(h) - rate_at(-h)) / (2 * h), atol=1e-7)
+    done = fm.Reconfiguration(A, LINE, LINE, speed=1.0)
+    _, rate, accel, _ = fm.motion_all([done])
+    np.testing.assert_array_equal(rate, 0.0)
+    np.testing.assert_array_equal(accel, 0.0)
+
+
 def test_m12_for_the_fig9_gains():
     A9 = fm.reconfiguration_matrix([-0.5, -1.0], {(0, 1): -0.5})
     np.testing.assert_array_equal(A9, [[-0.5, -0.5], [0.5, -1.0]])

@@ -16,8 +16,10 @@ from fleet_env.formation.sfr import (
     pair_condition,
     propagate,
     reconfiguration_matrix,
+    motion_all,
     step_all,
     time_to_reach,
+    unscaled_rates,
     validate_matrix,
 )
 from fleet_env.formation.shapes import (
@@ -71,7 +73,9 @@ __all__ = [
     "pairwise_distances",
     "propagate",
     "reconfiguration_matrix",
+    "motion_all",
     "step_all",
+    "unscaled_rates",
     "batch_preview",
     "batch_targets",
     "target_poses",

@@ -191,23 +191,20 @@ class Reconfiguration:
 
     @property
     def unscaled_rate(self) -> np.ndarray:
-        """f' = -A E at sigma = 1 (eq. (19)-(20))."""
+        """f' = -A E at sigma = 1 (eq. (19)-(20)) (:func:`unscaled_rates` of this one)."""
         if self._rate is None:  # once per step (the leader's limits and the targets both read it)
-            self._rate = np.zeros_like(self.E) if self.done else formation_rate(self.A, self.E)
+            unscaled_rates([self])
         return self._rate
 
     @property
     def rate(self) -> np.ndarray:
-        """f' = -sigma A E [m/s], rows (h_i', l_i')."""
-        return self.speed * self.unscaled_rate
+        """f' = -sigma A E [m/s], rows (h_i', l_i') (:func:`motion_all` of this one)."""
+        return motion_all([self])[1][0]
 
     @property
     def acceleration(self) -> np.ndarray:
-        """f'' = -sigma^2 A^2 E - sigma' A E [m/s^2] (the derivative of :attr:`rate`)."""
-        if self.done:
-            return np.zeros_like(self.E)
-        AE = -self.unscaled_rate  # A E
-        return -(self.speed**2) * (self.A @ AE) - self.speed_rate * AE
+        """f'' = -sigma^2 A^2 E - sigma' A E [m/s^2] (the derivative of :attr:`rate`; :func:`motion_all`)."""
+        return motion_all([self])[2][0]
 
     def set_speed(self, sigma: float, rate: float = 0.0) -> None:
         """Set sigma >= 0 for the next step and its rate of change sigma' [1/s]."""
@@ -232,6 +229,34 @@ class Reconfiguration:
         """Advance by ``dt`` [s] on the scaled clock (:func:`step_all` with this one); the new formation."""
         step_all([self], dt)
         return self.formation
+
+
+def unscaled_rates(sfrs) -> np.ndarray:
+    """f' = -A E at sigma = 1 (eq. (19)-(20)) of each Reconfiguration of ``sfrs`` (all of one size), (k, N, 2):
+    one batched product (zeros for those done); each object keeps its row as its ``unscaled_rate``."""
+    U = np.matmul(-np.stack([r.A for r in sfrs]), np.stack([r.E for r in sfrs]))  # (-A) E, as formation_rate
+    for r, u in zip(sfrs, U):
+        if r.done:
+            u[:] = 0.0
+        r._rate = u
+    return U
+
+
+def motion_all(sfrs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The formations F_to - E, rates f' = -sigma A E, accelerations f'' = -sigma^2 A^2 E - sigma' A E
+    (zeros for those done) and goals F_to of the Reconfigurations ``sfrs`` (all of one size), each
+    (k, N, 2), at their current speeds sigma and sigma'."""
+    U = np.stack([r.unscaled_rate for r in sfrs])
+    speed = np.array([r.speed for r in sfrs])[:, None, None]
+    square = np.array([r.speed**2 for r in sfrs])[:, None, None]
+    speed_rate = np.array([r.speed_rate for r in sfrs])[:, None, None]
+    AE = -U  # A E
+    accel = -square * np.matmul(np.stack([r.A for r in sfrs]), AE) - speed_rate * AE
+    done = np.array([r.done for r in sfrs])
+    if done.any():
+        accel[done] = 0.0
+    F_to = np.stack([r.F_to for r in sfrs])
+    return F_to - np.stack([r.E for r in sfrs]), speed * U, accel, F_to
 
 
 def step_all(sfrs, dt: float) -> None:
