@@ -216,8 +216,8 @@ class Engine:
         v_cmd[:, 1:], g_cmd[:, 1:] = v_f, g_f
         v_cmd[:, 0], g_cmd[:, 0] = leader_cmd = self._leader_command()
         self.prev_v, self.prev_gamma = self.v, self.gamma
-        pose, v, gamma = vm.step(self.pose.reshape(-1, 3), self.v.ravel(), self.gamma.ravel(), v_cmd.ravel(), g_cmd.ravel(), p, dt)
-        pose, v, gamma = pose.reshape(K, V, 3), v.reshape(K, V), gamma.reshape(K, V)
+        v, gamma = vm.applied_commands(v_cmd, g_cmd, self.v, self.gamma, p, dt)  # (vm.step in its parts: the shapes are known)
+        pose = vm.advance(self.pose, v, gamma, p, dt)
         self.hit = np.zeros((K, V), dtype=bool)
         S = self._space_kind.SLOTS  # (a single env: its world's own Space)
         results = {g * S + j: r for g, sp in enumerate(self.spaces) for j, r in sp.move(pose[g * S : (g + 1) * S], v[g * S : (g + 1) * S], gamma[g * S : (g + 1) * S]).items()}

@@ -134,7 +134,7 @@ def arc_pose(x, y, theta, kappa, ds):
     safe = np.where(half == 0.0, 1e-300, half)  # sin(h) / h with h = 1e-300 at 0: exactly 1 (np.sinc's trick)
     chord = ds * (np.sin(safe) / safe)
     heading = theta + half
-    return x + chord * np.cos(heading), y + chord * np.sin(heading), wrap_angle(heading + half)
+    return x + chord * np.cos(heading), y + chord * np.sin(heading), (heading + half + math.pi) % (2.0 * math.pi) - math.pi  # (wrap_angle's)
 
 
 def curvature(gamma, wheelbase: float):
@@ -181,17 +181,31 @@ def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: 
     if not dt > 0.0:
         _positive("dt", dt)
     n = len(pose)
-    v, gamma = clip_commands(v_cmd, gamma_cmd, params)
-    if params.actuator.active:
-        v, gamma = apply_actuator_limits(v, gamma, v_prev, gamma_prev, params, dt)
-        v, gamma = clip_commands(v, gamma, params)
+    v, gamma = applied_commands(v_cmd, gamma_cmd, v_prev, gamma_prev, params, dt)
     if np.shape(v) != (n,):
         v = np.broadcast_to(v, (n,)).astype(float)
     if np.shape(gamma) != (n,):
         gamma = np.broadcast_to(gamma, (n,)).astype(float)
+    return advance(pose, v, gamma, params, dt), v, gamma
+
+
+def applied_commands(v_cmd, gamma_cmd, v_prev, gamma_prev, params: VehicleParams, dt: float):
+    """The (v, gamma) a vehicle applies for requested commands (:func:`step`'s): clipped to the model's
+    range, then, when they are on, the actuator limits relative to (``v_prev``, ``gamma_prev``) and the
+    range again. All arguments broadcast."""
+    v, gamma = clip_commands(v_cmd, gamma_cmd, params)
+    if params.actuator.active:
+        v, gamma = apply_actuator_limits(v, gamma, v_prev, gamma_prev, params, dt)
+        v, gamma = clip_commands(v, gamma, params)
+    return v, gamma
+
+
+def advance(pose: np.ndarray, v: np.ndarray, gamma: np.ndarray, params: VehicleParams, dt: float) -> np.ndarray:
+    """Poses (..., 3) one step of ``dt`` later with (v, gamma) (...,) applied, exactly along the arc
+    (:func:`arc_pose`; :func:`step` with the commands already applied)."""
     out = np.empty_like(pose)
-    out[:, 0], out[:, 1], out[:, 2] = arc_pose(pose[:, 0], pose[:, 1], pose[:, 2], curvature(gamma, params.wheelbase), v * dt)
-    return out, v, gamma
+    out[..., 0], out[..., 1], out[..., 2] = arc_pose(pose[..., 0], pose[..., 1], pose[..., 2], curvature(gamma, params.wheelbase), v * dt)
+    return out
 
 
 def footprints(pose, params: VehicleParams) -> np.ndarray:
