@@ -184,8 +184,7 @@ class Lidar:
             bd.update_lists(origins, ids, self.config.max_range)
         va, vb = bd.facing_edges(z, u, origins)  # (every copy's at once: elementwise, then cast in chunks)
         with np.errstate(divide="ignore", invalid="ignore"):  # (_first_hits divides by zero for beams along a segment)
-            for s in range(0, k, _CHUNK):
-                part = slice(s, s + _CHUNK)
+            for part in bd.cast_groups(ids, cull):
                 out[part] = self._cast(va[part], vb[part], us[part], origins[part], part if copies is None else ids[part], cull)
         c = self.config
         if c.noise_std > 0.0:
@@ -318,6 +317,21 @@ class _Bound:
         self.near_order[ids] = np.argsort(~near, axis=1, kind="stable")  # (near first)
         self.near_count[ids] = near.sum(axis=1)
         self.near_at[ids] = origins
+
+    def cast_groups(self, ids: np.ndarray, cull: tuple[bool, bool]) -> list:
+        """The rows of ``ids`` (the copies measured) cast together, ``_CHUNK`` at a time. With neighbour
+        lists, the copies with no scene segment or circle on their lists (most, on ``random``) are cast
+        apart from the others: a cast packs its copies' lists to the longest, so one busy copy among
+        them would have every copy test its padding."""
+        k = len(ids)
+        if not any(cull):
+            return [slice(s, s + _CHUNK) for s in range(0, k, _CHUNK)]
+        busy = np.zeros(k, dtype=bool)
+        if cull[0]:
+            busy |= self.near_count[ids] > 0
+        if cull[1]:
+            busy |= self.near_circle_count[ids] > 0
+        return [g[s : s + _CHUNK] for g in (np.flatnonzero(~busy), np.flatnonzero(busy)) for s in range(0, len(g), _CHUNK)]
 
     def near_segments(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The starts, ends (k, Mn) and padding (NaN) of the segments on the neighbour lists of the copies

@@ -202,7 +202,8 @@ def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch)
     chunk: the per-copy neighbour lists, kept while the sensors move less than their skin and made again
     after, give the ranges of casting against every segment and circle at every step of a long drive
     through the scenes, also for subsets of copies, after a copy gets a new scene, and after a scene
-    with more segments than any before grows every copy's padding."""
+    with more segments than any before grows every copy's padding, and while the copies with nothing
+    on their lists are cast apart from the others."""
     from fleet_env import sensors as sm
 
     rng = np.random.default_rng(5)
@@ -225,7 +226,7 @@ def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch)
     culled = bound()
     z = np.array([[-20.0 + 2j * (c % 7), -23.0 + (2 * (c % 7) + 3) * 1j, -23.0 + (2 * (c % 7) - 3) * 1j] for c in range(K)])
     u = np.ones((K, n), dtype=complex)
-    made = 0
+    made = mixed = 0
     some = np.array([K - 1, 2, sm._CHUNK, 0])
     for step in range(120):
         z = z + 0.35 * u  # ahead through the boxes, turning a little (the lidar alone: no physics)
@@ -240,6 +241,8 @@ def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch)
         rows = some if step % 5 == 0 else None
         got = culled.measure(z, u, None, None) if rows is None else culled.measure(z[rows], u[rows], rows, None)
         made += int((culled._bound.near_at != before).any(axis=1).sum())
+        counts = culled._bound.near_count + culled._bound.near_circle_count
+        mixed += bool((counts == 0).any() and (counts > 0).any())  # copies with nothing near are cast apart
         with monkeypatch.context() as m:
             m.setattr(sm, "_CULL_FROM", 10**9)
             m.setattr(sm, "_CULL_CIRCLES_FROM", 10**9)
@@ -247,3 +250,4 @@ def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch)
         np.testing.assert_array_equal(got, full if rows is None else full[rows])
     assert (got < 10.0).any()
     assert 3 * K < made < 120 * K // 2  # the lists were made again as the sensors moved, and kept in between
+    assert 10 < mixed < 110  # steps with copies that had nothing near beside copies that had something
