@@ -182,10 +182,10 @@ class Lidar:
         cull = bd.seg_start.shape[1] > _CULL_FROM, bd.circles.shape[1] > _CULL_CIRCLES_FROM
         if any(cull):
             bd.update_lists(origins, ids, self.config.max_range)
-        va, vb = bd.facing_edges(z, u, origins)  # (every copy's at once: elementwise, then cast in chunks)
+        edges = bd.facing_edges(z, u, origins)  # (every copy's at once: elementwise, then cast in chunks)
         with np.errstate(divide="ignore", invalid="ignore"):  # (_first_hits divides by zero for beams along a segment)
             for part in bd.cast_groups(ids, cull):
-                out[part] = self._cast(va[part], vb[part], us[part], origins[part], part if copies is None else ids[part], cull)
+                out[part] = self._cast(edges[:, part], us[part], origins[part], part if copies is None else ids[part], cull)
         c = self.config
         if c.noise_std > 0.0:
             for j, copy in enumerate(ids.tolist()):
@@ -195,11 +195,12 @@ class Lidar:
                 out[j] = np.clip(out[j] + rng.normal(0.0, c.noise_std, out[j].shape), 0.0, c.max_range)
         return out
 
-    def _cast(self, va, vb, us, origins, rows, cull: tuple[bool, bool]) -> np.ndarray:
+    def _cast(self, edges, us, origins, rows, cull: tuple[bool, bool]) -> np.ndarray:
         """Noise-free ranges of the copies ``rows`` (a slice of all copies, or an index array): the scene's
         segments and circles (those on the neighbour lists where ``cull`` says so) and, for each sensor,
-        the two edges of every other vehicle's footprint that can face it, from ``va`` to ``vb``
-        (:meth:`_Bound.facing_edges`)."""
+        the two edges of every other vehicle's footprint that can face it, ``edges`` (their starts and
+        ends: :meth:`_Bound.facing_edges`)."""
+        va, vb = edges
         bd, c = self._bound, self.config
         circles = bd.near_circles(rows) if cull[1] else bd.circles[rows]
         if cull[0]:
@@ -241,9 +242,8 @@ class _Bound:
         c = self.corners
         front = {True: (1, 2), False: (3, 0)}
         side = {True: (2, 3), False: (0, 1)}
-        pairs = [(front[f], side[lft]) for f in (False, True) for lft in (False, True)]
-        self._edge_starts = np.array([[c[a[0]], c[b[0]]] for a, b in pairs])  # (4, 2)
-        self._edge_ends = np.array([[c[a[1]], c[b[1]]] for a, b in pairs])
+        # (start or end, sensor ahead of the middle?, sensor on the left?, the front/rear edge or the side one)
+        self._edges = np.array([[[[c[front[f][e]], c[side[lft][e]]] for lft in (False, True)] for f in (False, True)] for e in (0, 1)])
         self.others = np.array([[m for m in range(n_vehicles) if m != s] for s in sensors], dtype=int).reshape(len(sensors), -1)
         self.seg_start = np.zeros((n_copies, 0), dtype=complex)
         self.seg_end = np.zeros((n_copies, 0), dtype=complex)
@@ -277,19 +277,18 @@ class _Bound:
         self.circles[copy, :C] = geometry.circles
         self.near_at[copy] = np.nan
 
-    def facing_edges(self, z: np.ndarray, u: np.ndarray, origins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Starts and ends (k, 2 (V - 1), S) of the footprint edges that can face each sensor at
-        ``origins`` (k, S), two per other vehicle: the front or the rear edge, and the left or the right
-        one, on the sensor's side. A beam from outside a convex footprint enters it through an edge facing
-        the sensor, so its first hit is on one of these (and the range is what all four edges give)."""
+    def facing_edges(self, z: np.ndarray, u: np.ndarray, origins: np.ndarray) -> np.ndarray:
+        """Starts ``[0]`` and ends ``[1]`` (2, k, 2 (V - 1), S) of the footprint edges that can face each
+        sensor at ``origins`` (k, S), two per other vehicle: the front or the rear edge, and the left or the
+        right one, on the sensor's side. A beam from outside a convex footprint enters it through an edge
+        facing the sensor, so its first hit is on one of these (and the range is what all four edges give)."""
         zm, um = z[:, self.others], u[:, self.others]  # (k, S, V - 1)
         q = (origins[:, :, None] - zm) * um.conjugate()  # each sensor in each other vehicle's frame
-        code = (q.real > self.middle) * 2 + (q.imag > 0.0)  # (k, S, V - 1)
-        um, zm = um[..., None], zm[..., None]
-        start = um * self._edge_starts[code] + zm  # (k, S, V - 1, 2)
-        end = um * self._edge_ends[code] + zm
+        # (the sides as 0/1 indices: a bool array viewed as bytes; cheaper than arithmetic on bools)
+        edges = self._edges[:, (q.real > self.middle).view(np.uint8), (q.imag > 0.0).view(np.uint8)]  # (2, k, S, V - 1, 2)
+        ends = um[..., None] * edges + zm[..., None]
         k, S = origins.shape
-        return (a.reshape(k, S, -1).transpose(0, 2, 1) for a in (start, end))
+        return ends.reshape(2, k, S, -1).transpose(0, 1, 3, 2)
 
     def update_lists(self, origins: np.ndarray, ids: np.ndarray, max_range: float) -> None:
         """Bring the neighbour lists of the copies ``ids`` up to date for sensors at ``origins`` (k, S): a
