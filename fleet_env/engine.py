@@ -5,8 +5,8 @@ State: poses (K, V, 3), speeds and steering (K, V) (V = N + 1 vehicles, the lead
 
 1. ``_simulate``: actions (K, N, 2) -> commands (:mod:`fleet_env.actions`), the leaders' commands
    (:class:`fleet_env.leader.Leaders`; a one-copy engine on a fixed layout replays them from its tape,
-   :mod:`fleet_env.tape`), the kinematics of every vehicle of every copy in one call
-   (:func:`fleet_env.vehicle.step`), contacts in the shared pymunk Spaces
+   :mod:`fleet_env.tape`), the kinematics of every vehicle of every copy in one pass
+   (:func:`fleet_env.vehicle.step`'s two parts, ``applied_commands`` and ``advance``), contacts in the shared pymunk Spaces
    (:meth:`fleet_env.world.SharedSpace.move`; a single env: its own Space), the leaders' bookkeeping
    (trajectory records, SFR), the targets and their preview, the conditions' link;
 2. ``_view``: the named arrays every term reads (:class:`fleet_env.terms.View`), the sensors included;

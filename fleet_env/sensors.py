@@ -169,7 +169,8 @@ class Lidar:
         """Ranges (k, S, n_beams) [m] in the copies ``copies`` (see :class:`Sensor`). Every vehicle's
         footprint is an obstacle to the others' beams; noise draws from each copy's generator in turn.
         Copies are cast ``_CHUNK`` at a time (the temporaries stay small: on 256 copies at once their
-        fresh pages cost more than the arithmetic)."""
+        fresh pages cost more than the arithmetic), those with nothing on their neighbour lists apart from
+        the others (:meth:`_Bound.cast_groups`)."""
         bd = self._bound
         k, V = z.shape
         if V != bd.n_vehicles:
@@ -182,7 +183,7 @@ class Lidar:
         cull = bd.seg_start.shape[1] > _CULL_FROM, bd.circles.shape[1] > _CULL_CIRCLES_FROM
         if any(cull):
             bd.update_lists(origins, ids, self.config.max_range)
-        edges = bd.facing_edges(z, u, origins)  # (every copy's at once: elementwise, then cast in chunks)
+        edges = bd.facing_edges(z, u, origins)  # (every copy's at once: elementwise, then cast in groups)
         with np.errstate(divide="ignore", invalid="ignore"):  # (_first_hits divides by zero for beams along a segment)
             for part in bd.cast_groups(ids, cull):
                 out[part] = self._cast(edges[:, part], us[part], origins[part], part if copies is None else ids[part], cull)
@@ -237,12 +238,12 @@ class _Bound:
         local = params.footprint_local()  # corners rear-right, front-right, front-left, rear-left
         self.corners = local[:, 0] + 1j * local[:, 1]
         self.middle = 0.5 * (local[0, 0] + local[1, 0])  # the footprint's centre along the vehicle
-        # the facing edges' (starts, ends) by side code 2 front + left: (the front edge 1 -> 2 or the rear one
-        # 3 -> 0, the left edge 2 -> 3 or the right one 0 -> 1)
+        # the facing edges, by the sensor's side of the vehicle: the front edge 1 -> 2 or the rear one 3 -> 0,
+        # the left edge 2 -> 3 or the right one 0 -> 1; _edges[start or end, ahead of the middle?, on the
+        # left?] = (that corner of the front/rear edge, that corner of the side edge)
         c = self.corners
         front = {True: (1, 2), False: (3, 0)}
         side = {True: (2, 3), False: (0, 1)}
-        # (start or end, sensor ahead of the middle?, sensor on the left?, the front/rear edge or the side one)
         self._edges = np.array([[[[c[front[f][e]], c[side[lft][e]]] for lft in (False, True)] for f in (False, True)] for e in (0, 1)])
         self.others = np.array([[m for m in range(n_vehicles) if m != s] for s in sensors], dtype=int).reshape(len(sensors), -1)
         self.seg_start = np.zeros((n_copies, 0), dtype=complex)
@@ -318,10 +319,11 @@ class _Bound:
         self.near_at[ids] = origins
 
     def cast_groups(self, ids: np.ndarray, cull: tuple[bool, bool]) -> list:
-        """The rows of ``ids`` (the copies measured) cast together, ``_CHUNK`` at a time. With neighbour
-        lists, the copies with no scene segment or circle on their lists (most, on ``random``) are cast
-        apart from the others: a cast packs its copies' lists to the longest, so one busy copy among
-        them would have every copy test its padding."""
+        """The rows of ``ids`` (the copies measured) cast together, ``_CHUNK`` at a time: slices without
+        neighbour lists (``cull`` all False); with them, index arrays, the copies with nothing on the lists
+        in use (no scene segment where segments are culled, no circle where circles are; most copies, on
+        ``random``) apart from the others: a cast packs its copies' lists to the longest, so one busy copy
+        among them would have every copy test its padding."""
         k = len(ids)
         if not any(cull):
             return [slice(s, s + _CHUNK) for s in range(0, k, _CHUNK)]

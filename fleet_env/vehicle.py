@@ -192,7 +192,7 @@ def step(pose, v_prev, gamma_prev, v_cmd, gamma_cmd, params: VehicleParams, dt: 
 def applied_commands(v_cmd, gamma_cmd, v_prev, gamma_prev, params: VehicleParams, dt: float):
     """The (v, gamma) a vehicle applies for requested commands (:func:`step`'s): clipped to the model's
     range, then, when they are on, the actuator limits relative to (``v_prev``, ``gamma_prev``) and the
-    range again. All arguments broadcast."""
+    range again. All arguments broadcast; ``dt`` > 0 is the caller's to check (:func:`step` does)."""
     v, gamma = clip_commands(v_cmd, gamma_cmd, params)
     if params.actuator.active:
         v, gamma = apply_actuator_limits(v, gamma, v_prev, gamma_prev, params, dt)
@@ -203,6 +203,7 @@ def applied_commands(v_cmd, gamma_cmd, v_prev, gamma_prev, params: VehicleParams
 def advance(pose: np.ndarray, v: np.ndarray, gamma: np.ndarray, params: VehicleParams, dt: float) -> np.ndarray:
     """Poses (..., 3) one step of ``dt`` later with (v, gamma) (...,) applied, exactly along the arc
     (:func:`arc_pose`; :func:`step` with the commands already applied)."""
+    pose = np.asarray(pose, dtype=float)
     out = np.empty_like(pose)
     out[..., 0], out[..., 1], out[..., 2] = arc_pose(pose[..., 0], pose[..., 1], pose[..., 2], curvature(gamma, params.wheelbase), v * dt)
     return out

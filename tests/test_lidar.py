@@ -224,9 +224,22 @@ def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch)
         return lidar
 
     culled = bound()
+    groups = []  # per cast_groups call: (a subset of copies?, kinds of group: True = something on the lists)
+    spied = sm._Bound.cast_groups
+
+    def spy(self, ids, cull):
+        out = spied(self, ids, cull)
+        assert all(0 < len(ids[g]) <= sm._CHUNK for g in out) and sorted(np.concatenate([ids[g] for g in out]).tolist()) == sorted(ids.tolist())
+        groups.append((len(ids) < K, [bool((self.near_count[ids[g]] + self.near_circle_count[ids[g]] > 0).any()) for g in out]))
+        for g in out:  # a group holds only idle copies or only busy ones
+            busy = self.near_count[ids[g]] + self.near_circle_count[ids[g]] > 0
+            assert busy.all() or not busy.any()
+        return out
+
+    monkeypatch.setattr(sm._Bound, "cast_groups", spy)
     z = np.array([[-20.0 + 2j * (c % 7), -23.0 + (2 * (c % 7) + 3) * 1j, -23.0 + (2 * (c % 7) - 3) * 1j] for c in range(K)])
     u = np.ones((K, n), dtype=complex)
-    made = mixed = 0
+    made = 0
     some = np.array([K - 1, 2, sm._CHUNK, 0])
     for step in range(120):
         z = z + 0.35 * u  # ahead through the boxes, turning a little (the lidar alone: no physics)
@@ -241,13 +254,13 @@ def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch)
         rows = some if step % 5 == 0 else None
         got = culled.measure(z, u, None, None) if rows is None else culled.measure(z[rows], u[rows], rows, None)
         made += int((culled._bound.near_at != before).any(axis=1).sum())
-        counts = culled._bound.near_count + culled._bound.near_circle_count
-        mixed += bool((counts == 0).any() and (counts > 0).any())  # copies with nothing near are cast apart
         with monkeypatch.context() as m:
             m.setattr(sm, "_CULL_FROM", 10**9)
             m.setattr(sm, "_CULL_CIRCLES_FROM", 10**9)
+            m.setattr(sm._Bound, "cast_groups", spied)
             full = bound().measure(z, u, None, None)
         np.testing.assert_array_equal(got, full if rows is None else full[rows])
     assert (got < 10.0).any()
     assert 3 * K < made < 120 * K // 2  # the lists were made again as the sensors moved, and kept in between
-    assert 10 < mixed < 110  # steps with copies that had nothing near beside copies that had something
+    mixed = [subset for subset, kinds in groups if len(set(kinds)) == 2]  # idle copies cast apart from busy ones
+    assert len(groups) == 120 and 10 < len(mixed) < 110 and any(mixed) and not all(mixed)
