@@ -41,7 +41,8 @@ def make_policy(name: str, env):
     prefix, sep, path = name.partition(":")
     if sep:
         if prefix not in _PREFIXES:
-            hint = " (the bc: and ppo: loaders come with the train extra: pip install 'fleet-env[train]')" if prefix in ("bc", "ppo") else ""
+            hint = (" (`import training` registers the bc:, ppo: and rllib: loaders; they need the train extra: pip install 'fleet-env[train]')"
+                    if prefix in ("bc", "ppo", "rllib") else "")
             raise ValueError(f"unknown policy family {prefix!r}{hint}; valid policies: {names()}")
         if not path:
             raise ValueError(f"policy {name!r} needs a path after '{prefix}:'")

@@ -12,7 +12,8 @@ machine vary from run to run, and noise only ever adds time. fleet_env and its p
 window, so both see the same load. Resets are included (auto-reset in the vector
 envs). Each system first runs ``--warmup`` seconds untimed: the figures are a long run's steady state (a
 single env on a fixed layout such as ``paper`` records its leader on its first episodes, :mod:`fleet_env.tape`,
-and replays it after). MPE2 and VMAS come with the ``bench`` extra (``pip install -e '.[bench]'``); a peer that is not
+and replays it after). MPE2 and VMAS come with the ``bench`` extra, in a venv of their own (``make bench`` makes ``.venv-bench``: MPE2's
+``pygame-ce`` overwrites ``pygame``); a peer that is not
 installed is reported as missing.
 
 Run: python benchmarks/env_speed.py [--seconds S] [--repeats R] [--warmup S] [--groups single,vector32,...]
@@ -137,9 +138,14 @@ def main() -> None:
     ap.add_argument("--warmup", type=float, default=10.0, help="seconds each system runs before it is timed")
     ap.add_argument("--groups", default="single,vector32,vector256,expert,expert256", help="which comparisons to run (comma-separated)")
     args = ap.parse_args()
-    import torch
+    try:
+        import torch
 
-    print(f"machine: {platform.machine()}, {platform.system()}, python {platform.python_version()}, numpy {np.__version__}, torch {torch.__version__}")
+        torch_version = torch.__version__
+    except ImportError:  # (only VMAS needs it)
+        torch_version = "not installed"
+
+    print(f"machine: {platform.machine()}, {platform.system()}, python {platform.python_version()}, numpy {np.__version__}, torch {torch_version}")
     print(f"{'system':58s} {'env-steps/s':>12} {'agent-steps/s':>14}   (slowest, fastest window: agent-steps/s)")
     groups = {  # each group measured together, windows taking turns
         "single": [("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None)),
@@ -153,16 +159,17 @@ def main() -> None:
         "random1": [("fleet_env parallel_env random (3 followers), random", lambda: fleet_single(None, "random", scenario_options={"n_followers": 3}))],
         "expert256": [("fleet_env vector_env random N=3, 256 copies, expert", lambda: fleet_vector(256, "expert"))],
     }
+    unknown = [name for name in args.groups.split(",") if name not in groups]
+    if unknown:  # (before anything runs)
+        raise SystemExit(f"unknown group(s) {unknown}; groups are {list(groups)}")
     print(f"(each system runs {args.warmup:g} s before it is timed)")
     for name in args.groups.split(","):
-        if name not in groups:
-            raise SystemExit(f"unknown group {name!r}; groups are {list(groups)}")
         made = []
         for label, make in groups[name]:
             try:
                 step, agents = make()
             except ImportError as exc:
-                print(f"{label:58s} not installed ({exc.name}): pip install -e '.[bench]'")
+                print(f"{label:58s} not installed ({exc.name}): `make bench` gives the peers a venv of their own (.venv-bench)")
                 continue
             t0 = time.perf_counter()
             while time.perf_counter() - t0 < args.warmup:

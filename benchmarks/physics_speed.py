@@ -5,6 +5,7 @@ Run: python benchmarks/physics_speed.py
 
 from __future__ import annotations
 
+import argparse
 import platform
 import time
 
@@ -26,6 +27,7 @@ def rate(fn, seconds: float = 1.0) -> float:
 
 
 def main() -> None:
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()  # (no options: --help, and unknown ones rejected)
     p = vm.VehicleParams()
     print(f"machine: {platform.processor() or platform.machine()}, python {platform.python_version()}")
     scene = Scene(obstacles=tuple(Box((20.0 + 10 * k, (-1) ** k * 6.0), (2.0, 2.0)) for k in range(8)) + (Circle((60.0, 0.0), 1.5),),

@@ -93,7 +93,7 @@ def _demo(args) -> int:
         return 2
     policy = make_policy("expert" if args.perception == "oracle" else "expert-lidar", env)
     frames, window = [], [None]
-    every = max(1, int(args.gif_every))
+    every = args.gif_every
     progress = []
 
     def on_step(actions, out):
@@ -232,7 +232,23 @@ def _train_options(parser, out: str) -> None:
                         "comma-separated parts (paper,random:2,random:4,random:6,corridor,slalom,curves) or a suite name (standard)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
     parser.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
-    parser.add_argument("--out", default=out, help="run folder")
+    parser.add_argument("--out", default=out, help="run folder (the committed models under models/ are only written when named)")
+
+
+def _positive(kind):
+    """An argparse type: a number of ``kind`` > 0 (argparse names the option in its error)."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a {kind.__name__}") from None
+        if not value > 0:
+            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
 
 
 class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -256,8 +272,8 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--max-steps", type=int, default=None, help="cut the episode after this many steps")
     demo.add_argument("--render", action="store_true", help="show the episode in a window while it runs")
     demo.add_argument("--no-gif", action="store_true", help="do not write the GIF")
-    demo.add_argument("--gif-every", type=int, default=5, help="keep every k-th frame in the GIF (default 5)")
-    demo.add_argument("--gif-speed", type=float, default=2.0, help="GIF playback speed-up (default 2)")
+    demo.add_argument("--gif-every", type=_positive(int), default=5, help="keep every k-th frame in the GIF (default 5)")
+    demo.add_argument("--gif-speed", type=_positive(float), default=2.0, help="GIF playback speed-up (default 2)")
     demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
     bench = sub.add_parser("benchmark", help="benchmark policies on a held-out suite (markdown, CSV, JSON)")
     from fleet_env.rollout import policy_names
@@ -290,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     ppo.add_argument("--warmup-lr", type=float, default=3e-4, help="learning rate of the critic warm-up")
     ppo.add_argument("--bc-steps", type=int, default=0, help="with --init-from: BC regression steps on its demos.npz after every PPO update")
     ppo.add_argument("--bc-lr", type=float, default=1e-4, help="learning rate of the BC term")
-    _train_options(ppo, "models/ppo")
+    _train_options(ppo, "out/train/ppo")
     bc = algos.add_parser("bc", help="behaviour cloning from the expert (optional DAgger)", formatter_class=fmt)
     bc.add_argument("--episodes", type=int, default=10, help="expert episodes per seeded part (a fixed, noise-free layout is recorded once)")
     bc.add_argument("--epochs", type=int, default=30, help="training epochs per round")
@@ -301,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     bc.add_argument("--workers", type=int, default=1, help="processes recording episodes")
     bc.add_argument("--seed", type=int, default=0, help="seed of the network and of the training seeds")
     bc.add_argument("--dataset", default=None, help="a Minari dataset id (fleet-env record) to learn from instead of recording")
-    _train_options(bc, "models/bc")
+    _train_options(bc, "out/train/bc")
     rl = algos.add_parser("rllib", help="RLlib PPO, one shared policy, on one machine or a Ray cluster (needs the rllib extra)", formatter_class=fmt)
     rl.add_argument("--scenario", default="paper", help="scenario name")
     rl.add_argument("--iterations", type=int, default=10, help="PPO iterations")
@@ -310,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     rl.add_argument("--train-batch", type=int, default=2000, help="transitions per iteration")
     rl.add_argument("--seed", type=int, default=0, help="seed")
     rl.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: the scenario's horizon)")
-    rl.add_argument("--out", default="models/rllib", help="run folder")
+    rl.add_argument("--out", default="out/train/rllib", help="run folder")
     rec = sub.add_parser("record", help="record expert demonstrations as a Minari dataset (needs the minari extra)")
     rec.add_argument("--dataset-id", required=True, help="Minari dataset id, namespace/name-vN (e.g. fleet/paper-expert-v0)")
     rec.add_argument("--scenario", default="paper", help="scenario name (default paper)")

@@ -120,6 +120,7 @@ ValueError, each listing the valid ones.
 
 from __future__ import annotations
 
+import gymnasium
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
@@ -255,6 +256,8 @@ class FleetParallelEnv(ParallelEnv):
         if mode is not None and mode != self.render_mode:
             raise ValueError(f"render(mode={mode!r}): this env renders in its own render_mode {self.render_mode!r}, set at construction")
         if self.render_mode is None:
+            gymnasium.logger.warn("render() called on an env made without a render_mode: nothing to draw (make it with "
+                                  "render_mode='rgb_array' or 'human')")
             return None
         if self.engine.copies[0] is None:
             raise RuntimeError("render() called before reset(): there is no state to draw yet; call reset() first")

@@ -55,3 +55,11 @@ def test_random_policy_is_seeded():
 def test_unknown_policy():
     with pytest.raises(ValueError, match="unknown policy 'pid'; valid policies"):
         make_policy("pid", fleet_env.parallel_env("paper"))
+
+
+def test_a_learned_family_before_import_training_says_to_import_it(monkeypatch):
+    from baselines import registry
+
+    monkeypatch.setattr(registry, "_PREFIXES", {})  # as before `import training`
+    with pytest.raises(ValueError, match="`import training` registers the bc:, ppo: and rllib: loaders"):
+        make_policy("bc:models/bc", fleet_env.parallel_env("paper"))

@@ -151,3 +151,13 @@ def test_no_orbit_and_no_contact_on_the_reported_layouts(seed, n):
     assert rec.summary()["fleet"]["collision_free"]
     for row in rec.rows.values():
         assert np.asarray(row["err"])[200:].max() < 3.0
+
+
+def test_resetting_copies_that_do_not_exist_names_them():
+    venv = fleet_env.vector_env(2, "paper")
+    expert = ExpertPolicy(venv)
+    with pytest.raises(ValueError, match=r"copies must be integers in \[0, 2\), got \[7\]"):
+        expert.reset(copies=[0, 7])
+    obs, infos = venv.reset(seed=0)
+    expert.reset(copies=[1])  # a valid subset still resets (and the policy still acts)
+    assert expert.act(obs, infos).shape == (2, 2, 2)

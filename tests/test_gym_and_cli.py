@@ -89,6 +89,10 @@ def test_demo_cli_writes_metrics_and_gif(tmp_path, capsys):
 def test_demo_cli_rejects_bad_arguments(capsys):
     assert main(["demo", "--followers", "3", "--no-gif"]) == 2  # paper has 2 followers
     assert "exactly 2 followers" in capsys.readouterr().err
+    for option, value in (("--gif-every", "0"), ("--gif-speed", "0"), ("--gif-every", "x")):
+        with pytest.raises(SystemExit) as exc:  # (argparse's own usage error)
+            main(["demo", option, value])
+        assert exc.value.code == 2 and f"argument {option}" in capsys.readouterr().err
 
 
 def test_rgb_frames_show_the_fleet():
@@ -109,7 +113,8 @@ def test_render_none_returns_none_and_pygame_is_lazy():
 
     env = fleet_env.parallel_env("paper")
     env.reset(seed=0)
-    assert env.render() is None
+    with pytest.warns(UserWarning, match="without a render_mode"):  # (as Gymnasium's envs warn)
+        assert env.render() is None
     assert "fleet_env.render" not in sys.modules or "pygame" in sys.modules
 
 

@@ -170,6 +170,7 @@ def test_trained_policies_in_the_benchmark(bc_run):
         (["demo", "--scenario", "papr", "--no-gif"], "fleet-env demo: unknown scenario 'papr'"),
         (["train", "bc", "--scenario", "paper", "--dataset", "fleet/none-v0"], "fleet-env train bc:"),
         (["record", "--dataset-id", "fleet/x-v0", "--scenario", "papr", "--episodes", "1"], "fleet-env record:"),
+        (["record", "--dataset-id", "fleet/paper-expert", "--episodes", "1"], "fleet-env record: a dataset id is namespace/name-vN"),
     ],
 )
 def test_training_user_errors_are_one_line(argv, message, capsys, tmp_path):
@@ -178,6 +179,33 @@ def test_training_user_errors_are_one_line(argv, message, capsys, tmp_path):
     assert main(argv + ([] if argv[0] == "record" else ["--out", str(tmp_path)])) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("algo", ["bc", "ppo", "rllib"])
+def test_train_commands_write_under_out_unless_told(algo, capsys):
+    """Every train command's default folder is under out/train/: a run without --out never overwrites the
+    committed models in models/."""
+    from fleet_env.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["train", algo, "--help"])
+    assert f"(default: out/train/{algo})" in capsys.readouterr().out
+
+
+def test_a_learned_policy_names_an_observation_size_it_was_not_trained_for(bc_run):
+    """A model fed observations of another size (an env made with another observation config) is refused
+    in words, at construction where the env is known, else at the first act()."""
+    out, _ = bc_run
+    wide = {"observation": {"lidar": {"n_beams": 32}}}
+    with pytest.raises(ValueError, match="takes observations of 41 values, the env gives 57"):
+        make_policy(f"bc:{out}", fleet_env.parallel_env("paper", **wide))
+    with pytest.raises(ValueError, match="takes observations of 41 values, the env gives 57"):
+        LearnedPolicy(fleet_env.vector_env(2, "paper", **wide), out)
+    env = fleet_env.parallel_env("paper", **wide)
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(ValueError, match="the env gives 57"):
+        LearnedPolicy(None, out).act(obs)
+    assert set(LearnedPolicy(fleet_env.parallel_env("paper"), out).act(fleet_env.parallel_env("paper").reset(seed=0)[0])) == {"follower_0", "follower_1"}
 
 
 def test_the_best_evaluated_checkpoint_is_selected_with_its_statistics(tmp_path):

@@ -140,7 +140,7 @@ def _fit(model, obs_norm: np.ndarray, actions: np.ndarray, epochs: int, batch: i
 def train_bc(
     scenario="paper",
     episodes: int = 10,
-    out: str | Path = "models/bc",
+    out: str | Path = "out/train/bc",
     epochs: int = 30,
     dagger: int = 0,
     dagger_episodes: int = 4,

@@ -90,6 +90,10 @@ class LearnedPolicy:
         if not (path / "model.zip").exists():
             raise ValueError(f"no trained model at {path} (expected {path / 'model.zip'})")
         self.model = PPO.load(path / "model.zip", device="cpu")
+        self._path, self._size = path, int(np.prod(self.model.observation_space.shape))
+        have = _observation_size(env)
+        if have is not None and have != self._size:
+            raise ValueError(self._mismatch(have))
         self.scaler = None
         if (path / "vecnormalize.pkl").exists():
             with open(path / "vecnormalize.pkl", "rb") as fh:
@@ -109,8 +113,26 @@ class LearnedPolicy:
         actions = self._predict(np.stack([observations[a] for a in agents]).astype(np.float32))
         return {a: actions[i] for i, a in enumerate(agents)}
 
+    def _mismatch(self, have: int) -> str:
+        return (f"the model at {self._path} takes observations of {self._size} values, the env gives {have}: "
+                "make the env with the observation config the model was trained with (its config.json)")
+
     def _predict(self, obs: np.ndarray) -> np.ndarray:
+        if obs.shape[-1] != self._size:
+            raise ValueError(self._mismatch(obs.shape[-1]))
         if self.scaler is not None:
             obs = self.scaler._normalize_obs(obs, self.scaler.obs_rms).astype(np.float32)
         actions, _ = self.model.predict(obs, deterministic=True)
         return np.clip(actions, -1.0, 1.0).astype(np.float32)
+
+
+def _observation_size(env) -> int | None:
+    """The values in one follower's observation in ``env`` (a single, AEC, vector or Gymnasium env), or None
+    where it has no observation space to read."""
+    single = getattr(env, "single_observation_space", None)
+    if single is None:
+        space = getattr(env, "observation_space", None)
+        agents = getattr(env, "possible_agents", None)
+        single = space(agents[0]) if callable(space) and agents else space
+    shape = getattr(single, "shape", None)
+    return int(np.prod(shape)) if shape else None

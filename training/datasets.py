@@ -9,9 +9,14 @@ under ``MINARI_DATASETS_PATH`` (default ``~/.minari/datasets``).
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from fleet_env._validate import UsageError
+
+
+_DATASET_ID = re.compile(r"(?:[\w.-]+/)*[\w.-]+-v\d+")  # Minari's form: namespace/name-vN
 
 
 def _minari():
@@ -30,6 +35,8 @@ def record_minari(dataset_id: str, scenario: str = "paper", episodes: int = 10, 
 
     import fleet_env  # noqa: F401  (registers Follower-v2)
 
+    if not (isinstance(dataset_id, str) and _DATASET_ID.fullmatch(dataset_id)):  # (Minari's own check comes after the episodes, with a traceback)
+        raise UsageError(f"a dataset id is namespace/name-vN (e.g. fleet/paper-expert-v0), got {dataset_id!r}")
     minari = _minari()
     from minari.data_collector import EpisodeBuffer
 

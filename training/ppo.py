@@ -110,7 +110,7 @@ def _actor_params(policy):
 def train_ppo(
     scenario="paper",
     timesteps: int = 200_000,
-    out: str | Path = "models/ppo",
+    out: str | Path = "out/train/ppo",
     copies: int | None = None,
     workers: int = 0,
     seed: int = 0,

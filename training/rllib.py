@@ -49,7 +49,7 @@ def build_config(scenario: str = "paper", env_runners: int = 0, train_batch: int
     )
 
 
-def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path = "models/rllib", env_runners: int = 0,
+def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path = "out/train/rllib", env_runners: int = 0,
                 address: str | None = None, seed: int = 0, train_batch: int = 2000, max_steps: int | None = None) -> dict:
     """``iterations`` PPO iterations; saves ``OUT/checkpoint`` and ``OUT/config.json``; returns the config."""
     try:

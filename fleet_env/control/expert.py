@@ -57,6 +57,11 @@ class ExpertPolicy:
         """Forget the avoidance memory (of the copies ``copies`` of a vector env; default all). The expert
         draws no random numbers; ``seed`` is accepted for the common policy interface."""
         n = len(self.agents)
+        if copies is not None:
+            copies = list(np.asarray(copies).reshape(-1).tolist())
+            bad = [c for c in copies if not (isinstance(c, int) and 0 <= c < self.n_copies)]
+            if bad:
+                raise ValueError(f"reset(copies=...): copies must be integers in [0, {self.n_copies}), got {bad}")
         keys = [(c, i) for c in (range(self.n_copies) if copies is None else copies) for i in range(n)]
         if copies is None:
             self.selector = AvoidanceSelector(self.lc, self.n_copies * n)  # row c * N + i: copy c's follower i
