@@ -225,7 +225,7 @@ def write(result: dict, out: str | Path) -> list[Path]:
         writer = csv.DictWriter(fh, fieldnames=list(result["table"][0]))
         writer.writeheader()
         writer.writerows(result["table"])
-    (out / "results.md").write_text(summary_markdown(result) + "\nEvery cell (mean ± 95 % interval over episodes; tracking error, smoothness and saturation over completed episodes):\n\n" + markdown(result))
+    (out / "results.md").write_text(summary_markdown(result) + "\nEvery cell (mean ± 95 % interval over episodes; tracking error over completed episodes; smoothness and saturation are in results.csv and results.json):\n\n" + markdown(result))
     return [out / "results.json", out / "results.csv", out / "results.md"]
 
 

@@ -2,7 +2,7 @@
 
 Arrays throughout, copies first: ``reset(seed)`` -> ``(obs, infos)`` with ``obs`` of shape (num_envs, N, D);
 ``step(actions)`` with ``actions`` (num_envs, N, 2) -> ``(obs, rewards, terminations, truncations, infos)``,
-the last four (num_envs, N) arrays and ``infos`` a dict of arrays with the copy axis first (the
+rewards, terminations and truncations (num_envs, N) arrays and ``infos`` a dict of arrays with the copy axis first (the
 single env's info names: ``target_pose`` (num_envs, N, 3), ``tracking_error`` (num_envs, N),
 ``reward_tracking`` (num_envs, N), ..., ``formation`` (num_envs, N, 2), ``obstacle_ellipses``
 (num_envs, N, M, 5) with zero rows beyond each copy's ``n_obstacles`` (num_envs,), ...).
@@ -10,7 +10,8 @@ single env's info names: ``target_pose`` (num_envs, N, 3), ``tracking_error`` (n
 * Seeding: ``reset(seed=s)`` seeds copy k with ``s + k``; copy k then behaves exactly as
   ``fleet_env.parallel_env`` reset with ``seed=s + k`` (same observations, rewards, ends and infos) until
   its episode ends, and its later episodes as that env's later ``reset()`` calls (its generator goes on).
-  A list of seeds gives each copy its own (None: a random one).
+  A list of seeds gives each copy its own (None: that copy goes on with its generator; random at its first
+  reset).
 * Auto-reset (``autoreset=True``, the default; Gymnasium's same-step mode, as SB3 expects): on the step
   where copy k's episode ends, its rewards, terminations and truncations are the ended episode's, its
   row of ``obs`` and of every info leaf is already the new episode's first; the ended episode's last
@@ -22,7 +23,8 @@ single env's info names: ``target_pose`` (num_envs, N, 3), ``tracking_error`` (n
   categories keep them apart; each copy's shapes sit where they would alone, so its contacts are its own).
   Kinematics, the leaders, sensors, observations, rewards and infos run on all copies at once
   (:mod:`fleet_env.engine`).
-* Bad actions raise ValueError naming the copy and the agent, before anything moves.
+* Bad actions raise ValueError before anything moves: a non-finite one naming the copy and the agent, a
+  batch of the wrong shape or not numeric naming the shape expected.
 """
 
 from __future__ import annotations
