@@ -1,9 +1,9 @@
 """``fleet_env.vector_env(num_envs, scenario, **overrides)``: many copies of the env stepped together.
 
 Arrays throughout, copies first: ``reset(seed)`` -> ``(obs, infos)`` with ``obs`` of shape (num_envs, N, D);
-``step(actions)`` with ``actions`` (num_envs, N, 2) -> ``(obs, rewards, terminations, truncations, infos)``,
-rewards, terminations and truncations (num_envs, N) arrays and ``infos`` a dict of arrays with the copy axis first (the
-single env's info names: ``target_pose`` (num_envs, N, 3), ``tracking_error`` (num_envs, N),
+``step(actions)`` with ``actions`` (num_envs, N, 2) -> ``(obs, rewards, terminations, truncations, infos)``:
+rewards, terminations and truncations (num_envs, N) arrays, ``infos`` a dict of arrays with the copy axis
+first (the single env's info names: ``target_pose`` (num_envs, N, 3), ``tracking_error`` (num_envs, N),
 ``reward_tracking`` (num_envs, N), ..., ``formation`` (num_envs, N, 2), ``obstacle_ellipses``
 (num_envs, N, M, 5) with zero rows beyond each copy's ``n_obstacles`` (num_envs,), ...).
 

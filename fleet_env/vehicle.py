@@ -116,7 +116,7 @@ class VehicleParams:
 
 def wrap_angle(angle):
     """Wrap angles to [-pi, pi) (floats stay floats)."""
-    if not isinstance(angle, float):
+    if not isinstance(angle, (float, np.ndarray)):  # (arrays as they are: the arithmetic makes them float)
         angle = np.asarray(angle, dtype=float)
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -134,7 +134,7 @@ def arc_pose(x, y, theta, kappa, ds):
     safe = np.where(half == 0.0, 1e-300, half)  # sin(h) / h with h = 1e-300 at 0: exactly 1 (np.sinc's trick)
     chord = ds * (np.sin(safe) / safe)
     heading = theta + half
-    return x + chord * np.cos(heading), y + chord * np.sin(heading), (heading + half + math.pi) % (2.0 * math.pi) - math.pi  # (wrap_angle's)
+    return x + chord * np.cos(heading), y + chord * np.sin(heading), wrap_angle(heading + half)
 
 
 def curvature(gamma, wheelbase: float):

@@ -58,7 +58,7 @@ class ExpertPolicy:
         draws no random numbers; ``seed`` is accepted for the common policy interface."""
         n = len(self.agents)
         if copies is not None:
-            copies = list(np.asarray(copies).reshape(-1).tolist())
+            copies = np.asarray(copies).reshape(-1).tolist()
             bad = [c for c in copies if not (isinstance(c, int) and 0 <= c < self.n_copies)]
             if bad:
                 raise ValueError(f"reset(copies=...): copies must be integers in [0, {self.n_copies}), got {bad}")
