@@ -49,7 +49,7 @@ def run_tasks(fn, tasks: list, workers: int = 1, label: str = "", progress: bool
                 bar.update()
     finally:
         if pool is not None:
-            pool.shutdown()
+            pool.shutdown(cancel_futures=True)  # (an interrupt: the queued tasks are dropped)
     if bar:
         bar.close()
     return out

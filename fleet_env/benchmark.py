@@ -21,6 +21,7 @@ interval of the metrics of :mod:`fleet_env.metrics`, Student t over episodes).
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import sys
@@ -28,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fleet_env._files import output_folder, write_atomic
 from fleet_env._progress import run_tasks
 from fleet_env.metrics import json_ready
 from fleet_env.seeds import BENCHMARK_SEED_BASE, EVAL_SEEDS, TRAIN_SEEDS  # noqa: F401  (part of this module's API)
@@ -132,16 +134,19 @@ def benchmark(policies, suite: str = "standard", episodes: int = 3, workers: int
     seeded episodes each."""
     if suite not in SUITES:
         raise ValueError(f"unknown suite {suite!r}; valid suites: {sorted(SUITES)}")
-    from fleet_env.rollout import policy_names
+    from fleet_env.rollout import make_policy, policy_names
 
     known = policy_names()
     families = [n.partition(":")[0] for n in known if n.endswith(":PATH")]
     bad = [p for p in policies if p not in known and not (p.partition(":")[0] in families and p.partition(":")[2])]
     if bad:
         raise ValueError(f"unknown policy {bad[0]!r}; valid policies: {known}")
-    missing = [p for p in policies if p.partition(":")[0] in ("bc", "ppo") and not (Path(p.partition(":")[2]) / "model.zip").exists()]
-    if missing:
-        raise ValueError(f"no trained model for policy {missing[0]!r} (expected {Path(missing[0].partition(':')[2]) / 'model.zip'})")
+    for p in policies:
+        if p.partition(":")[0] in ("bc", "ppo"):  # a missing, pickled or broken model is refused before any work
+            try:
+                make_policy(p, None)
+            except ValueError as exc:
+                raise ValueError(f"policy {p!r}: {exc}") from None
     missing = [p for p in policies if p.partition(":")[0] == "rllib" and not Path(p.partition(":")[2]).exists()]
     if missing:
         raise ValueError(f"no RLlib run for policy {missing[0]!r}")
@@ -220,17 +225,19 @@ def summary_markdown(result: dict) -> str:
 def write(result: dict, out: str | Path) -> list[Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps(json_ready(result), indent=1, allow_nan=False))
-    with open(out / "results.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(result["table"][0]))
-        writer.writeheader()
-        writer.writerows(result["table"])
-    (out / "results.md").write_text(summary_markdown(result) + "\nEvery cell (mean ± 95 % interval over episodes; tracking error over completed episodes; smoothness and saturation are in results.csv and results.json):\n\n" + markdown(result))
+    write_atomic(out / "results.json", json.dumps(json_ready(result), indent=1, allow_nan=False))
+    table = io.StringIO(newline="")
+    writer = csv.DictWriter(table, fieldnames=list(result["table"][0]))
+    writer.writeheader()
+    writer.writerows(result["table"])
+    write_atomic(out / "results.csv", table.getvalue())
+    write_atomic(out / "results.md", summary_markdown(result) + "\nEvery cell (mean ± 95 % interval over episodes; tracking error over completed episodes; smoothness and saturation are in results.csv and results.json):\n\n" + markdown(result))
     return [out / "results.json", out / "results.csv", out / "results.md"]
 
 
 def main(args) -> int:
     try:
+        output_folder(args.out)  # before any work
         result = benchmark(args.policy, args.suite, args.episodes, args.workers, scenarios=args.scenario)
     except ValueError as exc:
         print(f"fleet-env benchmark: {exc}", file=sys.stderr)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fleet_env._files import output_folder, write_atomic
 from fleet_env._progress import Progress as _Progress
 from fleet_env._validate import UsageError
 from fleet_env._version import __version__
@@ -87,6 +88,7 @@ def _demo(args) -> int:
         if not args.render:
             os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     try:
+        output_folder(args.out)  # before the episode, not after it
         env = fleet_env.parallel_env(args.scenario, render_mode="rgb_array" if (gif or args.render) else None, **overrides)
     except ValueError as exc:
         print(f"fleet-env demo: {exc}", file=sys.stderr)
@@ -118,7 +120,7 @@ def _demo(args) -> int:
     print(format_table(summary))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(json_ready(summary), indent=2, allow_nan=False))
+    write_atomic(out / "metrics.json", json.dumps(json_ready(summary), indent=2, allow_nan=False))
     print(f"wrote {out / 'metrics.json'}")
     if gif and frames:
         from PIL import Image
@@ -149,29 +151,35 @@ def _train(args) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
+    from training.run_folder import Interrupted
+
     try:
         if args.algo == "rllib":
             from training.rllib import train_rllib
 
             config = train_rllib(args.scenario, args.iterations, args.out, args.env_runners, args.address, args.seed,
-                                 args.train_batch, args.max_steps)
+                                 args.train_batch, args.max_steps, overwrite=args.overwrite)
         elif args.algo == "ppo":
             from training.ppo import train_ppo
 
             config = train_ppo(args.scenario, args.timesteps, args.out, args.copies, args.workers, args.seed, args.init_from,
                                args.eval_every, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs,
                                learning_rate=args.lr, ent_coef=args.ent_coef, init_std=args.init_std, critic_warmup=args.critic_warmup,
-                               warmup_lr=args.warmup_lr, bc_steps=args.bc_steps, bc_lr=args.bc_lr, max_steps=args.max_steps)
+                               warmup_lr=args.warmup_lr, bc_steps=args.bc_steps, bc_lr=args.bc_lr, overwrite=args.overwrite,
+                               resume=args.resume, **({} if args.max_steps is None else {"max_steps": args.max_steps}))
         else:
             from training.bc import train_bc
 
             config = train_bc(args.scenario, args.episodes, args.out, args.epochs, args.dagger, args.dagger_episodes,
                               seed=args.seed, batch_size=args.batch_size, learning_rate=args.lr, workers=args.workers,
-                              max_steps=args.max_steps, dataset=args.dataset)
+                              max_steps=args.max_steps, dataset=args.dataset, overwrite=args.overwrite)
             config.pop("losses", None)
     except UsageError as exc:
         print(f"fleet-env train {args.algo}: {exc}", file=sys.stderr)
         return 2
+    except Interrupted as exc:
+        print(f"fleet-env train {args.algo}: {exc}", file=sys.stderr)
+        return 130
     print(json.dumps(config, indent=2, default=str))
     print(f"saved {args.out}" + (f" (benchmark it as rllib:{args.out})" if args.algo == "rllib" else ""))
     return 0
@@ -200,6 +208,11 @@ def _reproduce(args) -> int:
     if args.max_steps is not None and args.max_steps < 1:
         print(f"fleet-env reproduce: --max-steps must be >= 1, got {args.max_steps}", file=sys.stderr)
         return 2
+    try:
+        output_folder(args.out)  # before the episode, not after it
+    except UsageError as exc:
+        print(f"fleet-env reproduce: {exc}", file=sys.stderr)
+        return 2
     result, paths = reproduce(args.out, args.max_steps)
     width = max(len(c["claim"]) for c in result)
     for c in result:
@@ -210,6 +223,23 @@ def _reproduce(args) -> int:
     print(f"wrote {Path(args.out) / 'claims.json'}")
     print(f"wrote {Path(args.out) / 'measured.json'}")
     return 0 if all(c["pass"] for c in result) else 1
+
+
+def _convert(args) -> int:
+    try:
+        from training.model_files import ModelFileError, convert_legacy
+    except ImportError:
+        print("convert-model needs the train extra: pip install torch==2.13.0 'fleet-env[train]'", file=sys.stderr)
+        return 2
+    try:
+        out = Path(args.out or args.path)
+        output_folder(out)
+        convert_legacy(args.path, out, args.algo)
+    except (ModelFileError, UsageError, OSError) as exc:
+        print(f"fleet-env convert-model: {exc}", file=sys.stderr)
+        return 2
+    print(f"wrote {out / 'model.json'} and {out / 'policy.safetensors'} (the old model.zip / vecnormalize.pkl are left as they were)")
+    return 0
 
 
 def _show(frame, window, fps):
@@ -232,7 +262,9 @@ def _train_options(parser, out: str) -> None:
                         "comma-separated parts (paper,random:2,random:4,random:6,corridor,slalom,curves) or a suite name (standard)")
     parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
     parser.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
-    parser.add_argument("--out", default=out, help="run folder (the committed models under models/ are only written when named)")
+    parser.add_argument("--out", default=out, help="run folder: new, empty or an earlier run of this command")
+    parser.add_argument("--overwrite", action="store_true", help="write into a non-empty --out that holds no earlier run of this "
+                        "command (nothing in it is deleted; files of the run's names are replaced)")
 
 
 def _positive(kind):
@@ -255,7 +287,7 @@ class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Appends "(default: X)" to an option's help unless X is None (those say their default in words)."""
 
     def _get_help_string(self, action):
-        return action.help if action.default is None else super()._get_help_string(action)
+        return action.help if action.default in (None, False) else super()._get_help_string(action)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -290,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     algos = train.add_subparsers(dest="algo", required=True)
     fmt = _DefaultsFormatter
     ppo = algos.add_parser("ppo", help="PPO with parameter sharing", formatter_class=fmt)
-    ppo.add_argument("--timesteps", type=int, default=200_000, help="transitions (rows x steps)")
+    ppo.add_argument("--timesteps", type=int, default=None, help="transitions (rows x steps; default 200000; with --resume: the run's own total)")
     ppo.add_argument("--copies", type=int, default=None, help="env copies (default: 2 per mixture part, at least 4)")
     ppo.add_argument("--workers", type=int, default=0, help="worker processes for the copies (0 = in process)")
     ppo.add_argument("--seed", type=int, default=0, help="seed of the network and of the copies' training seeds")
@@ -306,6 +338,7 @@ def main(argv: list[str] | None = None) -> int:
     ppo.add_argument("--warmup-lr", type=float, default=3e-4, help="learning rate of the critic warm-up")
     ppo.add_argument("--bc-steps", type=int, default=0, help="with --init-from: BC regression steps on its demos.npz after every PPO update")
     ppo.add_argument("--bc-lr", type=float, default=1e-4, help="learning rate of the BC term")
+    ppo.add_argument("--resume", action="store_true", help="go on with the latest run in --out from its last checkpoint, with its settings")
     _train_options(ppo, "out/train/ppo")
     bc = algos.add_parser("bc", help="behaviour cloning from the expert (optional DAgger)", formatter_class=fmt)
     bc.add_argument("--episodes", type=int, default=10, help="expert episodes per seeded part (a fixed, noise-free layout is recorded once)")
@@ -326,7 +359,8 @@ def main(argv: list[str] | None = None) -> int:
     rl.add_argument("--train-batch", type=int, default=2000, help="transitions per iteration")
     rl.add_argument("--seed", type=int, default=0, help="seed")
     rl.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: the scenario's horizon)")
-    rl.add_argument("--out", default="out/train/rllib", help="run folder")
+    rl.add_argument("--out", default="out/train/rllib", help="run folder (its checkpoint holds pickles: trusted use only)")
+    rl.add_argument("--overwrite", action="store_true", help="write into a non-empty --out that holds no earlier rllib run (nothing is deleted)")
     rec = sub.add_parser("record", help="record expert demonstrations as a Minari dataset (needs the minari extra)")
     rec.add_argument("--dataset-id", required=True, help="Minari dataset id, namespace/name-vN (e.g. fleet/paper-expert-v0)")
     rec.add_argument("--scenario", default="paper", help="scenario name (default paper)")
@@ -336,6 +370,10 @@ def main(argv: list[str] | None = None) -> int:
     rep = sub.add_parser("reproduce", help="the paper's Sec. VI experiment: figures and checked claims")
     rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
     rep.add_argument("--max-steps", type=int, default=None, help="cut the episode (default: the full scenario)")
+    conv = sub.add_parser("convert-model", help="convert a trusted old model (model.zip + vecnormalize.pkl pickles) into safetensors + JSON")
+    conv.add_argument("path", help="the old model's folder (only convert a model whose source you trust)")
+    conv.add_argument("--out", default=None, help="where to write model.json and policy.safetensors (default: the same folder)")
+    conv.add_argument("--algo", choices=["bc", "ppo"], default=None, help="bc or ppo (default: from the folder's config.json)")
     nums = sub.add_parser("paper-numbers", help="print the paper's numbers computed by the formation layer")
     nums.add_argument("--seconds", type=float, default=30.0, help="simulated time [s] (default 30)")
     args = parser.parse_args(argv)
@@ -351,6 +389,8 @@ def main(argv: list[str] | None = None) -> int:
         return _reproduce(args)
     if args.command == "record":
         return _record(args)
+    if args.command == "convert-model":
+        return _convert(args)
     if args.command == "paper-numbers":
         if not (math.isfinite(args.seconds) and args.seconds > 0):
             parser.error("--seconds must be positive")

@@ -48,5 +48,5 @@ def test_record_writes_a_minari_dataset_that_train_bc_reads(tmp_path, monkeypatc
         np.testing.assert_array_equal(data["actions"][t], act["follower_0"])
         obs, _, _, _, infos = env.step(act)
     config = train_bc("paper", out=tmp_path / "bc", epochs=2, dataset="fleet/paper-test-v0", max_steps=40, progress=False)
-    assert config["samples"] == 80 and (tmp_path / "bc" / "model.zip").exists()
+    assert config["samples"] == 80 and (tmp_path / "bc" / "model.json").exists()
     assert main(["record", "--dataset-id", "fleet/paper-test-v0", "--episodes", "1"]) == 2  # it exists already

@@ -115,16 +115,16 @@ def test_ppo_fine_tunes_from_bc(bc_run, tmp_path):
     config = train_ppo("paper", timesteps=1024, out=tmp_path, copies=1, init_from=out, eval_every=10**9, progress=False,
                        n_steps=128, batch_size=128, n_epochs=1, critic_warmup=512, max_steps=200)
     assert config["transitions_per_second"] > 0 and config["critic_warmup"] == 512
-    assert (tmp_path / "model.zip").exists() and (tmp_path / "vecnormalize.pkl").exists() and (tmp_path / "config.json").exists()
+    assert {p.name for p in tmp_path.iterdir()} >= {"model.json", "policy.safetensors", "config.json", "runs"}
     # the BC run's observation scaling is kept as it was, and the exploration std starts low
     bc, tuned = LearnedPolicy(None, out), LearnedPolicy(None, tmp_path)
-    np.testing.assert_array_equal(bc.scaler.obs_rms.mean, tuned.scaler.obs_rms.mean)
-    np.testing.assert_array_equal(bc.scaler.obs_rms.var, tuned.scaler.obs_rms.var)
-    assert float(tuned.model.policy.log_std.detach().exp().max()) < 0.2
+    np.testing.assert_array_equal(bc.normalizer.mean, tuned.normalizer.mean)
+    np.testing.assert_array_equal(bc.normalizer.var, tuned.normalizer.var)
+    assert float(tuned.policy.log_std.detach().exp().max()) < 0.2
     # after the 512 warm-up transitions the actor trains again
     from training.ppo import _actor_params
 
-    assert not all(torch.equal(p, q) for p, q in zip(_actor_params(bc.model.policy)[:-1], _actor_params(tuned.model.policy)[:-1]))
+    assert not all(torch.equal(p, q) for p, q in zip(_actor_params(bc.policy)[:-1], _actor_params(tuned.policy)[:-1]))
 
 
 def test_a_critic_warmup_leaves_the_actor_unchanged(bc_run, tmp_path):
@@ -135,7 +135,7 @@ def test_a_critic_warmup_leaves_the_actor_unchanged(bc_run, tmp_path):
     out, _ = bc_run
     train_ppo("paper", timesteps=512, out=tmp_path, copies=1, init_from=out, eval_every=10**9, progress=False,
               n_steps=128, batch_size=128, n_epochs=2, critic_warmup=512, init_std=0.1, max_steps=200)
-    before, after = LearnedPolicy(None, out).model.policy, LearnedPolicy(None, tmp_path).model.policy
+    before, after = LearnedPolicy(None, out).policy, LearnedPolicy(None, tmp_path).policy
     for p, q in zip(_actor_params(before)[:-1], _actor_params(after)[:-1]):
         torch.testing.assert_close(p, q)
     assert not torch.equal(before.value_net.weight, after.value_net.weight)  # the critic did learn
@@ -164,7 +164,7 @@ def test_trained_policies_in_the_benchmark(bc_run):
     [
         (["train", "bc", "--scenario", "papr"], "fleet-env train bc: mixture part 'papr': unknown scenario 'papr'"),
         (["train", "ppo", "--scenario", "paper", "--init-from", "/nonexistent"], "fleet-env train ppo: no trained model at /nonexistent"),
-        (["benchmark", "--policy", "bc:/nonexistent", "--suite", "tiny"], "no trained model for policy 'bc:/nonexistent'"),
+        (["benchmark", "--policy", "bc:/nonexistent", "--suite", "tiny"], "policy 'bc:/nonexistent': no trained model at /nonexistent"),
         (["benchmark", "--policy", "pid", "--suite", "tiny"], "unknown policy 'pid'"),
         (["benchmark", "--policy", "expert", "--suite", "huge"], "unknown suite 'huge'"),
         (["demo", "--scenario", "papr", "--no-gif"], "fleet-env demo: unknown scenario 'papr'"),
@@ -208,20 +208,20 @@ def test_a_learned_policy_names_an_observation_size_it_was_not_trained_for(bc_ru
     assert set(LearnedPolicy(fleet_env.parallel_env("paper"), out).act(fleet_env.parallel_env("paper").reset(seed=0)[0])) == {"follower_0", "follower_1"}
 
 
-def test_the_best_evaluated_checkpoint_is_selected_with_its_statistics(tmp_path):
+def test_the_best_evaluated_checkpoint_is_selected(tmp_path):
     from training.ppo import select_best
 
-    (tmp_path / "eval").mkdir()
-    (tmp_path / "checkpoints").mkdir()
-    np.savez(tmp_path / "eval" / "evaluations.npz", timesteps=np.array([100, 200, 300]),
-             results=np.array([[1.0, 2.0], [5.0, 4.0], [3.0, 3.0]]), ep_lengths=np.ones((3, 2)))
+    run = tmp_path / "runs" / "1"
     for step in (100, 200, 300):
-        (tmp_path / "checkpoints" / f"rl_model_{step}_steps.zip").write_text(f"model {step}")
-        (tmp_path / "checkpoints" / f"rl_model_vecnormalize_{step}_steps.pkl").write_text(f"stats {step}")
-    assert select_best(tmp_path) == 200
-    assert (tmp_path / "model.zip").read_text() == "model 200" and (tmp_path / "vecnormalize.pkl").read_text() == "stats 200"
-    (tmp_path / "checkpoints" / "rl_model_vecnormalize_200_steps.pkl").unlink()  # the next best that has both files
-    assert select_best(tmp_path) == 300
+        (run / "checkpoints" / str(step)).mkdir(parents=True)
+        for name in ("model.json", "policy.safetensors", "state.json"):
+            (run / "checkpoints" / str(step) / name).write_text(f"{name} {step}")
+    np.savez(run / "evaluations.npz", timesteps=np.array([100, 200, 300]),
+             results=np.array([[1.0, 2.0], [5.0, 4.0], [3.0, 3.0]]), ep_lengths=np.ones((3, 2)))
+    assert select_best(tmp_path, run) == 200
+    assert (tmp_path / "model.json").read_text() == "model.json 200" and (tmp_path / "policy.safetensors").read_text() == "policy.safetensors 200"
+    (run / "checkpoints" / "200" / "state.json").unlink()  # an incomplete checkpoint: the next best complete one
+    assert select_best(tmp_path, run) == 300
 
 
 def test_the_bc_term_trains_the_actor_on_the_demonstrations(bc_run, tmp_path):
@@ -234,30 +234,33 @@ def test_the_bc_term_trains_the_actor_on_the_demonstrations(bc_run, tmp_path):
     out, _ = bc_run
     train_ppo("paper", timesteps=768, out=tmp_path, copies=1, init_from=out, eval_every=10**9, progress=False,
               n_steps=256, batch_size=128, n_epochs=1, learning_rate=0.0, bc_steps=3, max_steps=200)
-    before, after = LearnedPolicy(None, out).model.policy, LearnedPolicy(None, tmp_path).model.policy
+    before, after = LearnedPolicy(None, out).policy, LearnedPolicy(None, tmp_path).policy
     assert not torch.equal(_actor_params(before)[0], _actor_params(after)[0])
     with pytest.raises(ValueError, match="a BC term needs the BC run's demonstrations"):
         train_ppo("paper", timesteps=256, out=tmp_path / "x", copies=1, init_from=tmp_path, eval_every=10**9,
                   progress=False, n_steps=256, batch_size=128, bc_steps=3, max_steps=200)
 
 
-def test_a_real_run_keeps_its_best_checkpoint_and_ignores_an_earlier_run(tmp_path):
+def test_a_real_run_keeps_its_best_checkpoint_and_a_second_run_keeps_the_first_ones_files(tmp_path):
     import json
 
     from training.ppo import train_ppo
 
     kw = dict(out=tmp_path, copies=1, progress=False, n_steps=64, batch_size=128, n_epochs=1, max_steps=40)
     config = train_ppo("paper", 512, eval_every=128, **kw)
-    step = config["selected_checkpoint"]
-    ev = np.load(tmp_path / "eval" / "evaluations.npz")
-    assert step == int(ev["timesteps"][np.argmax(ev["results"].mean(axis=1))])
-    ckpt = tmp_path / "checkpoints" / f"rl_model_{step}_steps.zip"
-    assert (tmp_path / "model.zip").read_bytes() == ckpt.read_bytes()
-    # a second run in the same folder without an evaluation keeps its own last weights
+    step, run = config["selected_checkpoint"], tmp_path / "runs" / "1"
+    ev = np.load(run / "evaluations.npz")
+    assert step == int(ev["timesteps"][np.argmax(ev["results"].mean(axis=1))]) and len(ev["timesteps"]) == 4
+    ckpt = run / "checkpoints" / str(step)
+    assert (tmp_path / "policy.safetensors").read_bytes() == (ckpt / "policy.safetensors").read_bytes()
+    first = {p: p.read_bytes() for p in run.rglob("*") if p.is_file() and p.suffix != ".csv"}
+    # a second run in the same folder, without an evaluation, keeps its own last weights in runs/2 ...
     config = train_ppo("paper", 128, eval_every=10**6, **kw)
-    assert config["selected_checkpoint"] is None and not list((tmp_path / "checkpoints").glob("*"))
-    assert (tmp_path / "model.zip").read_bytes() == (tmp_path / "final" / "model.zip").read_bytes()
-    assert json.loads((tmp_path / "final" / "config.json").read_text())["timesteps"] == 128
+    assert config["selected_checkpoint"] is None and config["run"] == "runs/2"
+    assert (tmp_path / "policy.safetensors").read_bytes() == (tmp_path / "runs" / "2" / "final" / "policy.safetensors").read_bytes()
+    assert json.loads((tmp_path / "config.json").read_text())["timesteps"] == 128
+    # ... and leaves every file of the first run as it was
+    assert all(p.read_bytes() == raw for p, raw in first.items())
 
 
 def test_batched_recording_equals_one_env_per_episode():

@@ -21,4 +21,4 @@ def _rllib(env, path):
 
 register_prefix("bc", _learned, "a behaviour-cloned follower: the run folder of `fleet-env train bc`")
 register_prefix("ppo", _learned, "a PPO follower: the run folder of `fleet-env train ppo`")
-register_prefix("rllib", _rllib, "an RLlib PPO follower: the run folder of `fleet-env train rllib` (the rllib extra)")
+register_prefix("rllib", _rllib, "an RLlib PPO follower: the run folder of `fleet-env train rllib` (the rllib extra; RLlib checkpoints are pickles: load only from a trusted source)")

@@ -19,14 +19,17 @@ the chunks in ``workers`` processes; results do not depend on their number.
 
 from __future__ import annotations
 
+import io
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from fleet_env._files import signals_deferred, write_atomic
 from fleet_env._progress import Progress, run_tasks
 from fleet_env._validate import UsageError
-from training import mixture
+from training import mixture, run_folder
 from training.common import POLICY_KWARGS, LearnedPolicy, make_vec_env, save_run
 
 
@@ -137,44 +140,11 @@ def _fit(model, obs_norm: np.ndarray, actions: np.ndarray, epochs: int, batch: i
     return losses
 
 
-def train_bc(
-    scenario="paper",
-    episodes: int = 10,
-    out: str | Path = "out/train/bc",
-    epochs: int = 30,
-    dagger: int = 0,
-    dagger_episodes: int = 4,
-    seed: int = 0,
-    batch_size: int = 256,
-    learning_rate: float = 1e-3,
-    max_steps: int | None = None,
-    workers: int = 1,
-    progress: bool = True,
-    dataset: str | None = None,
-    **env_kwargs,
-) -> dict:
-    """BC (+ ``dagger`` DAgger rounds) on ``scenario`` (one name or a mixture, :mod:`training.mixture`);
-    returns the run's config, also saved as ``config.json`` beside the model. With ``dataset`` (a Minari
-    dataset id, :mod:`training.datasets`) the first round's samples come from it instead of recording;
-    ``scenario`` still gives the spaces and any DAgger rounds."""
-    import torch
+def _train(parts, scenario, episodes, epochs, dagger, dagger_episodes, seed, batch_size, learning_rate, workers, progress, dataset,
+           scratch: Path, env_kwargs: dict):
+    """The rounds of :func:`train_bc`: (data, the floored VecNormalize, the model, each round's losses)."""
     from stable_baselines3 import PPO
 
-    if max_steps:
-        env_kwargs["max_steps"] = max_steps
-    try:  # every check before any work
-        for name, value in (("episodes", episodes), ("epochs", epochs), ("batch_size", batch_size), ("workers", workers)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if isinstance(dagger, bool) or not isinstance(dagger, int) or dagger < 0 or (dagger and dagger_episodes < 1):
-            raise ValueError(f"dagger must be an integer >= 0 and dagger_episodes >= 1, got {dagger!r}, {dagger_episodes!r}")
-        parts = mixture.parse(scenario, **env_kwargs)
-    except ValueError as exc:
-        raise UsageError(str(exc)) from None
-    torch.manual_seed(seed)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
     if dataset is not None:
         from training.datasets import load_minari
 
@@ -196,15 +166,68 @@ def train_bc(
 
     rounds = [fit(0)]
     for r in range(1, dagger + 1):
-        save_run(model, vec, out, {})
-        more = record(parts, dagger_episodes, seed, out, r, episodes + (r - 1) * dagger_episodes, workers, progress)
+        driver = scratch / f"round-{r}"  # the learner of the round before drives (a temporary folder)
+        save_run(model, vec, driver, {"algo": "bc"})
+        more = record(parts, dagger_episodes, seed, driver, r, episodes + (r - 1) * dagger_episodes, workers, progress)
         data = {k: np.concatenate([data[k], more[k]]) for k in data}
         rounds.append(fit(r))
-    np.savez_compressed(out / "demos.npz", **data)
+    return data, vec, model, rounds
+
+
+def train_bc(
+    scenario="paper",
+    episodes: int = 10,
+    out: str | Path = "out/train/bc",
+    epochs: int = 30,
+    dagger: int = 0,
+    dagger_episodes: int = 4,
+    seed: int = 0,
+    batch_size: int = 256,
+    learning_rate: float = 1e-3,
+    max_steps: int | None = None,
+    workers: int = 1,
+    progress: bool = True,
+    dataset: str | None = None,
+    overwrite: bool = False,
+    **env_kwargs,
+) -> dict:
+    """BC (+ ``dagger`` DAgger rounds) on ``scenario`` (one name or a mixture, :mod:`training.mixture`);
+    returns the run's config, also saved as ``config.json`` beside the model. With ``dataset`` (a Minari
+    dataset id, :mod:`training.datasets`) the first round's samples come from it instead of recording;
+    ``scenario`` still gives the spaces and any DAgger rounds. Nothing is written into ``out`` before the
+    end (the DAgger rounds' drivers live in a temporary folder); SIGINT / SIGTERM before then leave it as
+    it was (:class:`training.run_folder.Interrupted`)."""
+    import torch
+
+    if max_steps:
+        env_kwargs["max_steps"] = max_steps
+    try:  # every check before any work
+        for name, value in (("episodes", episodes), ("epochs", epochs), ("batch_size", batch_size), ("workers", workers)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if isinstance(dagger, bool) or not isinstance(dagger, int) or dagger < 0 or (dagger and dagger_episodes < 1):
+            raise ValueError(f"dagger must be an integer >= 0 and dagger_episodes >= 1, got {dagger!r}, {dagger_episodes!r}")
+        parts = mixture.parse(scenario, **env_kwargs)
+        out = run_folder.claim(out, "bc", overwrite)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    t0 = time.perf_counter()
+    torch.manual_seed(seed)
+    try:
+        with run_folder.RaiseOnTerm(), tempfile.TemporaryDirectory(prefix="fleet-bc-") as scratch:
+            data, vec, model, rounds = _train(parts, scenario, episodes, epochs, dagger, dagger_episodes, seed, batch_size, learning_rate,
+                                              workers, progress, dataset, Path(scratch), env_kwargs)
+    except KeyboardInterrupt:
+        raise run_folder.Interrupted(f"interrupted before the end: nothing was written, {out} is as it was") from None
     config = {"algo": "bc", "scenario": mixture.label(parts), "dataset": dataset, "episodes": episodes, "epochs": epochs, "dagger": dagger,
               "dagger_episodes": dagger_episodes, "seed": seed, "samples": int(len(data["obs"])),
               "loss_first": rounds[0][0], "loss_last": rounds[-1][-1], "losses": rounds,
               "env_kwargs": env_kwargs, "seconds": time.perf_counter() - t0}
-    save_run(model, vec, out, config)
+    out.mkdir(parents=True, exist_ok=True)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **data)
+    with signals_deferred():  # the demonstrations, the model and its config replace the old ones together
+        write_atomic(out / "demos.npz", buf.getvalue())
+        save_run(model, vec, out, config)
     vec.close()
     return config

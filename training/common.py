@@ -9,7 +9,9 @@ import numpy as np
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+from fleet_env._files import write_atomic
 from fleet_env.seeds import EVAL_SEEDS
+from training.model_files import env_info, load_model, save_model, scale
 from training.vec_env import FleetVecEnv
 
 #: Evaluation during training uses seeds from here on: above the training seeds and below the benchmark's
@@ -44,7 +46,8 @@ class FrozenStats(RunningMeanStd):
 class FlooredVecNormalize(VecNormalize):
     """SB3's VecNormalize with a per-dimension floor on the observation std (``self.std_floor``, see
     :data:`OBS_STD_FLOOR`), so a dimension that barely varied in the data cannot blow its readings up;
-    pickled with it, so ``bc:`` / ``ppo:`` policies scale exactly as in training."""
+    its statistics are saved in the model's JSON (:func:`training.model_files.normalizer_json`), so
+    ``bc:`` / ``ppo:`` policies scale exactly as in training."""
 
     def __init__(self, venv, **kwargs):
         super().__init__(venv, **kwargs)
@@ -54,7 +57,7 @@ class FlooredVecNormalize(VecNormalize):
         return np.maximum(np.sqrt(obs_rms.var + self.epsilon), self.std_floor)
 
     def _normalize_obs(self, obs, obs_rms):
-        return np.clip((obs - obs_rms.mean) / self._std(obs_rms), -self.clip_obs, self.clip_obs)
+        return scale(obs, obs_rms.mean, obs_rms.var, self.epsilon, self.std_floor, self.clip_obs)
 
     def _unnormalize_obs(self, obs, obs_rms):
         return obs * self._std(obs_rms) + obs_rms.mean
@@ -69,35 +72,27 @@ def make_vec_env(scenario, copies: int, workers: int = 0, normalize: bool = True
     return FlooredVecNormalize(env, norm_obs=True, norm_reward=True, clip_obs=10.0) if normalize else env
 
 
-def save_run(model, vec_norm, out: Path, config: dict) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    model.save(out / "model.zip")
-    if vec_norm is not None:
-        vec_norm.save(str(out / "vecnormalize.pkl"))
-    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
+def save_run(model, vec_norm, out: Path, config: dict, algo: str | None = None) -> None:
+    """The model (its policy and observation scaling, :mod:`training.model_files`) and ``config.json`` in
+    ``out``, each file written under a temporary name and renamed."""
+    algo = algo or config.get("algo") or "ppo"
+    save_model(out, model.policy, vec_norm, algo, env_info(model.get_env() or vec_norm))
+    write_atomic(Path(out) / "config.json", json.dumps(config, indent=2, default=str))
 
 
 class LearnedPolicy:
     """A trained follower (PPO or BC, saved by this package) behind the ExpertPolicy interface."""
 
     def __init__(self, env, path: str | Path):
-        """``env`` is accepted for the common policy interface; the model carries its own spaces."""
-        import pickle
-
-        from stable_baselines3 import PPO
-
+        """``env`` is accepted for the common policy interface (its observation size is checked against the
+        model's); the model carries its own spaces."""
         path = Path(path)
-        if not (path / "model.zip").exists():
-            raise ValueError(f"no trained model at {path} (expected {path / 'model.zip'})")
-        self.model = PPO.load(path / "model.zip", device="cpu")
-        self._path, self._size = path, int(np.prod(self.model.observation_space.shape))
+        saved = load_model(path)
+        self.policy, self.normalizer, self.meta = saved.policy, saved.normalizer, saved.meta
+        self._path, self._size = path, int(np.prod(self.policy.observation_space.shape))
         have = _observation_size(env)
         if have is not None and have != self._size:
             raise ValueError(self._mismatch(have))
-        self.scaler = None
-        if (path / "vecnormalize.pkl").exists():
-            with open(path / "vecnormalize.pkl", "rb") as fh:
-                self.scaler = pickle.load(fh)  # the (floored) VecNormalize the model was trained with
 
     def reset(self, seed: int | None = None) -> None:
         pass
@@ -120,9 +115,9 @@ class LearnedPolicy:
     def _predict(self, obs: np.ndarray) -> np.ndarray:
         if obs.shape[-1] != self._size:
             raise ValueError(self._mismatch(obs.shape[-1]))
-        if self.scaler is not None:
-            obs = self.scaler._normalize_obs(obs, self.scaler.obs_rms).astype(np.float32)
-        actions, _ = self.model.predict(obs, deterministic=True)
+        if self.normalizer is not None:
+            obs = self.normalizer(obs).astype(np.float32)
+        actions, _ = self.policy.predict(obs, deterministic=True)
         return np.clip(actions, -1.0, 1.0).astype(np.float32)
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fleet_env._files import write_atomic
 from fleet_env._validate import UsageError
 
 POLICY = "shared"
@@ -50,8 +51,11 @@ def build_config(scenario: str = "paper", env_runners: int = 0, train_batch: int
 
 
 def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path = "out/train/rllib", env_runners: int = 0,
-                address: str | None = None, seed: int = 0, train_batch: int = 2000, max_steps: int | None = None) -> dict:
-    """``iterations`` PPO iterations; saves ``OUT/checkpoint`` and ``OUT/config.json``; returns the config."""
+                address: str | None = None, seed: int = 0, train_batch: int = 2000, max_steps: int | None = None,
+                overwrite: bool = False) -> dict:
+    """``iterations`` PPO iterations; saves ``OUT/checkpoint`` (RLlib's own format, which holds pickles:
+    load ``rllib:PATH`` only from a source you trust) and ``OUT/config.json``; returns the config. ``out``
+    must be new, empty or an earlier rllib run (``overwrite``: any folder; nothing in it is deleted)."""
     try:
         import ray
     except ImportError:
@@ -68,7 +72,9 @@ def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path =
         fleet_env.parallel_env(scenario, **env_kwargs)  # a bad scenario or option fails here, in one line
     except (TypeError, ValueError) as exc:
         raise UsageError(str(exc)) from None
-    out = Path(out)
+    from training.run_folder import claim
+
+    out = claim(out, "rllib-ppo", overwrite)
     out.mkdir(parents=True, exist_ok=True)
     ray.init(address=address, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
     t0 = time.perf_counter()
@@ -82,13 +88,14 @@ def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path =
     config = {"algo": "rllib-ppo", "scenario": scenario, "iterations": iterations, "env_runners": env_runners, "address": address,
               "seed": seed, "train_batch": train_batch, "max_steps": max_steps, "episode_return_mean": returns,
               "checkpoint": str(path), "seconds": time.perf_counter() - t0}
-    (out / "config.json").write_text(json.dumps(config, indent=2, default=str))
+    write_atomic(out / "config.json", json.dumps(config, indent=2, default=str))
     return config
 
 
 class RLlibPolicy:
     """A follower trained by :func:`train_rllib` (its run folder or checkpoint) behind the common policy
-    interface: the shared module's mean action for each observation."""
+    interface: the shared module's mean action for each observation. RLlib's checkpoints hold pickles,
+    which can run code when loaded: load one only from a source you trust."""
 
     def __init__(self, env, path: str | Path):
         try:

@@ -147,6 +147,7 @@ class FleetVecEnv(VecEnv):
         self.offsets = np.concatenate([[0], np.cumsum(counts)]).astype(int)
         probe = probes[self.parts[0].label]
         self.agents = list(probe.possible_agents)  # the first part's (a single scenario: every copy's)
+        self.observation_layout = probe.observation_layout  # {term: slice} (the same for every part)
         self.n_followers = counts[0]
         self.n_copies = n_copies
         self.env_kwargs = dict(env_kwargs, scenario=mixture.label(self.parts))

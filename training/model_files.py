@@ -1,0 +1,263 @@
+"""Learned followers as data: the network's weights in safetensors, everything else in JSON; never a pickle.
+
+A model folder holds
+
+* ``policy.safetensors``: the state dict of SB3's ``ActorCriticPolicy`` (actor, critic, ``log_std``);
+* ``model.json``: what is needed to rebuild and use it, read as plain JSON: ``format``, ``algo``, the env
+  it was trained on (``env``: the env's name and package version, the observation ``size``, ``low``,
+  ``high`` and ``layout`` {term: [start, stop]}), the ``architecture`` (``net_arch``, activation), the
+  observation ``normalizer`` (mean, var, count, epsilon, clip, std floor; the reward's running statistics
+  for training to go on) and the weights' SHA-256 (a model.json paired with other weights is refused).
+
+Loading builds the network from ``model.json`` and fills it from the safetensors file: no code is run from
+the files. Models saved before this format (``model.zip``, ``vecnormalize.pkl``: pickles, which can run code
+when loaded) are refused with the command that converts one you trust: ``fleet-env convert-model PATH``
+(:func:`convert_legacy`, which reads the zip's weights with ``torch.load(weights_only=True)`` and the
+statistics through an unpickler that builds nothing but numpy arrays and plain records).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import pickle
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fleet_env._files import signals_deferred, write_atomic
+
+FORMAT = "fleet-env/policy-1"
+WEIGHTS, META = "policy.safetensors", "model.json"
+LEGACY = ("model.zip", "vecnormalize.pkl")
+#: SB3's MlpPolicy activation (the only one the loader builds)
+ACTIVATION = "tanh"
+
+
+class ModelFileError(ValueError):
+    """A model folder that is missing, pickled, inconsistent or of another format (the message says which)."""
+
+
+@dataclass(frozen=True)
+class Normalizer:
+    """The observation scaling of a model: z = clip((obs - mean) / max(sqrt(var + epsilon), std_floor),
+    -clip, clip), as :class:`training.common.FlooredVecNormalize` applies it in training."""
+
+    mean: np.ndarray
+    var: np.ndarray
+    count: float
+    epsilon: float
+    clip: float
+    std_floor: np.ndarray
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return scale(obs, self.mean, self.var, self.epsilon, self.std_floor, self.clip)
+
+
+def scale(obs, mean, var, epsilon: float, std_floor, clip: float) -> np.ndarray:
+    """The floored observation scaling (one place: training's VecNormalize and the loaded models use it)."""
+    return np.clip((obs - mean) / np.maximum(np.sqrt(var + epsilon), std_floor), -clip, clip)
+
+
+@dataclass
+class SavedModel:
+    """A loaded model: the SB3 policy (``torch.nn.Module``), its observation scaling (or None) and model.json."""
+
+    policy: object
+    normalizer: Normalizer | None
+    meta: dict
+
+
+# ---------------------------------------------------------------------------------------------- saving
+def _floats(a) -> list:
+    return np.asarray(a, dtype=np.float64).tolist()  # JSON keeps a float64 exactly (shortest repr)
+
+
+def normalizer_json(vec) -> dict | None:
+    """The statistics of a (floored) VecNormalize as JSON data, or None without one."""
+    if vec is None:
+        return None
+    out = {"mean": _floats(vec.obs_rms.mean), "var": _floats(vec.obs_rms.var), "count": float(vec.obs_rms.count),
+           "epsilon": float(vec.epsilon), "clip": float(vec.clip_obs), "std_floor": _floats(vec.std_floor),
+           "norm_reward": bool(vec.norm_reward), "gamma": float(vec.gamma), "clip_reward": float(vec.clip_reward)}
+    if vec.norm_reward:
+        out["ret"] = {"mean": float(np.asarray(vec.ret_rms.mean)), "var": float(np.asarray(vec.ret_rms.var)), "count": float(vec.ret_rms.count)}
+    return out
+
+
+def restore_normalizer(vec, data: dict, observations_only: bool = False) -> None:
+    """Put saved statistics (:func:`normalizer_json`) back into a VecNormalize (its obs_rms object is kept,
+    so frozen statistics stay frozen); with ``observations_only`` the reward's are left as they are."""
+    vec.obs_rms.mean = np.asarray(data["mean"], dtype=np.float64)
+    vec.obs_rms.var = np.asarray(data["var"], dtype=np.float64)
+    vec.obs_rms.count = float(data["count"])
+    if not observations_only and "ret" in data:
+        vec.ret_rms.mean, vec.ret_rms.var, vec.ret_rms.count = (np.float64(data["ret"][k]) for k in ("mean", "var", "count"))
+
+
+def save_model(out: str | Path, policy, vec, algo: str, env_info: dict) -> Path:
+    """Save ``policy`` (SB3's ActorCriticPolicy) with the statistics of ``vec`` (a floored VecNormalize or
+    None) into the folder ``out`` (created): the weights, then model.json, each written under a temporary
+    name and renamed, with signals held between the two renames."""
+    from safetensors.torch import save as to_bytes
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    weights = to_bytes({k: v.detach().cpu().contiguous() for k, v in policy.state_dict().items()})
+    arch = policy.net_arch
+    meta = {"format": FORMAT, "algo": algo, "env": env_info,
+            "architecture": {"net_arch": dict(arch) if isinstance(arch, dict) else list(arch), "activation": ACTIVATION},
+            "action": {"shape": list(policy.action_space.shape), "low": _floats(policy.action_space.low), "high": _floats(policy.action_space.high)},
+            "normalizer": normalizer_json(vec), "weights_sha256": hashlib.sha256(weights).hexdigest()}
+    text = json.dumps(meta, indent=1, allow_nan=False)
+    with signals_deferred():
+        write_atomic(out / WEIGHTS, weights)
+        write_atomic(out / META, text)
+    return out
+
+
+def env_info(venv_or_space, layout: dict | None = None) -> dict:
+    """model.json's ``env`` entry: the env's name and package version and the observation it takes
+    (``venv_or_space``: an SB3 VecEnv or an observation Box; ``layout``: {term: slice})."""
+    from fleet_env._version import __version__
+
+    space = getattr(venv_or_space, "observation_space", venv_or_space)
+    info = {"name": "fleet_v2", "package_version": __version__, "observation_size": int(np.prod(space.shape)),
+            "observation_low": _floats(space.low), "observation_high": _floats(space.high)}
+    if layout is None:
+        layout = getattr(getattr(venv_or_space, "unwrapped", venv_or_space), "observation_layout", None)
+    if layout is not None:
+        info["observation_layout"] = {k: [s.start, s.stop] for k, s in layout.items()}
+    return info
+
+
+# --------------------------------------------------------------------------------------------- loading
+def load_model(path: str | Path) -> SavedModel:
+    """The model saved in the folder ``path`` (see the module docstring); :class:`ModelFileError` for a
+    folder with no model, a pickled one, or files that do not belong together."""
+    import torch
+    from gymnasium import spaces
+    from safetensors.torch import load as from_bytes
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    path = Path(path)
+    meta_file = path / META
+    if not meta_file.exists():
+        legacy = [name for name in LEGACY if (path / name).exists()]
+        if legacy:
+            raise ModelFileError(f"{path} holds a pickled model ({', '.join(legacy)}): loading a pickle can run code, so it is "
+                                 f"not loaded; if you trust where it came from, convert it with `fleet-env convert-model {path}`")
+        raise ModelFileError(f"no trained model at {path} (expected {meta_file} and {path / WEIGHTS})")
+    try:
+        meta = json.loads(meta_file.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ModelFileError(f"{meta_file} is not a model description (JSON): {exc}") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise ModelFileError(f"{meta_file} is not a {FORMAT} model description (format {meta.get('format') if isinstance(meta, dict) else None!r})")
+    try:
+        weights = (path / WEIGHTS).read_bytes()
+    except OSError as exc:
+        raise ModelFileError(f"cannot read the weights of {path}: {exc}") from None
+    if hashlib.sha256(weights).hexdigest() != meta.get("weights_sha256"):
+        raise ModelFileError(f"{path / WEIGHTS} is not the weights {meta_file} describes (SHA-256 differs): the folder mixes two saves")
+    try:
+        env, arch, action = meta["env"], meta["architecture"], meta["action"]
+        if arch.get("activation") != ACTIVATION:
+            raise ModelFileError(f"{meta_file}: unknown activation {arch.get('activation')!r}")
+        obs_space = spaces.Box(np.asarray(env["observation_low"], np.float32), np.asarray(env["observation_high"], np.float32), dtype=np.float32)
+        act_space = spaces.Box(np.asarray(action["low"], np.float32), np.asarray(action["high"], np.float32), dtype=np.float32)
+        policy = ActorCriticPolicy(obs_space, act_space, lambda _progress: 0.0, net_arch=arch["net_arch"], activation_fn=torch.nn.Tanh)
+        policy.load_state_dict(from_bytes(weights), strict=True)
+        norm = meta.get("normalizer")
+        normalizer = None if norm is None else Normalizer(
+            np.asarray(norm["mean"], np.float64), np.asarray(norm["var"], np.float64), float(norm["count"]), float(norm["epsilon"]),
+            float(norm["clip"]), np.asarray(norm["std_floor"], np.float64))
+    except ModelFileError:
+        raise
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise ModelFileError(f"{path} is not a loadable model: {type(exc).__name__}: {exc}") from None
+    policy.set_training_mode(False)
+    return SavedModel(policy, normalizer, meta)
+
+
+# --------------------------------------------------------------------------- converting a trusted old model
+class _Record:
+    """What an old pickle's objects become: their saved attributes, no behaviour."""
+
+    def __setstate__(self, state):
+        self.__dict__.update(state if isinstance(state, dict) else {"state": state})
+
+
+def _numpy_global(module: str, name: str):
+    allowed = {("numpy._core.multiarray", "_reconstruct"), ("numpy.core.multiarray", "_reconstruct"), ("numpy", "ndarray"),
+               ("numpy", "dtype"), ("numpy._core.multiarray", "scalar"), ("numpy.core.multiarray", "scalar"),
+               ("numpy._core.numeric", "_frombuffer"), ("numpy.core.numeric", "_frombuffer")}
+    if (module, name) in allowed:
+        import importlib
+
+        return getattr(importlib.import_module(module), name)
+    return None
+
+
+class _StatsUnpickler(pickle.Unpickler):
+    """Reads a pickled VecNormalize building only numpy arrays and :class:`_Record` stand-ins: no class of
+    the file's choosing is imported or run (numpy generators become empty records)."""
+
+    def find_class(self, module: str, name: str):
+        found = _numpy_global(module, name)
+        if found is not None:
+            return found
+        if module.startswith("numpy.random"):
+            return lambda *args, **kwargs: _Record()
+        if (module, name) in {("training.common", "FlooredVecNormalize"), ("training.common", "FrozenStats"), ("stable_baselines3.common.vec_env.vec_normalize", "VecNormalize"),
+                              ("stable_baselines3.common.running_mean_std", "RunningMeanStd"), ("gymnasium.spaces.box", "Box"),
+                              ("collections", "OrderedDict")}:
+            return _Record if name != "OrderedDict" else dict
+        raise ModelFileError(f"the statistics file refers to {module}.{name}, which a VecNormalize does not hold: not converted")
+
+
+def convert_legacy(path: str | Path, out: str | Path | None = None, algo: str | None = None) -> Path:
+    """Convert a trusted old model folder (``model.zip`` + ``vecnormalize.pkl``) into this format, in
+    ``out`` (default: the same folder; the old files are left where they are). The observation layout is
+    taken from the env its ``config.json`` names (``env_kwargs``), checked against the weights."""
+    import torch
+
+    path = Path(path)
+    out = path if out is None else Path(out)
+    if not (path / "model.zip").exists():
+        raise ModelFileError(f"no old model to convert at {path} (expected {path / 'model.zip'})")
+    with zipfile.ZipFile(path / "model.zip") as z:
+        state = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu", weights_only=True)
+        data = json.loads(z.read("data"))  # plain JSON; its ':serialized:' entries are never decoded
+    kwargs = data.get("policy_kwargs") or {}
+    net_arch = kwargs.get("net_arch")
+    if not isinstance(net_arch, (dict, list)):
+        raise ModelFileError(f"{path / 'model.zip'} does not state its net_arch in readable form: not converted")
+    stats = None
+    if (path / "vecnormalize.pkl").exists():
+        with open(path / "vecnormalize.pkl", "rb") as fh:
+            stats = _StatsUnpickler(fh).load()
+    config = json.loads((path / "config.json").read_text()) if (path / "config.json").exists() else {}
+    algo = algo or config.get("algo")
+    if algo not in ("bc", "ppo"):
+        raise ModelFileError(f"cannot tell whether {path} is a bc or a ppo run (config.json's algo): pass algo")
+    import fleet_env
+    from stable_baselines3.common.policies import ActorCriticPolicy
+
+    env = fleet_env.parallel_env("paper", **{k: v for k, v in (config.get("env_kwargs") or {}).items() if k != "seeds"})
+    space = env.observation_space("follower_0")
+    size = state["mlp_extractor.policy_net.0.weight"].shape[1]
+    if size != space.shape[0]:
+        raise ModelFileError(f"the weights take {size} observation values, the env of its config.json gives {space.shape[0]}")
+    policy = ActorCriticPolicy(space, env.action_space("follower_0"), lambda _progress: 0.0, net_arch=net_arch, activation_fn=torch.nn.Tanh)
+    policy.load_state_dict(state, strict=True)
+
+    class _Stats:  # the attributes normalizer_json reads, from the record
+        obs_rms, ret_rms = stats.obs_rms, stats.ret_rms
+        epsilon, clip_obs, norm_reward, gamma, clip_reward = stats.epsilon, stats.clip_obs, stats.norm_reward, stats.gamma, stats.clip_reward
+        std_floor = getattr(stats, "std_floor", np.zeros(size))
+
+    return save_model(out, policy, None if stats is None else _Stats, algo, env_info(space, env.observation_layout))
