@@ -2,8 +2,10 @@
 
 PettingZoo's ``parallel_to_aec`` buffers each agent's action until the last agent of the cycle has acted,
 then steps the parallel env; a bad action found then stays in the buffer and every later step fails
-until ``reset()``. Checking each action on arrival (:func:`fleet_env.actions.check_action`) rejects it
-before anything is buffered.
+until ``reset()``. Here each action is checked on arrival, before anything is buffered, following
+PettingZoo's AEC convention: a live agent steps with an action (:func:`fleet_env.actions.check_action`),
+a terminated or truncated one with ``None`` (which removes it). Anything else raises ``ValueError`` and
+leaves the env as it was, so the same agent can then be stepped correctly.
 """
 
 from __future__ import annotations
@@ -17,8 +19,15 @@ from fleet_env.actions import check_action
 class CheckedAEC(BaseWrapper):
     def step(self, action) -> None:
         agent = self.agent_selection
-        if action is not None and agent is not None and not (self.terminations.get(agent) or self.truncations.get(agent)):
-            check_action(action, agent)
+        if agent is not None and agent in self.terminations:
+            if self.terminations[agent] or self.truncations[agent]:
+                if action is not None:
+                    raise ValueError(f"{agent} is done (terminated or truncated): step it with None, as PettingZoo's AEC API "
+                                     f"asks, got {action!r}")
+            elif action is None:
+                raise ValueError(f"{agent} is live: step it with an action of its action space (None is for a done agent)")
+            else:
+                check_action(action, agent)
         super().step(action)
 
 

@@ -35,6 +35,7 @@ from fleet_env.conditions import Channel
 from fleet_env.control.ellipses import frames_batch, scene_ellipses
 from fleet_env.leader import Leader, Leaders
 from fleet_env.scenarios import make_spec
+from fleet_env.seeds import check_seed
 from fleet_env.sensors import Lidar
 from fleet_env.state import global_state, state_bounds, state_layout
 from fleet_env.tape import LeaderTape
@@ -115,6 +116,7 @@ class Engine:
     # ------------------------------------------------------------------ reset
     def reset_copy(self, c: int, seed: int | None) -> None:
         """A new episode for copy ``c``: from ``seed`` (a new generator), or on with its generator."""
+        seed = check_seed(seed)
         if seed is not None:
             self.rngs[c], _ = seeding.np_random(seed)
         elif self.rngs[c] is None:

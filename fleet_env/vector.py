@@ -35,6 +35,7 @@ from gymnasium import spaces
 from fleet_env import actions as act
 from fleet_env import config as cfgmod
 from fleet_env.engine import Engine
+from fleet_env.seeds import check_seed
 
 
 class FleetVectorEnv:
@@ -82,18 +83,22 @@ class FleetVectorEnv:
         K = self.num_envs
         if seed is None:
             return [None] * K
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            return [int(seed) + k for k in range(K)]
-        seeds = list(seed)
-        if len(seeds) != K or not all(s is None or (isinstance(s, (int, np.integer)) and not isinstance(s, bool)) for s in seeds):
-            raise ValueError(f"seed must be None, an int or {K} ints (or None), got {seed!r}")
-        return [None if s is None else int(s) for s in seeds]
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            return [check_seed(seed) + k for k in range(K)]
+        seeds = list(seed) if isinstance(seed, (list, tuple, range, np.ndarray)) else None
+        if seeds is None or len(seeds) != K:
+            raise ValueError(f"seed must be None, an int >= 0 or {K} of them (or None), got {seed!r}")
+        return [check_seed(s, f"seed[{k}]") for k, s in enumerate(seeds)]
 
     def reset_copies(self, copies, seeds=None):
         """Reset the copies ``copies`` (from ``seeds``, one per copy, None: on with its generator) and
         return every copy's ``(obs, infos)``: the reset copies' first ones, the others' from their last
-        step (nothing else is recomputed or drawn)."""
-        ids = np.asarray(list(copies), dtype=int)
+        step (nothing else is recomputed or drawn). Every copy and seed is checked before any copy is
+        reset: a call that raises changes nothing."""
+        copies = list(copies)
+        if not all(isinstance(c, (int, np.integer)) and not isinstance(c, (bool, np.bool_)) for c in copies):
+            raise ValueError(f"copies must be integers, got {copies!r}")
+        ids = np.asarray(copies, dtype=int)
         seeds = [None] * len(ids) if seeds is None else list(seeds)
         if len(seeds) != len(ids):
             raise ValueError(f"reset_copies needs one seed per copy: {len(ids)} copies, {len(seeds)} seeds")
@@ -102,6 +107,9 @@ class FleetVectorEnv:
         for c in ids.tolist():
             if not 0 <= c < self.num_envs:
                 raise ValueError(f"copy {c} does not exist (num_envs = {self.num_envs})")
+        if len(set(ids.tolist())) != len(ids):
+            raise ValueError(f"reset_copies names a copy twice: {ids.tolist()}")
+        seeds = [check_seed(s, f"the seed of copy {c}") for c, s in zip(ids.tolist(), seeds)]
         for c, s in zip(ids.tolist(), seeds):
             self.engine.reset_copy(c, s)
             self.done[c] = False
