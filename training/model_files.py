@@ -229,9 +229,13 @@ def convert_legacy(path: str | Path, out: str | Path | None = None, algo: str | 
     out = path if out is None else Path(out)
     if not (path / "model.zip").exists():
         raise ModelFileError(f"no old model to convert at {path} (expected {path / 'model.zip'})")
-    with zipfile.ZipFile(path / "model.zip") as z:
-        state = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu", weights_only=True)
-        data = json.loads(z.read("data"))  # plain JSON; its ':serialized:' entries are never decoded
+    try:
+        with zipfile.ZipFile(path / "model.zip") as z:
+            state = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu", weights_only=True)
+            data = json.loads(z.read("data"))  # plain JSON; its ':serialized:' entries are never decoded
+    except (zipfile.BadZipFile, KeyError, pickle.UnpicklingError, RuntimeError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelFileError(f"{path / 'model.zip'}: its policy.pth is not a plain state dict of tensors (not converted): {first}") from None
     kwargs = data.get("policy_kwargs") or {}
     net_arch = kwargs.get("net_arch")
     if not isinstance(net_arch, (dict, list)):
@@ -239,7 +243,10 @@ def convert_legacy(path: str | Path, out: str | Path | None = None, algo: str | 
     stats = None
     if (path / "vecnormalize.pkl").exists():
         with open(path / "vecnormalize.pkl", "rb") as fh:
-            stats = _StatsUnpickler(fh).load()
+            try:
+                stats = _StatsUnpickler(fh).load()
+            except (pickle.UnpicklingError, EOFError, AttributeError, TypeError) as exc:
+                raise ModelFileError(f"{path / 'vecnormalize.pkl'} is not a VecNormalize's statistics (not converted): {exc}") from None
     config = json.loads((path / "config.json").read_text()) if (path / "config.json").exists() else {}
     algo = algo or config.get("algo")
     if algo not in ("bc", "ppo"):
