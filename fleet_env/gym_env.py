@@ -6,7 +6,8 @@ and ``act(observations, infos)`` over the parallel env; default: the expert cont
 observation and action spaces are follower_0's; the reward is its reward; the episode ends when the
 ParallelEnv's does: terminated when follower_0 is in the contact that ends it, truncated when another
 vehicle's contact or the horizon ends it. ``info["expert_action"]`` is the expert's action for the
-observation returned with it (oracle perception; absent on the last step), for imitation learning.
+observation returned with it (oracle perception; on every step, the last included, so every info has the
+same keys, as Minari's ``DataCollector`` needs), for imitation learning.
 Keyword arguments go to :func:`fleet_env.parallel_env`
 (``scenario``, ``scenario_options``, ``reward``, ...).
 
@@ -75,10 +76,10 @@ class FollowerEnv(gym.Env):
         actions[LEARNER] = action
         obs, rewards, terms, truncs, infos = self.par.step(actions)
         self._obs, self._infos = obs, infos
+        info = self._label(obs, infos)
         if terms[LEARNER] or truncs[LEARNER]:
             self._obs, self._ended = None, True
-            return obs[LEARNER], rewards[LEARNER], terms[LEARNER], truncs[LEARNER], infos[LEARNER]
-        return obs[LEARNER], rewards[LEARNER], terms[LEARNER], truncs[LEARNER], self._label(obs, infos)
+        return obs[LEARNER], rewards[LEARNER], terms[LEARNER], truncs[LEARNER], info
 
     def render(self):
         return self.par.render()

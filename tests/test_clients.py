@@ -50,3 +50,23 @@ def test_record_writes_a_minari_dataset_that_train_bc_reads(tmp_path, monkeypatc
     config = train_bc("paper", out=tmp_path / "bc", epochs=2, dataset="fleet/paper-test-v0", max_steps=40, progress=False)
     assert config["samples"] == 80 and (tmp_path / "bc" / "model.json").exists()
     assert main(["record", "--dataset-id", "fleet/paper-test-v0", "--episodes", "1"]) == 2  # it exists already
+    import minari
+
+    ep = next(minari.load_dataset("fleet/paper-test-v0").iterate_episodes())  # the infos are stored, one per observation
+    assert len(ep.infos["tracking_error"]) == 41 and ep.infos["collision"].dtype == bool
+    np.testing.assert_array_equal(ep.infos["expert_action"][:-1], ep.actions)
+
+
+def test_every_follower_info_has_the_same_keys_the_last_included():
+    """Minari's DataCollector(record_infos=True) stacks infos as one pytree: every step's keys must match."""
+    import gymnasium
+
+    env = gymnasium.make("fleet_env/Follower-v2", max_steps=5)
+    _, info = env.reset(seed=0)
+    keys = [set(info)]
+    done = False
+    while not done:
+        _, _, term, trunc, info = env.step(info["expert_action"])
+        keys.append(set(info))
+        done = term or trunc
+    assert len(keys) == 6 and all(k == keys[0] for k in keys) and "expert_action" in keys[0]

@@ -3,7 +3,9 @@
 
 A dataset holds episodes of ``fleet_env/Follower-v2`` on one scenario: ``follower_0`` is driven by the
 expert's own action for each observation (``info["expert_action"]``, oracle perception), the other
-followers by the expert too, so every (observation, action) pair is an expert label. Minari keeps datasets
+followers by the expert too, so every (observation, action) pair is an expert label. Each episode's infos
+are stored too (Follower-v2's: the expert's action, the tracking error, the collision flag, the target,
+the reward terms, ...), one row per observation. Minari keeps datasets
 under ``MINARI_DATASETS_PATH`` (default ``~/.minari/datasets``).
 """
 
@@ -52,10 +54,11 @@ def record_minari(dataset_id: str, scenario: str = "paper", episodes: int = 10, 
     buffers = []
     for k in range(episodes):
         obs, info = env.reset(seed=seed + k)
-        O, A, R, T, TR = [obs], [], [], [], []
+        O, A, R, T, TR, I = [obs], [], [], [], [], [info]
         while True:
             action = info["expert_action"]
             obs, reward, term, trunc, info = env.step(action)
+            I.append(info)
             O.append(obs)
             A.append(action)
             R.append(float(reward))
@@ -64,12 +67,18 @@ def record_minari(dataset_id: str, scenario: str = "paper", episodes: int = 10, 
             if term or trunc:
                 break
         buffers.append(EpisodeBuffer(id=k, seed=seed + k, observations=np.asarray(O, dtype=np.float32), actions=np.asarray(A, dtype=np.float32),
-                                     rewards=R, terminations=T, truncations=TR, infos={}))
+                                     rewards=R, terminations=T, truncations=TR, infos=_stacked(I)))
     try:
         return minari.create_dataset_from_buffers(dataset_id, buffers, env=env, eval_env=env.spec, algorithm_name="fleet_env expert (oracle)",
                                                   author="fleet_env", description=f"expert demonstrations on {scenario}, Follower-v2")
     except ValueError as exc:  # a bad or existing id
         raise UsageError(str(exc)) from None
+
+
+def _stacked(infos: list[dict]) -> dict:
+    """An episode's infos (one per observation, the same keys each: Follower-v2's) as {key: array}, the
+    first axis the step, as Minari stores them."""
+    return {k: np.asarray([info[k] for info in infos]) for k in infos[0]}
 
 
 def load_minari(dataset_id: str) -> dict:
