@@ -238,7 +238,7 @@ def write(result: dict, out: str | Path) -> list[Path]:
 def main(args) -> int:
     try:
         output_folder(args.out)  # before any work
-        result = benchmark(args.policy, args.suite, args.episodes, args.workers, scenarios=args.scenario)
+        result = benchmark(args.policy or ["expert"], args.suite, args.episodes, args.workers, scenarios=args.scenario)
     except ValueError as exc:
         print(f"fleet-env benchmark: {exc}", file=sys.stderr)
         return 2

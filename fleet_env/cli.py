@@ -63,6 +63,11 @@ def _paper_numbers(seconds: float) -> int:
     return 0
 
 
+#: The demo's default seed per scenario (others: 0): random seed 5 narrows its 3 followers to a line for an
+#: obstacle on the route and restores the nominal shape after it.
+DEMO_SEEDS = {"random": 5}
+
+
 def _demo(args) -> int:
     import json
     import os
@@ -72,6 +77,10 @@ def _demo(args) -> int:
     from fleet_env.metrics import format_table, json_ready
     from fleet_env.rollout import make_policy, run_episode
 
+    if args.seed is None:
+        args.seed = DEMO_SEEDS.get(args.scenario, 0)
+    if args.out is None:  # each scenario's demo in its own folder: another scenario never replaces the paper's
+        args.out = "out/demo" if args.scenario == "paper" else f"out/demo-{args.scenario}"
     overrides = {}
     if args.followers is not None:
         overrides["scenario_options"] = {"n_followers": args.followers}
@@ -145,9 +154,6 @@ def _train(args) -> int:
         print("training needs the train extra: pip install torch==2.13.0 'fleet-env[train]'", file=sys.stderr)
         return 2
     if getattr(args, "threads", None) is not None:
-        if args.threads < 1:
-            print(f"fleet-env train {args.algo}: --threads must be >= 1, got {args.threads}", file=sys.stderr)
-            return 2
         import torch
 
         torch.set_num_threads(args.threads)
@@ -205,9 +211,6 @@ def _reproduce(args) -> int:
         return 2
     from fleet_env.reproduce import reproduce
 
-    if args.max_steps is not None and args.max_steps < 1:
-        print(f"fleet-env reproduce: --max-steps must be >= 1, got {args.max_steps}", file=sys.stderr)
-        return 2
     try:
         output_folder(args.out)  # before the episode, not after it
     except UsageError as exc:
@@ -260,23 +263,31 @@ def _train_options(parser, out: str) -> None:
     """The options every ``train`` algorithm has."""
     parser.add_argument("--scenario", default="standard", help="scenario or mixture: NAME, NAME:N (random with N followers), "
                         "comma-separated parts (paper,random:2,random:4,random:6,corridor,slalom,curves) or a suite name (standard)")
-    parser.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's own choice)")
-    parser.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
+    parser.add_argument("--threads", type=_positive(int), default=None, help="torch threads (default: torch's own choice)")
+    parser.add_argument("--max-steps", type=_positive(int), default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
     parser.add_argument("--out", default=out, help="run folder: new, empty or an earlier run of this command")
     parser.add_argument("--overwrite", action="store_true", help="write into a non-empty --out that holds no earlier run of this "
                         "command (nothing in it is deleted; files of the run's names are replaced)")
 
 
 def _positive(kind):
-    """An argparse type: a number of ``kind`` > 0 (argparse names the option in its error)."""
+    """An argparse type: a finite number of ``kind`` > 0 (argparse names the option in its error)."""
+    return _number(kind, 0, strict=True)
 
+
+def _at_least(minimum, kind=int):
+    """An argparse type: a finite number of ``kind`` >= ``minimum`` (argparse names the option in its error)."""
+    return _number(kind, minimum, strict=False)
+
+
+def _number(kind, bound, strict: bool):
     def parse(text: str):
         try:
             value = kind(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a {kind.__name__}") from None
-        if not value > 0:
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
+            raise argparse.ArgumentTypeError(f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if not math.isfinite(value) or not (value > bound if strict else value >= bound):
+            raise argparse.ArgumentTypeError(f"must be {'>' if strict else '>='} {bound}, got {text}")
         return value
 
     parse.__name__ = kind.__name__
@@ -298,84 +309,84 @@ def main(argv: list[str] | None = None) -> int:
     from fleet_env.scenarios import SCENARIOS
 
     demo.add_argument("--scenario", default="paper", help=f"scenario name: {', '.join(SCENARIOS)} (default paper)")
-    demo.add_argument("--seed", type=int, default=0, help="reset seed (default 0)")
-    demo.add_argument("--followers", type=int, default=None, help="number of followers (random scenario)")
+    demo.add_argument("--seed", type=_at_least(0), default=None, help=f"reset seed (default {DEMO_SEEDS}, else 0: a layout with a reconfiguration around an obstacle)")
+    demo.add_argument("--followers", type=_positive(int), default=None, help="number of followers (random scenario)")
     demo.add_argument("--perception", choices=["oracle", "lidar"], default="oracle", help="expert perception")
-    demo.add_argument("--max-steps", type=int, default=None, help="cut the episode after this many steps")
+    demo.add_argument("--max-steps", type=_positive(int), default=None, help="cut the episode after this many steps")
     demo.add_argument("--render", action="store_true", help="show the episode in a window while it runs")
     demo.add_argument("--no-gif", action="store_true", help="do not write the GIF")
     demo.add_argument("--gif-every", type=_positive(int), default=5, help="keep every k-th frame in the GIF (default 5)")
     demo.add_argument("--gif-speed", type=_positive(float), default=2.0, help="GIF playback speed-up (default 2)")
-    demo.add_argument("--out", default="out/demo", help="output folder (default out/demo)")
+    demo.add_argument("--out", default=None, help="output folder (default out/demo for paper, out/demo-SCENARIO for the others)")
     bench = sub.add_parser("benchmark", help="benchmark policies on a held-out suite (markdown, CSV, JSON)")
     from fleet_env.rollout import policy_names
 
-    bench.add_argument("--policy", action="append", required=True, help=f"policy name (repeatable): {', '.join(policy_names())}")
+    bench.add_argument("--policy", action="append", default=None, help=f"policy name (repeatable; default expert): {', '.join(policy_names())}")
     from fleet_env.suites import SUITES
 
     bench.add_argument("--suite", default="standard", help=f"suite: {', '.join(SUITES)} (tiny: a smoke test of the machinery, too short to compare policies; default standard)")
     bench.add_argument("--scenario", action="append", default=None, help="run only this cell of the suite (label such as 'random N=4', or scenario name; repeatable)")
-    bench.add_argument("--episodes", type=int, default=3, help="episodes per policy x scenario x condition (default 3)")
-    bench.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    bench.add_argument("--episodes", type=_positive(int), default=3, help="episodes per policy x scenario x condition (default 3)")
+    bench.add_argument("--workers", type=_positive(int), default=2, help="worker processes (default 2)")
     bench.add_argument("--out", default="out/benchmark", help="output folder (default out/benchmark)")
     train = sub.add_parser("train", help="train learned followers (needs the train extra)")
     algos = train.add_subparsers(dest="algo", required=True)
     fmt = _DefaultsFormatter
     ppo = algos.add_parser("ppo", help="PPO with parameter sharing", formatter_class=fmt)
-    ppo.add_argument("--timesteps", type=int, default=None, help="transitions (rows x steps; default 200000; with --resume: the run's own total)")
-    ppo.add_argument("--copies", type=int, default=None, help="env copies (default: 2 per mixture part, at least 4)")
-    ppo.add_argument("--workers", type=int, default=0, help="worker processes for the copies (0 = in process)")
-    ppo.add_argument("--seed", type=int, default=0, help="seed of the network and of the copies' training seeds")
+    ppo.add_argument("--timesteps", type=_positive(int), default=None, help="transitions (rows x steps; default 200000; with --resume: the run's own total)")
+    ppo.add_argument("--copies", type=_positive(int), default=None, help="env copies (default: 2 per mixture part, at least 4)")
+    ppo.add_argument("--workers", type=_at_least(0), default=0, help="worker processes for the copies (0 = in process)")
+    ppo.add_argument("--seed", type=_at_least(0), default=0, help="seed of the network and of the copies' training seeds")
     ppo.add_argument("--init-from", default=None, help="a BC (or PPO) run folder to fine-tune")
-    ppo.add_argument("--eval-every", type=int, default=50_000, help="transitions between evaluations (on evaluation seeds)")
-    ppo.add_argument("--n-steps", type=int, default=256, help="rollout steps per row")
-    ppo.add_argument("--batch-size", type=int, default=1024, help="minibatch size")
-    ppo.add_argument("--n-epochs", type=int, default=5, help="epochs per rollout")
-    ppo.add_argument("--lr", type=float, default=3e-4, help="learning rate")
-    ppo.add_argument("--ent-coef", type=float, default=0.0, help="entropy bonus")
-    ppo.add_argument("--init-std", type=float, default=None, help="initial exploration std (default 1; 0.1 with --init-from)")
-    ppo.add_argument("--critic-warmup", type=int, default=0, help="with --init-from: transitions with the actor frozen first")
-    ppo.add_argument("--warmup-lr", type=float, default=3e-4, help="learning rate of the critic warm-up")
-    ppo.add_argument("--bc-steps", type=int, default=0, help="with --init-from: BC regression steps on its demos.npz after every PPO update")
-    ppo.add_argument("--bc-lr", type=float, default=1e-4, help="learning rate of the BC term")
+    ppo.add_argument("--eval-every", type=_positive(int), default=50_000, help="transitions between evaluations (on evaluation seeds)")
+    ppo.add_argument("--n-steps", type=_positive(int), default=256, help="rollout steps per row")
+    ppo.add_argument("--batch-size", type=_positive(int), default=1024, help="minibatch size")
+    ppo.add_argument("--n-epochs", type=_positive(int), default=5, help="epochs per rollout")
+    ppo.add_argument("--lr", type=_at_least(0, float), default=3e-4, help="learning rate")
+    ppo.add_argument("--ent-coef", type=_at_least(0, float), default=0.0, help="entropy bonus")
+    ppo.add_argument("--init-std", type=_positive(float), default=None, help="initial exploration std (default 1; 0.1 with --init-from)")
+    ppo.add_argument("--critic-warmup", type=_at_least(0), default=0, help="with --init-from: transitions with the actor frozen first")
+    ppo.add_argument("--warmup-lr", type=_at_least(0, float), default=3e-4, help="learning rate of the critic warm-up")
+    ppo.add_argument("--bc-steps", type=_at_least(0), default=0, help="with --init-from: BC regression steps on its demos.npz after every PPO update")
+    ppo.add_argument("--bc-lr", type=_at_least(0, float), default=1e-4, help="learning rate of the BC term")
     ppo.add_argument("--resume", action="store_true", help="go on with the latest run in --out from its last checkpoint, with its settings")
     _train_options(ppo, "out/train/ppo")
     bc = algos.add_parser("bc", help="behaviour cloning from the expert (optional DAgger)", formatter_class=fmt)
-    bc.add_argument("--episodes", type=int, default=10, help="expert episodes per seeded part (a fixed, noise-free layout is recorded once)")
-    bc.add_argument("--epochs", type=int, default=30, help="training epochs per round")
-    bc.add_argument("--dagger", type=int, default=0, help="DAgger rounds")
-    bc.add_argument("--dagger-episodes", type=int, default=4, help="learner-driven episodes per seeded part and round")
-    bc.add_argument("--batch-size", type=int, default=256, help="minibatch size")
-    bc.add_argument("--lr", type=float, default=1e-3, help="learning rate (cosine decay over each round)")
-    bc.add_argument("--workers", type=int, default=1, help="processes recording episodes")
-    bc.add_argument("--seed", type=int, default=0, help="seed of the network and of the training seeds")
+    bc.add_argument("--episodes", type=_positive(int), default=10, help="expert episodes per seeded part (a fixed, noise-free layout is recorded once)")
+    bc.add_argument("--epochs", type=_positive(int), default=30, help="training epochs per round")
+    bc.add_argument("--dagger", type=_at_least(0), default=0, help="DAgger rounds")
+    bc.add_argument("--dagger-episodes", type=_positive(int), default=4, help="learner-driven episodes per seeded part and round")
+    bc.add_argument("--batch-size", type=_positive(int), default=256, help="minibatch size")
+    bc.add_argument("--lr", type=_positive(float), default=1e-3, help="learning rate (cosine decay over each round)")
+    bc.add_argument("--workers", type=_positive(int), default=1, help="processes recording episodes")
+    bc.add_argument("--seed", type=_at_least(0), default=0, help="seed of the network and of the training seeds")
     bc.add_argument("--dataset", default=None, help="a Minari dataset id (fleet-env record) to learn from instead of recording")
     _train_options(bc, "out/train/bc")
     rl = algos.add_parser("rllib", help="RLlib PPO, one shared policy, on one machine or a Ray cluster (needs the rllib extra)", formatter_class=fmt)
     rl.add_argument("--scenario", default="paper", help="scenario name")
-    rl.add_argument("--iterations", type=int, default=10, help="PPO iterations")
-    rl.add_argument("--env-runners", type=int, default=0, help="sampling processes (0: in the driver); on a cluster they spread over its nodes")
+    rl.add_argument("--iterations", type=_positive(int), default=10, help="PPO iterations")
+    rl.add_argument("--env-runners", type=_at_least(0), default=0, help="sampling processes (0: in the driver); on a cluster they spread over its nodes")
     rl.add_argument("--address", default=None, help="an existing Ray cluster ('auto' or HEAD:6379; default: a local Ray)")
-    rl.add_argument("--train-batch", type=int, default=2000, help="transitions per iteration")
-    rl.add_argument("--seed", type=int, default=0, help="seed")
-    rl.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps (default: the scenario's horizon)")
+    rl.add_argument("--train-batch", type=_positive(int), default=2000, help="transitions per iteration")
+    rl.add_argument("--seed", type=_at_least(0), default=0, help="seed")
+    rl.add_argument("--max-steps", type=_positive(int), default=None, help="cut every episode after this many steps (default: the scenario's horizon)")
     rl.add_argument("--out", default="out/train/rllib", help="run folder (its checkpoint holds pickles: trusted use only)")
     rl.add_argument("--overwrite", action="store_true", help="write into a non-empty --out that holds no earlier rllib run (nothing is deleted)")
     rec = sub.add_parser("record", help="record expert demonstrations as a Minari dataset (needs the minari extra)")
     rec.add_argument("--dataset-id", required=True, help="Minari dataset id, namespace/name-vN (e.g. fleet/paper-expert-v0)")
     rec.add_argument("--scenario", default="paper", help="scenario name (default paper)")
-    rec.add_argument("--episodes", type=int, default=10, help="episodes (reset seeds seed, seed + 1, ...; default 10)")
-    rec.add_argument("--seed", type=int, default=0, help="first reset seed (default 0)")
-    rec.add_argument("--max-steps", type=int, default=None, help="cut every episode after this many steps")
+    rec.add_argument("--episodes", type=_positive(int), default=10, help="episodes (reset seeds seed, seed + 1, ...; default 10)")
+    rec.add_argument("--seed", type=_at_least(0), default=0, help="first reset seed (default 0)")
+    rec.add_argument("--max-steps", type=_positive(int), default=None, help="cut every episode after this many steps")
     rep = sub.add_parser("reproduce", help="the paper's Sec. VI experiment: figures and checked claims")
     rep.add_argument("--out", default="out/reproduce", help="output folder (default out/reproduce)")
-    rep.add_argument("--max-steps", type=int, default=None, help="cut the episode (default: the full scenario)")
+    rep.add_argument("--max-steps", type=_positive(int), default=None, help="cut the episode (default: the full scenario)")
     conv = sub.add_parser("convert-model", help="convert a trusted old model (model.zip + vecnormalize.pkl pickles) into safetensors + JSON")
     conv.add_argument("path", help="the old model's folder (only convert a model whose source you trust)")
     conv.add_argument("--out", default=None, help="where to write model.json and policy.safetensors (default: the same folder)")
     conv.add_argument("--algo", choices=["bc", "ppo"], default=None, help="bc or ppo (default: from the folder's config.json)")
     nums = sub.add_parser("paper-numbers", help="print the paper's numbers computed by the formation layer")
-    nums.add_argument("--seconds", type=float, default=30.0, help="simulated time [s] (default 30)")
+    nums.add_argument("--seconds", type=_positive(float), default=30.0, help="simulated time [s] (default 30)")
     args = parser.parse_args(argv)
     if args.command == "demo":
         return _demo(args)
@@ -392,8 +403,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "convert-model":
         return _convert(args)
     if args.command == "paper-numbers":
-        if not (math.isfinite(args.seconds) and args.seconds > 0):
-            parser.error("--seconds must be positive")
         return _paper_numbers(args.seconds)
     parser.print_help()
     return 0

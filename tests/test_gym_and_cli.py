@@ -161,9 +161,15 @@ def test_demo_reports_the_gifs_frames_and_writes_strict_json(tmp_path, capsys):
     assert "max err after 10 s" in out
 
 
-def test_reproduce_rejects_a_non_positive_horizon(capsys):
-    assert main(["reproduce", "--max-steps", "0"]) == 2
-    assert "--max-steps" in capsys.readouterr().err
+@pytest.mark.parametrize("argv, option", [
+    (["reproduce", "--max-steps", "0"], "--max-steps"), (["demo", "--seed", "-1"], "--seed"), (["benchmark", "--episodes", "-1"], "--episodes"),
+    (["benchmark", "--workers", "0"], "--workers"), (["record", "--dataset-id", "fleet/x-v0", "--episodes", "0"], "--episodes"),
+    (["demo", "--max-steps", "nan"], "--max-steps"), (["paper-numbers", "--seconds", "inf"], "--seconds"),
+])
+def test_option_errors_name_the_option_before_any_work(argv, option, capsys):
+    with pytest.raises(SystemExit) as exc:  # argparse's usage error, naming the option
+        main(argv)
+    assert exc.value.code == 2 and f"argument {option}" in capsys.readouterr().err
 
 
 def test_the_spec_is_one_help_away_after_import_fleet_env():
@@ -172,3 +178,25 @@ def test_the_spec_is_one_help_away_after_import_fleet_env():
 
     code = "import fleet_env; d = fleet_env.parallel.FleetParallelEnv.__doc__; print('## Observation space' in d and '| 6 .. 13 | target_path' in d)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "True"
+
+
+def test_benchmark_without_a_policy_benchmarks_the_expert(tmp_path):
+    assert main(["benchmark", "--suite", "tiny", "--episodes", "1", "--workers", "1", "--out", str(tmp_path)]) == 0
+    assert {r["policy"] for r in json.loads((tmp_path / "results.json").read_text())["table"]} == {"expert"}
+
+
+def test_a_demo_of_another_scenario_has_its_own_folder_and_a_seed_that_shows_a_reconfiguration(tmp_path, monkeypatch):
+    from baselines.expert import ExpertPolicy
+    from fleet_env.cli import DEMO_SEEDS
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["demo", "--scenario", "random", "--no-gif", "--max-steps", "20"]) == 0
+    assert json.loads((tmp_path / "out" / "demo-random" / "metrics.json").read_text())["seed"] == DEMO_SEEDS["random"]
+    assert not (tmp_path / "out" / "demo").exists()  # the paper's demo is not replaced
+    env = fleet_env.parallel_env("random")
+    expert = ExpertPolicy(env)
+    obs, infos = env.reset(seed=DEMO_SEEDS["random"])
+    assert infos["follower_0"]["n_obstacles"] > 0
+    while env.agents and not infos["follower_0"]["reconfiguring"]:
+        obs, _, _, _, infos = env.step(expert.act(obs, infos))
+    assert env.agents, "the demo's random layout never changes its formation"
