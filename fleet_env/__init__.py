@@ -53,7 +53,7 @@ def unwrap(env):
     return env
 
 
-_SUBMODULES = ("actions", "benchmark", "conditions", "config", "control", "engine", "formation", "gym_env", "leader", "metrics",
+_SUBMODULES = ("actions", "benchmark", "conditions", "config", "control", "engine", "formation", "gym_env", "gym_vector", "leader", "metrics",
                "parallel", "render", "reproduce", "rollout", "scenarios", "seeds", "sensors", "suites", "terms", "vector", "vehicle", "world")
 
 
@@ -70,7 +70,8 @@ def _register() -> None:
     import gymnasium
 
     if "fleet_env/Follower-v2" not in gymnasium.registry:
-        gymnasium.register(id="fleet_env/Follower-v2", entry_point="fleet_env.gym_env:FollowerEnv")
+        gymnasium.register(id="fleet_env/Follower-v2", entry_point="fleet_env.gym_env:FollowerEnv",
+                           vector_entry_point="fleet_env.gym_vector:FollowerVectorEnv")
 
 
 _register()

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
 
 from fleet_env import actions as act
 from fleet_env import config as cfgmod
@@ -41,7 +42,7 @@ from fleet_env.seeds import check_seed
 class FleetVectorEnv:
     """``num_envs`` copies of ``scenario`` (see the module docstring)."""
 
-    metadata = {"name": "fleet_v2", "autoreset_mode": "same-step"}
+    metadata = {"name": "fleet_v2", "autoreset_mode": AutoresetMode.SAME_STEP}  # (the module docstring says what it means here)
     render_mode = None  # the copies are not rendered; render one with fleet_env.parallel_env(render_mode=...)
 
     def __init__(self, num_envs: int, scenario="paper", autoreset: bool = True, **overrides):
