@@ -16,9 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env._validate import integer, non_negative
+from fleet_env._validate import check_declared, declared, documented
 
 
+@documented
 @dataclass(frozen=True)
 class ConditionsConfig:
     """Link and localisation conditions (all off by default).
@@ -33,21 +34,16 @@ class ConditionsConfig:
         localisation_heading_std: noise on the follower's own heading in its observation [rad].
     """
 
-    latency_steps: int = 0
-    packet_loss: float = 0.0
-    broadcast_position_std: float = 0.0
-    broadcast_heading_std: float = 0.0
-    broadcast_speed_std: float = 0.0
-    localisation_position_std: float = 0.0
-    localisation_heading_std: float = 0.0
+    latency_steps: int = declared(0, int, 0, 1000, unit="steps")
+    packet_loss: float = declared(0.0, float, 0.0, 1.0)
+    broadcast_position_std: float = declared(0.0, float, 0.0, 100.0, unit="m")
+    broadcast_heading_std: float = declared(0.0, float, 0.0, 100.0, unit="rad")
+    broadcast_speed_std: float = declared(0.0, float, 0.0, 100.0, unit="m/s")
+    localisation_position_std: float = declared(0.0, float, 0.0, 100.0, unit="m")
+    localisation_heading_std: float = declared(0.0, float, 0.0, 100.0, unit="rad")
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "latency_steps", integer("conditions.latency_steps", self.latency_steps, 0))
-        if isinstance(self.packet_loss, bool) or not isinstance(self.packet_loss, (int, float, np.integer, np.floating)) or not (0.0 <= self.packet_loss <= 1.0):
-            raise ValueError(f"conditions.packet_loss must lie in [0, 1], got {self.packet_loss!r}")
-        for name in ("broadcast_position_std", "broadcast_heading_std", "broadcast_speed_std",
-                     "localisation_position_std", "localisation_heading_std"):
-            non_negative(f"conditions.{name}", getattr(self, name))
+        check_declared(self, "conditions")
 
     @property
     def ideal_link(self) -> bool:

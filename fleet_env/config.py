@@ -8,11 +8,10 @@ valid keys: ...``.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from fleet_env._validate import boolean, integer, non_negative
+from fleet_env._validate import Bound, check_declared, declared, documented, section
 from fleet_env.conditions import ConditionsConfig
 from fleet_env.control.limit_cycle import LimitCycleConfig
 from fleet_env.control.lyapunov import LyapunovGains
@@ -67,6 +66,7 @@ def env_config(scenario, overrides: dict, caller: str = "parallel_env") -> "EnvC
     return merge(EnvConfig(scenario=scenario), overrides)
 
 
+@documented
 @dataclass(frozen=True)
 class RewardConfig:
     """Per-follower reward (env v1), each term reported in ``infos[agent]["reward_<term>"]``.
@@ -80,22 +80,21 @@ class RewardConfig:
 
     Every step without a contact earns >= 0 (at most w_tracking + w_heading + w_smoothness = 1.3 with the
     defaults), so ending an episode early never pays; a collision step earns < 0 whenever
-    collision_penalty > w_tracking + w_heading + w_smoothness.
+    collision_penalty > w_tracking + w_heading + w_smoothness. The weights are unitless reward per step;
+    ``tracking_clip`` is d_c [m], the distance at which the proximity reaches 0.
     """
 
-    w_tracking: float = 1.0
-    tracking_clip: float = 5.0  # [m] d_c: the distance at which the proximity reaches 0
-    w_heading: float = 0.2
-    w_smoothness: float = 0.1
-    collision_penalty: float = 10.0
+    w_tracking: float = declared(1.0, float, 0.0, 100.0)
+    tracking_clip: float = declared(5.0, float, 1e-3, 1e3, unit="m")
+    w_heading: float = declared(0.2, float, 0.0, 100.0)
+    w_smoothness: float = declared(0.1, float, 0.0, 100.0)
+    collision_penalty: float = declared(10.0, float, 0.0, 1e4)
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            non_negative(f"reward.{f.name}", getattr(self, f.name))
-        if not self.tracking_clip > 0:
-            raise ValueError(f"reward.tracking_clip must be positive, got {self.tracking_clip!r}")
+        check_declared(self, "reward")
 
 
+@documented
 @dataclass(frozen=True)
 class ObservationConfig:
     """What a follower observes (see the env docstring's table).
@@ -110,81 +109,79 @@ class ObservationConfig:
             none): where the target will be, from the leader's recorded path (``Leader.preview``).
     """
 
-    lidar: LidarConfig = field(default_factory=lambda: LidarConfig(n_beams=16, max_range=10.0))
-    k_nearest: int = 2
-    max_error: float = 20.0
-    max_vehicle_distance: float = 20.0
-    preview_times: tuple[float, ...] = (1.5, 3.0, 4.5, 6.0)
+    lidar: LidarConfig = section(LidarConfig, lambda: LidarConfig(n_beams=16, max_range=10.0))
+    k_nearest: int = declared(2, int, 0, 32)
+    max_error: float = declared(20.0, float, 1e-3, 1e3, unit="m")
+    max_vehicle_distance: float = declared(20.0, float, 1e-3, 1e3, unit="m")
+    preview_times: tuple[float, ...] = declared((1.5, 3.0, 4.5, 6.0), tuple, item=Bound(float, 0.0, 60.0, open_low=True, unit="s"),
+                                                size=(0, 16), note="increasing")
 
     def __post_init__(self) -> None:
-        times = tuple(self.preview_times) if isinstance(self.preview_times, (tuple, list)) else None
-        if times is None or not all(isinstance(t, (int, float)) and not isinstance(t, bool) and math.isfinite(t) and t > 0 for t in times) or list(times) != sorted(set(times)):
-            raise ValueError(f"observation.preview_times must be increasing positive times [s], got {self.preview_times!r}")
-        object.__setattr__(self, "preview_times", tuple(float(t) for t in times))
-        if not isinstance(self.lidar, LidarConfig):
-            raise ValueError("observation.lidar must be a LidarConfig or a dict of its fields")
-        object.__setattr__(self, "k_nearest", integer("observation.k_nearest", self.k_nearest, 0))
-        for name in ("max_error", "max_vehicle_distance"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"observation.{name} must be positive, got {v!r}")
+        check_declared(self, "observation")
+        times = self.preview_times
+        if any(b <= a for a, b in zip(times, times[1:])):
+            raise ValueError(f"observation.preview_times must be increasing times [s], got {times!r}")
 
 
+@documented
 @dataclass(frozen=True)
 class TerminationConfig:
     """Episode end: with ``end_on_collision`` a contact ends the episode for the whole fleet on that step
     (the followers in the contact terminated, the others truncated); otherwise colliders are held and the
     episode goes on."""
 
-    end_on_collision: bool = True
+    end_on_collision: bool = declared(True, bool)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "end_on_collision", boolean("termination.end_on_collision", self.end_on_collision))
+        check_declared(self, "termination")
 
 
+@documented
 @dataclass(frozen=True)
 class ExpertConfig:
     """Controllers of the leader and of the expert followers."""
 
-    gains: LyapunovGains = field(default_factory=LyapunovGains)
-    limit_cycle: LimitCycleConfig = field(default_factory=LimitCycleConfig)
-
-
-@dataclass(frozen=True)
-class RenderConfig:
-    """Rendering only: frame size [px], scale [px/m], whether to draw the followers' lidar rays."""
-
-    width: int = 640
-    height: int = 480
-    pixels_per_meter: float = 8.0
-    lidar: bool = False
+    gains: LyapunovGains = section(LyapunovGains)
+    limit_cycle: LimitCycleConfig = section(LimitCycleConfig)
 
     def __post_init__(self) -> None:
-        for name in ("width", "height"):
-            object.__setattr__(self, name, integer(f"render.{name}", getattr(self, name), 16))
-        object.__setattr__(self, "lidar", boolean("render.lidar", self.lidar))
-        if not (math.isfinite(self.pixels_per_meter) and self.pixels_per_meter > 0):
-            raise ValueError(f"render.pixels_per_meter must be positive, got {self.pixels_per_meter!r}")
+        check_declared(self, "control")
 
 
+@documented
+@dataclass(frozen=True)
+class RenderConfig:
+    """Rendering only: frame ``width`` and ``height`` [px], scale ``pixels_per_meter`` [px/m], whether to
+    draw the followers' lidar rays (``lidar``)."""
+
+    width: int = declared(640, int, 16, 8192, unit="px")
+    height: int = declared(480, int, 16, 8192, unit="px")
+    pixels_per_meter: float = declared(8.0, float, 1e-3, 1e3, unit="px/m")
+    lidar: bool = declared(False, bool)
+
+    def __post_init__(self) -> None:
+        check_declared(self, "render")
+
+
+@documented
 @dataclass(frozen=True)
 class EnvConfig:
     """Everything an environment is built from. ``scenario`` names a registered scenario (its own fields
     are overridden through ``scenario_options``, validated by the scenario's spec), or is a built
-    :class:`fleet_env.scenarios.Scenario` or a spec object with ``n_followers`` and ``build(rng)``."""
+    :class:`fleet_env.scenarios.Scenario` or a spec object with ``n_followers`` and ``build(rng)``.
+    ``max_steps``: the episode's length [steps]; None: the scenario's horizon."""
 
     scenario: Any = "paper"
     scenario_options: dict = field(default_factory=dict)
-    max_steps: int | None = None
-    reward: RewardConfig = field(default_factory=RewardConfig)
-    observation: ObservationConfig = field(default_factory=ObservationConfig)
-    termination: TerminationConfig = field(default_factory=TerminationConfig)
-    control: ExpertConfig = field(default_factory=ExpertConfig)
-    conditions: ConditionsConfig = field(default_factory=ConditionsConfig)
-    render: RenderConfig = field(default_factory=RenderConfig)
+    max_steps: int | None = declared(None, int, 1, 10**9, optional=True, unit="steps")
+    reward: RewardConfig = section(RewardConfig)
+    observation: ObservationConfig = section(ObservationConfig)
+    termination: TerminationConfig = section(TerminationConfig)
+    control: ExpertConfig = section(ExpertConfig)
+    conditions: ConditionsConfig = section(ConditionsConfig)
+    render: RenderConfig = section(RenderConfig)
 
     def __post_init__(self) -> None:
-        if self.max_steps is not None:
-            object.__setattr__(self, "max_steps", integer("max_steps", self.max_steps, 1))
+        check_declared(self, "")
         if not isinstance(self.scenario_options, dict):
             raise ValueError("scenario_options must be a dict")

@@ -21,10 +21,11 @@ from typing import Protocol, Sequence
 import numpy as np
 
 from fleet_env import vehicle as vm
-from fleet_env._validate import non_negative
+from fleet_env._validate import check_declared, declared, documented
 from fleet_env.world import StaticGeometry
 
 
+@documented
 @dataclass(frozen=True)
 class LidarConfig:
     """Lidar parameters.
@@ -36,19 +37,13 @@ class LidarConfig:
         noise_std: standard deviation of additive Gaussian range noise [m] (0 = ideal sensor).
     """
 
-    n_beams: int = 32
-    fov: float = 2.0 * math.pi
-    max_range: float = 10.0
-    noise_std: float = 0.0
+    n_beams: int = declared(32, int, 1, 1024)
+    fov: float = declared(2.0 * math.pi, float, 0.0, 2.0 * math.pi, open_low=True, unit="rad")
+    max_range: float = declared(10.0, float, 1e-3, 1e3, unit="m")
+    noise_std: float = declared(0.0, float, 0.0, 100.0, unit="m")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.n_beams, (int, np.integer)) or self.n_beams < 1:
-            raise ValueError(f"lidar.n_beams must be a positive integer, got {self.n_beams!r}")
-        if not (math.isfinite(self.fov) and 0.0 < self.fov <= 2.0 * math.pi):
-            raise ValueError(f"lidar.fov must lie in (0, 2 pi], got {self.fov!r}")
-        if not (math.isfinite(self.max_range) and self.max_range > 0.0):
-            raise ValueError(f"lidar.max_range must be positive, got {self.max_range!r}")
-        non_negative("lidar.noise_std", self.noise_std)
+        check_declared(self, "lidar")
 
     def bearings(self) -> np.ndarray:
         """Beam directions (n_beams,) relative to the heading [rad]."""

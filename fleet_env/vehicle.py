@@ -16,17 +16,19 @@ controllers and any vectorised path all call it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
 
+from fleet_env._validate import check_declared, declared, documented, section
 from fleet_env._validate import positive as _positive
 
 #: Sample time of the paper's experiment, Sec. VI-A.
 T_S = 0.1  # [s]
 
 
+@documented
 @dataclass(frozen=True)
 class ActuatorLimits:
     """Actuator limits beyond the paper's kinematic model (SPEC 1), applied by the world to every vehicle
@@ -41,20 +43,18 @@ class ActuatorLimits:
         max_steer_rate: bound on |dgamma/dt| [rad/s].
     """
 
-    max_accel: float | None = 3.0
-    max_steer_rate: float | None = 1.0
+    max_accel: float | None = declared(3.0, float, 1e-3, 1e3, optional=True, unit="m/s^2")
+    max_steer_rate: float | None = declared(1.0, float, 1e-3, 100.0, optional=True, unit="rad/s")
 
     def __post_init__(self) -> None:
-        for name in ("max_accel", "max_steer_rate"):
-            value = getattr(self, name)
-            if value is not None:
-                _positive(f"actuator.{name}", value)
+        check_declared(self, "actuator")
 
     @cached_property  # frozen, so computed once (read every step)
     def active(self) -> bool:
         return self.max_accel is not None or self.max_steer_rate is not None
 
 
+@documented
 @dataclass(frozen=True)
 class VehicleParams:
     """Vehicle parameters; defaults are the VIPALAB numbers of SPEC 1 (Table I, Sec. VI-A).
@@ -69,22 +69,18 @@ class VehicleParams:
         actuator: acceleration / steering-rate limits (:class:`ActuatorLimits`; on by default).
     """
 
-    wheelbase: float = 1.63  # [m]
-    v_max: float = 2.5  # [m/s]
-    r_c_min: float = 2.83  # [m]
-    length: float = 1.96  # [m]
-    width: float = 1.30  # [m]
-    rear_overhang: float = 0.165  # [m] = (length - wheelbase) / 2
-    actuator: ActuatorLimits = field(default_factory=ActuatorLimits)
+    wheelbase: float = declared(1.63, float, 0.01, 100.0, unit="m")
+    v_max: float = declared(2.5, float, 0.01, 100.0, unit="m/s")
+    r_c_min: float = declared(2.83, float, 0.01, 1e3, unit="m")
+    length: float = declared(1.96, float, 0.01, 100.0, unit="m")
+    width: float = declared(1.30, float, 0.01, 100.0, unit="m")
+    rear_overhang: float = declared(0.165, float, 0.0, 100.0, unit="m", note="at most length")  # = (length - wheelbase) / 2
+    actuator: ActuatorLimits = section(ActuatorLimits)
 
     def __post_init__(self) -> None:
-        for name in ("wheelbase", "v_max", "r_c_min", "length", "width"):
-            _positive(name, getattr(self, name))
-        overhang = float(self.rear_overhang)
-        if not math.isfinite(overhang) or not 0.0 <= overhang <= self.length:
-            raise ValueError(f"rear_overhang must lie in [0, length={self.length}], got {overhang!r}")
-        if not isinstance(self.actuator, ActuatorLimits):
-            raise ValueError(f"actuator must be an ActuatorLimits, got {type(self.actuator).__name__}")
+        check_declared(self, "vehicle")
+        if self.rear_overhang > self.length:
+            raise ValueError(f"vehicle.rear_overhang must lie in [0, length={self.length}], got {self.rear_overhang!r}")
 
     @cached_property  # frozen, so computed once (read every step)
     def gamma_max(self) -> float:

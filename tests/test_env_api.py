@@ -396,7 +396,7 @@ def test_formation_infeasible_for_the_vehicle_limits_is_a_clear_error():
         fleet_env.parallel_env("paper", scenario_options={"triangle": [[-5.0, -40.0], [-5.0, 40.0]]})
     with pytest.raises(ValueError, match="formation 'line' is infeasible: targets"):
         fleet_env.parallel_env("paper", scenario_options={"line": [[-5.0, 0.0], [-6.0, 0.0]]})
-    with pytest.raises(ValueError, match="scenario_options.triangle has a non-finite"):
+    with pytest.raises(ValueError, match=r"scenario_options.triangle must be a tuple of 2 items.*got \[\[-5.0, nan\]"):
         fleet_env.parallel_env("paper", scenario_options={"triangle": [[-5.0, float("nan")], [-5.0, 3.0]]})
     env = fleet_env.parallel_env("paper", scenario_options={"triangle": [[-6.0, -2.5], [-6.0, 2.5]]})
     assert env.scenario.matrices[("triangle", "line")] is not None  # designed for the new pair
@@ -432,7 +432,7 @@ def test_reward_terms_follow_their_formulas():
 
 
 def test_tracking_clip_must_be_positive():
-    with pytest.raises(ValueError, match="reward.tracking_clip must be positive"):
+    with pytest.raises(ValueError, match=r"reward.tracking_clip must be a number in \[0.001, 1000\] \[m\], got 0.0"):
         fleet_env.parallel_env("paper", reward={"tracking_clip": 0.0})
 
 

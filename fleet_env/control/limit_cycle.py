@@ -29,16 +29,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env._validate import non_negative, positive
+from fleet_env._validate import check_declared, declared, documented
 from fleet_env.vehicle import VehicleParams, wrap_angle
 
 
+@documented
 @dataclass(frozen=True)
 class LimitCycleConfig:
     """Limit-cycle avoidance parameters.
 
     Attributes:
-        mu: convergence rate onto the cycle (SPEC 6 field).
+        mu: convergence rate onto the cycle (SPEC 6 field) [1/s].
         K_p: orientation gain [1/s].
         margin: safety margin added to the vehicle's enclosing radius R_v when inflating ellipses [m].
         sensing_range: obstacles whose inflated ellipse's bounding circle is farther than this are ignored [m].
@@ -46,19 +47,15 @@ class LimitCycleConfig:
         release_steps: avoidance ends after this many consecutive steps without the obstacle hindering.
     """
 
-    mu: float = 1.0
-    K_p: float = 3.0
-    margin: float = 0.3
-    sensing_range: float = 10.0
-    v_min: float = 0.5
-    release_steps: int = 5
+    mu: float = declared(1.0, float, 1e-3, 100.0, unit="1/s")
+    K_p: float = declared(3.0, float, 1e-3, 100.0, unit="1/s")
+    margin: float = declared(0.3, float, 0.0, 10.0, unit="m")
+    sensing_range: float = declared(10.0, float, 1e-3, 1e3, unit="m")
+    v_min: float = declared(0.5, float, 0.01, 10.0, unit="m/s")
+    release_steps: int = declared(5, int, 1, 10**4, unit="steps")
 
     def __post_init__(self) -> None:
-        for name in ("mu", "K_p", "sensing_range", "v_min"):
-            positive(f"limit_cycle.{name}", getattr(self, name))
-        if not isinstance(self.release_steps, int) or isinstance(self.release_steps, bool) or self.release_steps < 1:
-            raise ValueError(f"limit_cycle.release_steps must be an integer >= 1, got {self.release_steps!r}")
-        non_negative("limit_cycle.margin", self.margin)
+        check_declared(self, "limit_cycle")
 
 
 def _split(ellipse):

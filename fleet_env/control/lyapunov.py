@@ -31,32 +31,32 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fleet_env._validate import non_negative, positive
+from fleet_env._validate import check_declared, declared, documented
 from fleet_env.vehicle import VehicleParams, clip_commands, wrap_angle
 
 
+@documented
 @dataclass(frozen=True)
 class LyapunovGains:
     """Gains of the target-reaching law. Defaults: the first set reported for the thesis (SPEC 5),
     (K_d, K_l, K_o, K_x, K_RT, K_theta) = (1, 2.2, 8, 0.1, 0.01, 0.6), which settles to centimetres behind a
     target moving at 1.2 m/s, except K_x raised from 0.1 to 0.5: the longitudinal error then decays with a
-    2 s time constant instead of 10 s (measured in tests/test_control.py); ``eps`` regularises the K_RT term; ``e_theta_max`` [rad] saturates e_theta."""
+    2 s time constant instead of 10 s (measured in tests/test_control.py); ``eps`` regularises the K_RT
+    term; ``e_theta_max`` [rad] saturates e_theta (below pi/2, where the law is singular). The gains'
+    units follow from the law (K_x multiplies [m] into [m/s]: [1/s]); ``eps`` is unitless (a value of
+    sin e_theta cos e_theta)."""
 
-    K_d: float = 1.0
-    K_l: float = 2.2
-    K_o: float = 8.0
-    K_x: float = 0.5
-    K_RT: float = 0.01
-    K_theta: float = 0.6
-    eps: float = 0.05
-    e_theta_max: float = 1.4
+    K_d: float = declared(1.0, float, 1e-3, 100.0)
+    K_l: float = declared(2.2, float, 1e-3, 100.0)
+    K_o: float = declared(8.0, float, 1e-3, 100.0)
+    K_x: float = declared(0.5, float, 1e-3, 100.0)
+    K_RT: float = declared(0.01, float, 0.0, 100.0)
+    K_theta: float = declared(0.6, float, 1e-3, 100.0)
+    eps: float = declared(0.05, float, 1e-6, 10.0)
+    e_theta_max: float = declared(1.4, float, 0.0, math.pi / 2, open_low=True, open_high=True, unit="rad")
 
     def __post_init__(self) -> None:
-        for name in ("K_d", "K_l", "K_o", "K_x", "K_theta", "eps"):
-            positive(f"gains.{name}", getattr(self, name))
-        non_negative("gains.K_RT", self.K_RT)
-        if not (0 < self.e_theta_max < math.pi / 2):
-            raise ValueError(f"gains.e_theta_max must lie in (0, pi/2), got {self.e_theta_max!r}")
+        check_declared(self, "gains")
 
 
 class TrackingErrors(NamedTuple):

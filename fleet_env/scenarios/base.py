@@ -2,33 +2,30 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
-import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from fleet_env import formation as fm
-from fleet_env._validate import positive
+from fleet_env._validate import check_declared, declared, documented, required
 from fleet_env.vehicle import T_S, VehicleParams
 from fleet_env.world import Scene
 
 
+@documented
 @dataclass(frozen=True)
 class Waypoint:
     """A leader waypoint: pose (x, y [m], theta [rad]) and set-point speed v [m/s] (SPEC 5)."""
 
-    x: float
-    y: float
-    theta: float
-    v: float
+    x: float = required(float, -1e6, 1e6, unit="m")
+    y: float = required(float, -1e6, 1e6, unit="m")
+    theta: float = required(float, -1e3, 1e3, unit="rad")
+    v: float = required(float, 0.0, 100.0, unit="m/s")
 
     def __post_init__(self) -> None:
-        for name in ("x", "y", "theta", "v"):
-            if not math.isfinite(getattr(self, name)):
-                raise ValueError(f"waypoint.{name} must be finite, got {getattr(self, name)!r}")
-        if self.v < 0:
-            raise ValueError(f"waypoint.v must be >= 0, got {self.v!r}")
+        check_declared(self, "waypoint")
 
 
 @dataclass(frozen=True)
@@ -37,11 +34,15 @@ class NarrowZone:
     the leader asks for the narrow formation before it and restores the nominal one once the rearmost
     target is past it. ``reason`` names the obstacle or corridor."""
 
-    s_start: float
-    s_end: float
-    reason: str = ""
+    s_start: float = required(float, unit="m")
+    s_end: float = required(float, unit="m")
+    reason: str = declared("", str)
+
+    def __post_init__(self) -> None:
+        check_declared(self, "zone")
 
 
+@documented
 @dataclass(frozen=True, eq=False)
 class Scenario:
     """A fully specified episode layout.
@@ -83,26 +84,20 @@ class Scenario:
     matrices: dict
     route: tuple[Waypoint, ...]
     zones: tuple[NarrowZone, ...] = ()
-    horizon: int = 1500
-    d_min: float = 2.0
-    dt: float = T_S
-    leader_speed: float = 1.0
-    waypoint_threshold: float = 1.5
-    lookahead: float = 28.0
-    min_leader_speed: float = 0.3
-    max_rate: float = 0.715
-    sfr_tolerance: float = 0.05
-    leader_turn_radius: float | None = None
-    extra: dict = field(default_factory=dict)
+    horizon: int = declared(1500, int, 1, 10**9, unit="steps")
+    d_min: float = declared(2.0, float, 1e-3, 100.0, unit="m")
+    dt: float = declared(T_S, float, 1e-3, 1.0, unit="s")
+    leader_speed: float = declared(1.0, float, 1e-3, 100.0, unit="m/s")
+    waypoint_threshold: float = declared(1.5, float, 1e-3, 100.0, unit="m")
+    lookahead: float = declared(28.0, float, 1e-3, 1e4, unit="m")
+    min_leader_speed: float = declared(0.3, float, 1e-3, 100.0, unit="m/s")
+    max_rate: float = declared(0.715, float, 1e-3, 100.0, unit="m/s")
+    sfr_tolerance: float = declared(0.05, float, 1e-6, 10.0, unit="m")
+    leader_turn_radius: float | None = declared(None, float, 1e-3, 1e4, optional=True, unit="m")
+    extra: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        for name in ("d_min", "dt", "leader_speed", "waypoint_threshold", "lookahead", "min_leader_speed", "max_rate", "sfr_tolerance"):
-            positive(f"scenario.{name}", getattr(self, name))
-        if self.leader_turn_radius is not None:
-            if not isinstance(self.leader_turn_radius, (int, float)) or isinstance(self.leader_turn_radius, bool):
-                raise ValueError(f"scenario.leader_turn_radius must be a number [m] or None, got {self.leader_turn_radius!r}")
-            positive("scenario.leader_turn_radius", self.leader_turn_radius)
-            object.__setattr__(self, "leader_turn_radius", float(self.leader_turn_radius))
+        check_declared(self, "scenario")
         n = len(self.follower_starts)
         if n < 1:
             raise ValueError("a scenario needs at least one follower (follower_starts is empty)")
@@ -114,8 +109,6 @@ class Scenario:
                 raise ValueError(f"{key} formation {name!r} is not among the scenario's formations {sorted(forms)}")
         if not self.route:
             raise ValueError("route must hold at least one waypoint")
-        if not isinstance(self.horizon, int) or self.horizon < 1:
-            raise ValueError(f"horizon must be a positive integer, got {self.horizon!r}")
         for name, F in forms.items():
             check_formation(F, name, self.vehicle, self.d_min, self.min_leader_speed)
         mats = {}
@@ -127,7 +120,10 @@ class Scenario:
                 raise ValueError(f"matrices key ({a!r}, {b!r}) names an unknown formation; known: {sorted(forms)}")
             given = dict(self.matrices).get((a, b))
             if given is None:
-                A, cert = fm.design(forms[a], forms[b], self.d_min, self.max_rate)
+                try:
+                    A, cert = fm.design(forms[a], forms[b], self.d_min, self.max_rate)
+                except fm.InfeasibleReconfiguration as exc:  # name the formations
+                    raise fm.InfeasibleReconfiguration(f"reconfiguration {a!r} -> {b!r}: {exc}", exc.pair, exc.distance) from None
             else:
                 A = fm.validate_matrix(given, f"matrices[({a!r}, {b!r})]")
                 cert = _certified(A.tobytes(), A.shape[0], forms[a].tobytes(), forms[b].tobytes(), self.d_min)

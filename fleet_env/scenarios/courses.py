@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from fleet_env import formation as fm
+from fleet_env._validate import check_declared, declared, documented
 from fleet_env.scenarios.base import NarrowZone, Scenario, Waypoint
 from fleet_env.vehicle import VehicleParams
 from fleet_env.world import Box, Circle, Scene, Segment
@@ -31,18 +32,18 @@ def _paper_like(name, scene, route, horizon, zones=()) -> Scenario:
     )
 
 
+@documented
 @dataclass(frozen=True)
 class CorridorSpec:
     """A 30 m corridor 7 m wide (road boundaries) on a straight 130 m route: the triangle (6 m wide plus
     the footprints) does not fit, so the leader plans the line for it."""
 
     seeded: ClassVar[bool] = False
-    horizon: int = 1500
-    n_followers: int = 2
+    horizon: int = declared(1500, int, 1, 10**6, unit="steps")
+    n_followers: int = declared(2, int, 2, 2, note="scenario 'corridor' has exactly 2 followers")
 
     def __post_init__(self) -> None:
-        if self.n_followers != 2:
-            raise ValueError("scenario 'corridor' has exactly 2 followers")
+        check_declared(self, "scenario_options")
 
     def build(self, rng=None) -> Scenario:
         x0, x1, half = 50.0, 80.0, 3.5
@@ -51,18 +52,18 @@ class CorridorSpec:
         return _paper_like("corridor", Scene(boundaries=walls), route, self.horizon, [NarrowZone(x0, x1, "corridor")])
 
 
+@documented
 @dataclass(frozen=True)
 class SlalomSpec:
     """Four obstacles alternating a metre either side of a straight 150 m route: the formation narrows to a
     line and stays so between them (too close to restore the triangle in between)."""
 
     seeded: ClassVar[bool] = False
-    horizon: int = 1800
-    n_followers: int = 2
+    horizon: int = declared(1800, int, 1, 10**6, unit="steps")
+    n_followers: int = declared(2, int, 2, 2, note="scenario 'slalom' has exactly 2 followers")
 
     def __post_init__(self) -> None:
-        if self.n_followers != 2:
-            raise ValueError("scenario 'slalom' has exactly 2 followers")
+        check_declared(self, "scenario_options")
 
     def build(self, rng=None) -> Scenario:
         obstacles = (
@@ -75,17 +76,17 @@ class SlalomSpec:
         return _paper_like("slalom", Scene(obstacles=obstacles), route, self.horizon)
 
 
+@documented
 @dataclass(frozen=True)
 class CurvesSpec:
     """An S of four quarter turns of radius 7 m (the triangle's leader bound is 5.83 m), no obstacles."""
 
     seeded: ClassVar[bool] = False
-    horizon: int = 1500
-    n_followers: int = 2
+    horizon: int = declared(1500, int, 1, 10**6, unit="steps")
+    n_followers: int = declared(2, int, 2, 2, note="scenario 'curves' has exactly 2 followers")
 
     def __post_init__(self) -> None:
-        if self.n_followers != 2:
-            raise ValueError("scenario 'curves' has exactly 2 followers")
+        check_declared(self, "scenario_options")
 
     def build(self, rng=None) -> Scenario:
         r = 7.0

@@ -14,11 +14,17 @@ from typing import ClassVar
 import numpy as np
 
 from fleet_env import formation as fm
+from fleet_env._validate import Bound, check_declared, declared, documented
 from fleet_env.scenarios.base import Scenario, Waypoint
 from fleet_env.vehicle import VehicleParams
 from fleet_env.world import Box, Scene
 
 
+#: a formation of the two followers: two (h, l) rows [m] (h <= 0, behind the leader, is checked when it is built)
+_FORMATION = Bound(tuple, item=Bound(tuple, item=Bound(float, -50.0, 50.0, unit="m"), size=(2, 2)), size=(2, 2))
+
+
+@documented
 @dataclass(frozen=True)
 class PaperSpec:
     """Options of the ``paper`` scenario (override with ``scenario_options``).
@@ -26,25 +32,25 @@ class PaperSpec:
     Attributes:
         horizon: episode length [steps] (T_s = 0.1 s).
         leader_speed: the leader's cruise cap [m/s].
-        obstacle_x: x of the box on the route [m].
+        obstacle_x: x of the box on the route [m] (from 10 m: clear of the vehicles' start).
         obstacle_size: (w, h) of the box [m].
-        triangle, line: the two formations (h, l) rows; with other values than the paper's, the
+        n_followers: 2 (use ``random`` to vary it).
+        triangle, line: the two formations, (h, l) rows [m]; with other values than the paper's, the
             reconfiguration matrices are designed for them (eq. (31) is certified for the paper's only).
     """
 
     seeded: ClassVar[bool] = False  # does build() draw from the generator?
 
-    horizon: int = 1400
-    leader_speed: float = 1.0
-    obstacle_x: float = 45.0
-    obstacle_size: tuple[float, float] = (2.0, 2.0)
-    n_followers: int = 2
-    triangle: tuple = tuple(map(tuple, fm.PAPER_TRIANGLE.tolist()))
-    line: tuple = tuple(map(tuple, fm.PAPER_LINE.tolist()))
+    horizon: int = declared(1400, int, 1, 10**6, unit="steps")
+    leader_speed: float = declared(1.0, float, 0.01, 10.0, unit="m/s")
+    obstacle_x: float = declared(45.0, float, 10.0, 1e3, unit="m")
+    obstacle_size: tuple[float, float] = declared((2.0, 2.0), tuple, item=Bound(float, 0.1, 10.0, unit="m"), size=(2, 2))
+    n_followers: int = declared(2, int, 2, 2, note="scenario 'paper' has exactly 2 followers; use scenario='random' to vary N")
+    triangle: tuple = declared(tuple(map(tuple, fm.PAPER_TRIANGLE.tolist())), _FORMATION)
+    line: tuple = declared(tuple(map(tuple, fm.PAPER_LINE.tolist())), _FORMATION)
 
     def __post_init__(self) -> None:
-        if self.n_followers != 2:
-            raise ValueError("scenario 'paper' has exactly 2 followers; use scenario='random' to vary N")
+        check_declared(self, "scenario_options")
 
     def build(self, rng=None) -> Scenario:
         tri = fm.as_formation(self.triangle, "scenario_options.triangle", n=2)

@@ -24,7 +24,7 @@ from typing import ClassVar
 import numpy as np
 
 from fleet_env import formation as fm
-from fleet_env._validate import boolean, integer
+from fleet_env._validate import Bound, check_declared, declared, documented
 from fleet_env.formation.curved import curved_clearance, scenario_formations
 from fleet_env.scenarios.base import NarrowZone, Scenario, Waypoint, check_formation
 from fleet_env.vehicle import VehicleParams
@@ -107,12 +107,13 @@ def _matrices(key: str):
     return design_pair(F, narrow)  # not in the table: design now (slow for large N)
 
 
+@documented
 @dataclass(frozen=True)
 class RandomSpec:
     """Options of the ``random`` scenario.
 
     Attributes:
-        n_followers: number of followers (1-6).
+        n_followers: number of followers.
         shapes: formation shapes to draw from.
         n_waypoints: (min, max) number of route legs.
         route_obstacles: at most this many obstacles on the route (each forces the narrow formation).
@@ -131,49 +132,27 @@ class RandomSpec:
 
     seeded: ClassVar[bool] = True  # does build() draw from the generator?
 
-    n_followers: int = 3
-    shapes: tuple[str, ...] = _SHAPES
-    n_waypoints: tuple[int, int] = (2, 4)
-    route_obstacles: int = 2
-    field_obstacles: int = 8
-    corridor_probability: float = 0.3
-    leader_speed: float = 1.0
-    horizon: int | None = None
-    field_clearance: float = 3.0
-    lane_obstacles: int = 0
-    narrow: bool = True
-    straight_probability: float = 0.25
-    leg_lengths: tuple[float, float] = (30.0, 40.0)
+    n_followers: int = declared(3, int, 1, 6)
+    shapes: tuple[str, ...] = declared(_SHAPES, tuple, item=Bound(str, choices=_SHAPES), size=(1, 16))
+    n_waypoints: tuple[int, int] = declared((2, 4), tuple, item=Bound(int, 1, 20), size=(2, 2), note="min <= max")
+    route_obstacles: int = declared(2, int, 0, 10)
+    field_obstacles: int = declared(8, int, 0, 64)
+    corridor_probability: float = declared(0.3, float, 0.0, 1.0)
+    leader_speed: float = declared(1.0, float, 0.01, 10.0, unit="m/s")
+    horizon: int | None = declared(None, int, 1, 10**6, optional=True, unit="steps")
+    field_clearance: float = declared(3.0, float, 0.0, 100.0, unit="m")
+    lane_obstacles: int = declared(0, int, 0, 10)
+    narrow: bool = declared(True, bool)
+    straight_probability: float = declared(0.25, float, 0.0, 1.0)
+    leg_lengths: tuple[float, float] = declared((30.0, 40.0), tuple, item=Bound(float, 5.0, 500.0, unit="m"), size=(2, 2),
+                                                note="min <= max")
 
     def __post_init__(self) -> None:
-        for name in ("field_obstacles", "route_obstacles", "lane_obstacles"):
-            object.__setattr__(self, name, integer(f"scenario_options.{name}", getattr(self, name), 0))
-        if not (_real(self.leader_speed) and math.isfinite(self.leader_speed) and self.leader_speed > 0.0):
-            raise ValueError(f"scenario_options.leader_speed must be a positive number [m/s], got {self.leader_speed!r}")
-        if self.horizon is not None:
-            object.__setattr__(self, "horizon", integer("scenario_options.horizon", self.horizon, 1))
-        if not (_real(self.straight_probability) and 0.0 <= self.straight_probability <= 1.0):
-            raise ValueError(f"scenario_options.straight_probability must lie in [0, 1], got {self.straight_probability!r}")
-        legs = self.leg_lengths
-        if not (isinstance(legs, (tuple, list)) and len(legs) == 2 and all(_real(x) and math.isfinite(x) for x in legs) and 0.0 < legs[0] <= legs[1]):
-            raise ValueError(f"scenario_options.leg_lengths must be (min, max) [m] with 0 < min <= max, got {legs!r}")
-        object.__setattr__(self, "narrow", boolean("scenario_options.narrow", self.narrow))
-        if not (_real(self.field_clearance) and math.isfinite(self.field_clearance) and self.field_clearance >= 0.0):
-            raise ValueError(f"scenario_options.field_clearance must be a finite number >= 0, got {self.field_clearance!r}")
-        n = integer("scenario_options.n_followers", self.n_followers, 1)
-        if n > 6:
-            raise ValueError(f"scenario_options.n_followers must be an integer from 1 to 6, got {self.n_followers!r}")
-        object.__setattr__(self, "n_followers", n)
-        bad = [s for s in self.shapes if s not in _SHAPES] if isinstance(self.shapes, (tuple, list)) else [self.shapes]
-        if bad or not self.shapes:
-            raise ValueError(f"shapes must be a non-empty subset of {_SHAPES}, got {self.shapes!r}")
-        wp = self.n_waypoints
-        if not (isinstance(wp, (tuple, list)) and len(wp) == 2 and all(isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in wp)
-                and 1 <= wp[0] <= wp[1]):
-            raise ValueError(f"scenario_options.n_waypoints must be (min, max) integers with 1 <= min <= max, got {self.n_waypoints!r}")
-        object.__setattr__(self, "n_waypoints", (int(wp[0]), int(wp[1])))
-        if not (_real(self.corridor_probability) and 0.0 <= self.corridor_probability <= 1.0):
-            raise ValueError(f"corridor_probability must lie in [0, 1], got {self.corridor_probability!r}")
+        check_declared(self, "scenario_options")
+        for name in ("n_waypoints", "leg_lengths"):
+            lo, hi = getattr(self, name)
+            if lo > hi:
+                raise ValueError(f"scenario_options.{name} must be (min, max) with min <= max, got {(lo, hi)!r}")
 
     @property
     def max_obstacles(self) -> int:
@@ -345,10 +324,6 @@ class RandomSpec:
             size = float(rng.uniform(1.0, 1.6))
             out.append(Box((float(c[0]), float(c[1])), (size, size), float(rng.uniform(0, math.pi))))
         return out
-
-
-def _real(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
 
 
 def _centre(ob):
