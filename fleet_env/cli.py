@@ -103,11 +103,17 @@ def _demo(args) -> int:
         print(f"fleet-env demo: {exc}", file=sys.stderr)
         return 2
     policy = make_policy("expert" if args.perception == "oracle" else "expert-lidar", env)
-    frames, window = [], [None]
-    every = args.gif_every
-    progress = []
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    window, every, progress = [None], args.gif_every, []
+    stream = None
+    if gif:  # frames go into the file as they are made (one frame in memory), renamed onto episode.gif at the end
+        from fleet_env._gif import GifStream
+        from fleet_env.render import COLOURS
 
-    def on_step(actions, out):
+        stream = GifStream(out / "episode.gif", int(1000 * env.dt * every / args.gif_speed), COLOURS)
+
+    def on_step(actions, step_out):
         if not progress:  # the horizon is known once the episode has been reset
             progress.append(_Progress(env.max_steps, f"{args.scenario} seed {args.seed}"))
         progress[0].update()
@@ -115,11 +121,16 @@ def _demo(args) -> int:
         if (gif and step % every == 0) or args.render:
             frame = env.render()
             if gif and step % every == 0:
-                frames.append(frame)
+                stream.add(frame)
             if args.render:
                 window[0] = _show(frame, window[0], env.metadata["render_fps"])
 
-    rec = run_episode(env, policy, args.seed, on_step)
+    try:
+        rec = run_episode(env, policy, args.seed, on_step)
+    except BaseException:
+        if stream is not None:
+            stream.abort()  # the previous GIF stays as it was
+        raise
     if progress:
         progress[0].close()
     summary = rec.summary()
@@ -127,19 +138,10 @@ def _demo(args) -> int:
     summary["seed"] = args.seed
     summary["perception"] = args.perception
     print(format_table(summary))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     write_atomic(out / "metrics.json", json.dumps(json_ready(summary), indent=2, allow_nan=False))
     print(f"wrote {out / 'metrics.json'}")
-    if gif and frames:
-        from PIL import Image
-
-        images = [Image.fromarray(f) for f in frames]
-        path = out / "episode.gif"
-        images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 * env.dt * every / args.gif_speed), loop=0)
-        with Image.open(path) as gif:  # what the file holds (the encoder merges identical consecutive frames)
-            n_frames = gif.n_frames
-        print(f"wrote {path} ({n_frames} frames)")
+    if stream is not None:
+        print(f"wrote {stream.close()} ({stream.frames} frames)")
     env.close()
     return 0
 

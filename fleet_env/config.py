@@ -151,12 +151,12 @@ class ExpertConfig:
 @documented
 @dataclass(frozen=True)
 class RenderConfig:
-    """Rendering only: frame ``width`` and ``height`` [px], scale ``pixels_per_meter`` [px/m], whether to
-    draw the followers' lidar rays (``lidar``)."""
+    """Rendering only: frame ``width`` and ``height`` [px], scale ``pixels_per_meter`` [px/m] (None: zoom to
+    fit the fleet and its targets), whether to draw the followers' lidar rays (``lidar``)."""
 
     width: int = declared(640, int, 16, 8192, unit="px")
     height: int = declared(480, int, 16, 8192, unit="px")
-    pixels_per_meter: float = declared(8.0, float, 1e-3, 1e3, unit="px/m")
+    pixels_per_meter: float | None = declared(None, float, 1e-3, 1e3, optional=True, unit="px/m")
     lidar: bool = declared(False, bool)
 
     def __post_init__(self) -> None:

@@ -1,8 +1,13 @@
 """pygame rendering of a FleetParallelEnv (imported lazily by ``env.render()``; only reads the env's state).
 
-Draws road boundaries and obstacles, vehicle footprints with their heading (leader red, followers blue),
-the virtual targets, the leader's recorded trace, optionally the lidar rays, with a camera centred on the
-fleet. ``rgb_array`` returns an (H, W, 3) uint8 array; ``human`` opens a window and keeps ``render_fps``.
+Draws road boundaries and obstacles, vehicle footprints with their heading, each follower's virtual target
+as a white diamond ringed in the follower's colour (drawn on top, so a target under its vehicle still shows), the
+leader's recorded trace, optionally the lidar rays, and a label with the time and the formation (``A -> B``
+while it changes). Colours are those of the paper figures (:mod:`fleet_env.reproduce`: matplotlib's
+tab:red for the leader, then tab:blue, tab:green, ... for the followers; obstacles 0.4 grey). The camera
+is centred on the fleet; with ``pixels_per_meter=None`` (the default) it zooms to fit the vehicles and
+their targets with a margin, easing between frames. ``rgb_array`` returns an (H, W, 3) uint8 array;
+``human`` opens a window and keeps ``render_fps``.
 """
 
 from __future__ import annotations
@@ -13,17 +18,21 @@ from fleet_env import vehicle as vm
 from fleet_env.world import Box, Circle
 
 BACKGROUND = (245, 245, 240)
-OBSTACLE = (90, 90, 90)
+OBSTACLE = (102, 102, 102)  # matplotlib's "0.4", as in the figures
 BOUNDARY = (40, 40, 40)
-LEADER = (200, 40, 40)
-FOLLOWER = (40, 90, 200)
-TARGET = (20, 160, 60)
-TRACE = (230, 150, 150)
+#: the figures' vehicle colours (matplotlib's tab: palette), vehicle i = VEHICLES[i % 7]: the leader first
+VEHICLES = [(214, 39, 40), (31, 119, 180), (44, 160, 44), (255, 127, 14), (148, 103, 189), (140, 86, 75), (227, 119, 194)]
+TRACE = (240, 170, 170)
 RAY = (250, 200, 80)
+TEXT = (20, 20, 20)
+#: every colour drawn (a GIF's palette starts with them)
+COLOURS = [BACKGROUND, OBSTACLE, BOUNDARY, TRACE, RAY, TEXT, (255, 255, 255), *VEHICLES]
+#: fit zoom: the view holds the fleet and its targets with MARGIN metres around them, within ZOOM px/m
+MARGIN, ZOOM = 6.0, (4.0, 40.0)
 
 
 class Renderer:
-    def __init__(self, mode: str, fps: int, width: int = 640, height: int = 480, pixels_per_meter: float = 8.0, lidar: bool = False):
+    def __init__(self, mode: str, fps: int, width: int = 640, height: int = 480, pixels_per_meter: float | None = None, lidar: bool = False):
         try:
             import pygame
         except ImportError as exc:  # pragma: no cover - depends on the install
@@ -31,8 +40,11 @@ class Renderer:
         self.pg = pygame
         self.mode, self.fps = mode, fps
         self.size = (int(width), int(height))
-        self.ppm = float(pixels_per_meter)
+        self.fixed = None if pixels_per_meter is None else float(pixels_per_meter)
+        self.ppm = self.fixed
         self.lidar = lidar
+        pygame.font.init()
+        self.font = pygame.font.Font(None, max(14, self.size[1] // 24))
         self.window = None
         self.clock = None
         if mode == "human":
@@ -48,11 +60,22 @@ class Renderer:
         y = self.size[1] / 2 - (pts[:, 1] - centre[1]) * self.ppm
         return [(float(a), float(b)) for a, b in zip(x, y)]
 
+    def _zoom(self, points: np.ndarray, centre: np.ndarray) -> float:
+        """The scale [px/m] that fits ``points`` around ``centre`` (fixed when configured), eased: at most
+        10 % nearer the fit per frame, so the view does not jump."""
+        if self.fixed is not None:
+            return self.fixed
+        half = np.abs(points - centre).max(axis=0) + MARGIN
+        fit = float(np.clip(min(self.size[0] / (2 * half[0]), self.size[1] / (2 * half[1])), *ZOOM))
+        return fit if self.ppm is None else self.ppm * float(np.clip(fit / self.ppm, 1 / 1.1, 1.1))
+
     def draw(self, env):
         pg, surf = self.pg, self.surface
         world = env.world
         pose = world.pose
-        centre = pose[:, :2].mean(axis=0)
+        fleet = np.concatenate([pose[:, :2], env.target_pose[:, :2]])
+        centre = fleet.mean(axis=0)
+        self.ppm = self._zoom(fleet, centre)
         surf.fill(BACKGROUND)
         for ob in env.scenario.scene.obstacles:
             if isinstance(ob, Circle):
@@ -75,18 +98,21 @@ class Renderer:
             for o, dd, rr in zip(origins, dirs, ranges):
                 for d, r in zip(dd, rr):
                     pg.draw.line(surf, RAY, *self._to_px([o, o + r * d], centre), 1)
-        for tp in env.target_pose:
-            (tx, ty), = self._to_px([tp[:2]], centre)
-            pg.draw.circle(surf, TARGET, (tx, ty), 4, 2)
-            hx, hy = tx + 10 * np.cos(tp[2]), ty - 10 * np.sin(tp[2])
-            pg.draw.line(surf, TARGET, (tx, ty), (hx, hy), 2)
         for i, corners in enumerate(vm.footprints(pose, world.params)):
-            color = LEADER if i == 0 else FOLLOWER
             pts = self._to_px(corners, centre)
-            pg.draw.polygon(surf, color, pts, 0)
+            pg.draw.polygon(surf, VEHICLES[i % len(VEHICLES)], pts, 0)
             front = self._to_px([(corners[1] + corners[2]) / 2], centre)[0]
             mid = self._to_px([corners.mean(axis=0)], centre)[0]
             pg.draw.line(surf, (255, 255, 255), mid, front, 2)
+        r = max(6.0, 0.6 * self.ppm)  # a target: a white diamond ringed in its follower's colour, its heading a tick
+        for i, tp in enumerate(env.target_pose):
+            (tx, ty), = self._to_px([tp[:2]], centre)
+            colour = VEHICLES[(i + 1) % len(VEHICLES)]
+            diamond = [(tx + r, ty), (tx, ty - r), (tx - r, ty), (tx, ty + r)]
+            pg.draw.line(surf, TEXT, (tx, ty), (tx + 2.0 * r * np.cos(tp[2]), ty - 2.0 * r * np.sin(tp[2])), 3)
+            pg.draw.polygon(surf, (255, 255, 255), diamond, 0)
+            pg.draw.polygon(surf, colour, diamond, 3)
+        surf.blit(self.font.render(self._label(env), True, TEXT, BACKGROUND), (8, 6))
         if self.mode == "human":
             self.window.blit(surf, (0, 0))
             pg.event.pump()
@@ -94,6 +120,14 @@ class Renderer:
             self.clock.tick(self.fps)
             return None
         return np.transpose(pg.surfarray.array3d(surf), (1, 0, 2)).copy()
+
+    @staticmethod
+    def _label(env) -> str:
+        leader = env.leader
+        shape = leader.formation_name
+        if leader.reconfiguring and leader.plan.sfr_target not in (None, shape):
+            shape = f"{shape} -> {leader.plan.sfr_target}"
+        return f"t = {env.step_count * env.dt:6.1f} s   formation: {shape}"
 
     def close(self) -> None:
         if self.window is not None:

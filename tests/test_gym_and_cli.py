@@ -101,10 +101,10 @@ def test_rgb_frames_show_the_fleet():
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (480, 640, 3)
-    # the leader (red) and the followers (blue) are drawn
-    red = (frame[..., 0] > 180) & (frame[..., 1] < 80) & (frame[..., 2] < 80)
-    blue = (frame[..., 2] > 180) & (frame[..., 0] < 80)
-    assert red.sum() > 20 and blue.sum() > 40
+    # the leader and each follower are drawn in their figure colours
+    from fleet_env.render import VEHICLES
+
+    assert all(np.all(frame == VEHICLES[i], axis=-1).sum() > 100 for i in range(3))
     env.close()
 
 
