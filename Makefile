@@ -3,19 +3,22 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: demo test test-rllib bench clean
+.PHONY: demo test test-slow test-rllib test-benchmarl bench clean
 
 $(VENV)/.created:
+	@echo "make: a virtual environment in $(VENV)/ (Python's venv, with an upgraded pip)"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	touch $@
 
 # the demo needs the environment and the render extra only (no torch)
 $(VENV)/.demo: pyproject.toml $(VENV)/.created
+	@echo "make: installing fleet-env with its render extra into $(VENV)/ (numpy, scipy, gymnasium, pettingzoo, pymunk, pygame, pillow: ~300 MB)"
 	$(BIN)/python -m pip install --quiet -e ".[render]"
 	touch $@
 
 $(VENV)/.installed: pyproject.toml $(VENV)/.demo
+	@echo "make: installing torch 2.13.0 (CPU) and every extra but rllib/bench into $(VENV)/ (SB3, TorchRL, Minari, pytest, ...: ~1.1 GB more)"
 	# the pinned torch first: it is the CPU wheel where one is provided locally (no multi-GB CUDA pull)
 	$(BIN)/python -m pip install --quiet "torch==2.13.0"
 	$(BIN)/python -m pip install --quiet -e ".[all]"
@@ -24,9 +27,13 @@ $(VENV)/.installed: pyproject.toml $(VENV)/.demo
 demo: $(VENV)/.demo
 	SDL_VIDEODRIVER=$${SDL_VIDEODRIVER:-dummy} $(BIN)/fleet-env demo --out out/demo
 
+# the quick suite (ruff, then every test not marked slow); `make test-slow` runs the slow ones (.ci/run runs both)
 test: $(VENV)/.installed
 	$(BIN)/python -m ruff check fleet_env baselines training tests benchmarks
-	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest -n 2
+	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest -n 2 -m "not slow"
+
+test-slow: $(VENV)/.installed
+	SDL_VIDEODRIVER=dummy $(BIN)/python -m pytest -n 2 -m slow
 
 # A venv of its own with the pinned torch first, then the project with the extras $(2): $(call side_venv,DIR,EXTRAS)
 define side_venv
@@ -41,15 +48,32 @@ endef
 RLLIB := .venv-rllib
 RLLIB_EXTRAS := rllib,render,test
 $(RLLIB)/.installed: pyproject.toml
+	@echo "make: a venv in $(RLLIB)/ with torch 2.13.0 (CPU), Ray RLlib and its gymnasium 1.2, and fleet-env (~1.6 GB)"
 	$(call side_venv,$(RLLIB),$(RLLIB_EXTRAS))
 
 test-rllib: $(RLLIB)/.installed
 	SDL_VIDEODRIVER=dummy $(RLLIB)/bin/python -m pytest -p no:cacheprovider tests/test_rllib.py
 
+# BenchMARL 1.5 pins torchrl<0.12 (the main venv has 0.15) and asks for torchvision, which would pull a multi-GB CUDA
+# torch over the pinned CPU one: a venv of its own, BenchMARL installed without torchvision (it never imports it)
+BENCHMARL := .venv-benchmarl
+$(BENCHMARL)/.installed: pyproject.toml
+	@echo "make: a venv in $(BENCHMARL)/ with torch 2.13.0 (CPU), BenchMARL 1.5.2 and TorchRL 0.11, and fleet-env (~1.3 GB)"
+	$(PYTHON) -m venv $(BENCHMARL)
+	$(BENCHMARL)/bin/python -m pip install --quiet --upgrade pip
+	$(BENCHMARL)/bin/python -m pip install --quiet "torch==2.13.0"
+	$(BENCHMARL)/bin/python -m pip install --quiet --no-deps "benchmarl==1.5.2"
+	$(BENCHMARL)/bin/python -m pip install --quiet "torchrl>=0.10,<0.12" tqdm hydra-core "av<14" -e ".[test]"
+	touch $@
+
+test-benchmarl: $(BENCHMARL)/.installed
+	SDL_VIDEODRIVER=dummy $(BENCHMARL)/bin/python -m pytest -p no:cacheprovider tests/test_benchmarl.py
+
 # the benchmarks run in their own venv: the peers (VMAS, MPE2) pull packages that clash with the render extra
 BENCH := .venv-bench
 BENCH_EXTRAS := train,bench
 $(BENCH)/.installed: pyproject.toml
+	@echo "make: a venv in $(BENCH)/ with torch 2.13.0 (CPU), SB3, VMAS and MPE2 (the speed peers), and fleet-env (~1.5 GB)"
 	$(call side_venv,$(BENCH),$(BENCH_EXTRAS))
 
 bench: $(BENCH)/.installed
@@ -57,4 +81,4 @@ bench: $(BENCH)/.installed
 	$(BENCH)/bin/python benchmarks/env_speed.py
 
 clean:
-	rm -rf $(VENV) $(BENCH) $(RLLIB) .pytest_cache .hypothesis out
+	rm -rf $(VENV) $(BENCH) $(RLLIB) $(BENCHMARL) .pytest_cache .hypothesis out

@@ -31,6 +31,7 @@ def test_every_policy_drives_the_env(name):
     assert fleet["steps"] == 60
 
 
+@pytest.mark.slow
 def test_trackers_beat_the_zero_action_and_the_expert_beats_them():
     """Whole `paper` episode (seed 0), measured: mean tracking error expert 0.19 m, pure pursuit 0.27 m,
     proportional 1.15 m, zero action 26 m. (Over the first 40 s alone pure pursuit is ahead: the expert's

@@ -45,6 +45,7 @@ def _brute_force(A, F_from, F_to):
     return dmin, rate
 
 
+@pytest.mark.slow
 @settings(max_examples=50, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**32 - 1))
 def test_designed_matrix_is_certified_safe_on_random_feasible_pairs(seed):
@@ -60,6 +61,7 @@ def test_designed_matrix_is_certified_safe_on_random_feasible_pairs(seed):
     assert cert.settling_time > 0
 
 
+@pytest.mark.slow
 def test_design_uses_coupling_when_uniform_convergence_is_unsafe():
     """A pair where straight-line interpolation (A = a I) brings targets too close, but a coupled A works."""
     rng = np.random.default_rng(0)

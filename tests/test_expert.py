@@ -104,6 +104,7 @@ def test_oracle_expert_needs_infos():
         ExpertPolicy(env, "sonar")
 
 
+@pytest.mark.slow
 def test_expert_on_random_scenarios_is_collision_free():
     """20 seeds with 1 to 6 followers (all shapes, obstacles on and beside the route, corridors)."""
     results = []

@@ -50,6 +50,7 @@ def leader_alone(sc):
     return leaders_alone([sc])[0]
 
 
+@pytest.mark.slow
 def test_500_random_layouts_keep_targets_apart_forward_and_finish_every_reconfiguration():
     """Seeds 0-499, 1-6 followers in turn: along turns and through reconfigurations no two targets (nor a
     target and the leader) come closer than the layout's d_min, no target ever moves backwards, every
