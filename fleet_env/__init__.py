@@ -66,12 +66,17 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'fleet_env' has no attribute {name!r}")
 
 
+#: Follower-v2's ``max_episode_steps``: the horizon of its default scenario, ``paper`` (1,400 steps), so Gymnasium's
+#: TimeLimit applies; for a scenario with longer episodes give ``gymnasium.make(..., max_episode_steps=N)``.
+FOLLOWER_HORIZON = 1400
+
+
 def _register() -> None:
     import gymnasium
 
     if "fleet_env/Follower-v2" not in gymnasium.registry:
         gymnasium.register(id="fleet_env/Follower-v2", entry_point="fleet_env.gym_env:FollowerEnv",
-                           vector_entry_point="fleet_env.gym_vector:FollowerVectorEnv")
+                           vector_entry_point="fleet_env.gym_vector:FollowerVectorEnv", max_episode_steps=FOLLOWER_HORIZON)
 
 
 _register()

@@ -11,6 +11,11 @@ same keys, as Minari's ``DataCollector`` needs), for imitation learning.
 Keyword arguments go to :func:`fleet_env.parallel_env`
 (``scenario``, ``scenario_options``, ``reward``, ...).
 
+Its spec's ``max_episode_steps`` is ``paper``'s horizon (1,400 steps: :data:`fleet_env.FOLLOWER_HORIZON`), so
+``gymnasium.make`` wraps it in Gymnasium's ``TimeLimit``; an episode whose own horizon is longer (another
+scenario, a larger ``max_steps``) is then truncated there: give ``gymnasium.make(..., max_episode_steps=N)``
+(``env.unwrapped.par.max_steps`` after a reset is that episode's own horizon).
+
 Version history: v2 with the env's v2 (target path in the observation, actuator limits, the reworked
 leader and targets); v1 with the env's v1 reward and per-agent termination; v0 the initial release.
 """

@@ -12,7 +12,9 @@ episode ends returns its last observation, reward and infos with ``terminated`` 
 next step that copy's action is ignored and it returns the new episode's first observation with reward 0
 and neither flag. (Inside, the engine steps every copy at once: an ended copy takes one discarded step,
 its generator's draws undone, before it is reset from its generator, so copy k still plays the episodes
-Follower-v2 plays after ``reset(seed=seed + k)``.) Infos are the learner's: a numeric array per key with
+Follower-v2 plays after ``reset(seed=seed + k)``.) ``max_episode_steps`` (``make_vec`` passes the spec's, as
+``make`` wraps Follower-v2 in Gymnasium's TimeLimit) truncates a copy's episode after that many steps, as
+TimeLimit does. Infos are the learner's: a numeric array per key with
 the copy axis first (``expert_action`` included: the expert's action for the observation returned with it).
 """
 
@@ -29,7 +31,7 @@ from gymnasium.vector.utils import batch_space
 class FollowerVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, scenario="paper", others=None, **overrides):
+    def __init__(self, num_envs: int = 1, scenario="paper", others=None, max_episode_steps: int | None = None, **overrides):
         from fleet_env.control.expert import ExpertPolicy
         from fleet_env.vector import FleetVectorEnv
 
@@ -47,11 +49,18 @@ class FollowerVectorEnv(VectorEnv):
         self.labeler = self.others if isinstance(self.others, ExpertPolicy) else ExpertPolicy(self.venv)
         self._next = None  # the others' actions (K, N, 2) for the observations last returned
         self._ended = np.zeros(self.num_envs, dtype=bool)  # copies whose episode ended on the last step
+        # Gymnasium's TimeLimit, as make() puts around Follower-v2: a copy is truncated after this many steps
+        if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer))
+                                              or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
+        self.max_episode_steps = max_episode_steps
+        self._t = np.zeros(self.num_envs, dtype=int)  # steps into each copy's episode
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         obs, infos = self.venv.reset(seed=seed, options=options)
         self._ended[:] = False
+        self._t[:] = 0
         for policy in self._policies():
             policy.reset()
         return obs[:, 0], self._label(obs, infos)
@@ -76,7 +85,13 @@ class FollowerVectorEnv(VectorEnv):
             for policy in self._policies():  # the expert forgets the avoidance state of those copies
                 if "copies" in inspect.signature(policy.reset).parameters:
                     policy.reset(copies=dead.tolist())
+        self._t += 1
+        self._t[dead] = 0
         self._ended = self.venv.done.copy()
+        if self.max_episode_steps is not None:  # (TimeLimit: truncated, unless the episode ended by itself)
+            capped = (self._t >= self.max_episode_steps) & ~self._ended
+            truncations[capped] = True
+            self._ended |= capped
         return obs[:, 0], rewards[:, 0], terminations[:, 0], truncations[:, 0], self._label(obs, infos)
 
     def _policies(self) -> list:

@@ -70,3 +70,25 @@ def test_copy_k_plays_what_follower_v2_plays_from_seed_plus_k(scenario, kwargs):
             np.testing.assert_allclose(vo[k], so, atol=1e-9)
             assert vr[k] == pytest.approx(sr, abs=1e-9) and vd[k] == sd
         assert sum(d for _, _, d in mine) == 2  # two episode ends on the way
+
+
+def test_the_spec_carries_the_horizon_and_time_limit_applies_alike():
+    """Follower-v2's spec has max_episode_steps (paper's horizon): make() wraps it in Gymnasium's TimeLimit,
+    and make_vec truncates its copies the same way."""
+    paper = fleet_env.parallel_env("paper")
+    paper.reset(seed=0)
+    assert gymnasium.spec("fleet_env/Follower-v2").max_episode_steps == fleet_env.FOLLOWER_HORIZON == paper.max_steps
+    kwargs = {"scenario": "random", "scenario_options": {"n_followers": 2}, "max_episode_steps": 12}
+    env = gymnasium.make("fleet_env/Follower-v2", **kwargs)
+    env.reset(seed=4)
+    assert env.unwrapped.par.max_steps > 12 and [env.step(np.zeros(2, np.float32))[3] for _ in range(12)] == [False] * 11 + [True]
+    venv = _make(2, **kwargs)
+    actions = np.zeros((30, 2, 2), np.float32)
+    obs, _ = venv.reset(seed=4)
+    ends = []
+    for t in range(30):
+        obs, _, term, trunc, _ = venv.step(actions[t])
+        ends.append((term | trunc).tolist())
+    assert [t for t, e in enumerate(ends) if any(e)] == [11, 24]  # 12 steps, the reset step, 12 steps
+    o, _ = env.reset(seed=5)
+    np.testing.assert_allclose(o, _make(2, **kwargs).reset(seed=4)[0][1], atol=1e-9)  # copy 1 = seed 4 + 1
