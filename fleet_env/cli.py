@@ -166,7 +166,7 @@ def _train(args) -> int:
             from training.rllib import train_rllib
 
             config = train_rllib(args.scenario, args.iterations, args.out, args.env_runners, args.address, args.seed,
-                                 args.train_batch, args.max_steps, overwrite=args.overwrite)
+                                 args.train_batch, args.max_steps, overwrite=args.overwrite, runner_resources=dict(args.runner_resource or []))
         elif args.algo == "ppo":
             from training.ppo import train_ppo
 
@@ -296,6 +296,18 @@ def _number(kind, bound, strict: bool):
     return parse
 
 
+def _resource(text: str) -> tuple[str, float]:
+    """An argparse type: NAME=AMOUNT, a custom Ray resource and a positive amount."""
+    name, sep, amount = text.partition("=")
+    try:
+        value = float(amount)
+    except ValueError:
+        value = math.nan
+    if not (sep and name and math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be NAME=AMOUNT with a positive amount, got {text!r}")
+    return name, value
+
+
 class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Appends "(default: X)" to an option's help unless X is None (those say their default in words)."""
 
@@ -369,6 +381,8 @@ def main(argv: list[str] | None = None) -> int:
     rl.add_argument("--iterations", type=_positive(int), default=10, help="PPO iterations")
     rl.add_argument("--env-runners", type=_at_least(0), default=0, help="sampling processes (0: in the driver); on a cluster they spread over its nodes")
     rl.add_argument("--address", default=None, help="an existing Ray cluster ('auto' or HEAD:6379; default: a local Ray)")
+    rl.add_argument("--runner-resource", action="append", type=_resource, default=None, metavar="NAME=AMOUNT",
+                    help="a custom Ray resource each env runner needs (repeatable): places the env runners on the nodes started with it")
     rl.add_argument("--train-batch", type=_positive(int), default=2000, help="transitions per iteration")
     rl.add_argument("--seed", type=_at_least(0), default=0, help="seed")
     rl.add_argument("--max-steps", type=_positive(int), default=None, help="cut every episode after this many steps (default: the scenario's horizon)")

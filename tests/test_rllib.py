@@ -48,3 +48,52 @@ def test_a_bad_scenario_is_one_line(capsys):
 
     assert main(["train", "rllib", "--scenario", "papr", "--iterations", "1"]) == 2
     assert "unknown scenario 'papr'" in capsys.readouterr().err
+
+
+def test_two_ray_nodes_on_this_machine_train_with_the_env_runners_on_the_second(tmp_path):
+    """A Ray head and a second node on this machine (`ray start --head`, `ray start --address=...` with a
+    resource of its own), two iterations with the env runner placed on the second node by that resource, the
+    checkpoint acting as rllib:, both nodes stopped."""
+    import json
+    import secrets
+    import socket
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from fleet_env.rollout import make_policy
+
+    ray_cli = str(Path(sys.executable).parent / "ray")
+    token = tmp_path / "token"  # Ray's token authentication, with a token of this test's own
+    token.write_text(secrets.token_hex(32))
+    env = dict(os.environ, RAY_AUTH_TOKEN_PATH=str(token))
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # short: Ray's socket paths live under it
+    run = lambda *args, **kw: subprocess.run(list(args), env=env, capture_output=True, text=True, timeout=300, **kw)  # noqa: E731
+    try:
+        head = run(ray_cli, "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}", "--num-cpus=1", '--resources={"head_node": 1}',
+                   "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp}")
+        assert head.returncode == 0, head.stderr[-2000:]
+        second = run(ray_cli, "start", f"--address=127.0.0.1:{port}", "--node-ip-address=127.0.0.1", "--num-cpus=2", '--resources={"sampler": 2}',
+                     "--disable-usage-stats")
+        assert second.returncode == 0, second.stderr[-2000:]
+        out = tmp_path / "run"
+        train = run(sys.executable, "-m", "fleet_env.cli", "train", "rllib", "--address", f"127.0.0.1:{port}", "--env-runners", "1",
+                    "--runner-resource", "sampler=1", "--iterations", "2", "--train-batch", "200", "--max-steps", "50", "--out", str(out))
+        assert train.returncode == 0, train.stderr[-3000:]
+        config = json.loads((out / "config.json").read_text())
+        samplers = [n["id"] for n in config["nodes"] if "sampler" in n["resources"]]
+        assert len(config["nodes"]) == 2 and len(samplers) == 1
+        assert config["env_runner_nodes"] == samplers and config["driver_node"] != samplers[0]  # sampled on the second node
+        assert len(config["episode_return_mean"]) == 2
+        env1 = fleet_env.parallel_env("paper", max_steps=5)
+        policy = make_policy(f"rllib:{out}", env1)
+        obs, infos = env1.reset(seed=0)
+        while env1.agents:
+            obs, _, _, _, infos = env1.step(policy.act(obs, infos))
+    finally:
+        stop = run(ray_cli, "stop", "--force")
+    assert stop.returncode == 0 and "Stopped" in stop.stderr + stop.stdout

@@ -34,8 +34,9 @@ def _env_creator(config: dict):
 
 
 def build_config(scenario: str = "paper", env_runners: int = 0, train_batch: int = 2000, minibatch: int = 500, epochs: int = 5,
-                 lr: float = 3e-4, seed: int = 0, **env_kwargs):
-    """The PPOConfig: the env registered as ``fleet_env``, one shared policy."""
+                 lr: float = 3e-4, seed: int = 0, runner_resources: dict | None = None, **env_kwargs):
+    """The PPOConfig: the env registered as ``fleet_env``, one shared policy; ``runner_resources`` (custom Ray
+    resources each env runner needs, e.g. ``{"sampler": 1}``) places the env runners on the nodes that have them."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.tune.registry import register_env
 
@@ -44,7 +45,7 @@ def build_config(scenario: str = "paper", env_runners: int = 0, train_batch: int
         PPOConfig()
         .environment("fleet_env", env_config={"scenario": scenario, **env_kwargs})
         .multi_agent(policies={POLICY}, policy_mapping_fn=lambda agent_id, episode, **kw: POLICY)
-        .env_runners(num_env_runners=env_runners)
+        .env_runners(num_env_runners=env_runners, custom_resources_per_env_runner=dict(runner_resources or {}))
         .training(train_batch_size_per_learner=train_batch, minibatch_size=minibatch, num_epochs=epochs, lr=lr)
         .debugging(seed=seed)
     )
@@ -52,10 +53,13 @@ def build_config(scenario: str = "paper", env_runners: int = 0, train_batch: int
 
 def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path = "out/train/rllib", env_runners: int = 0,
                 address: str | None = None, seed: int = 0, train_batch: int = 2000, max_steps: int | None = None,
-                overwrite: bool = False) -> dict:
+                overwrite: bool = False, runner_resources: dict | None = None) -> dict:
     """``iterations`` PPO iterations; saves ``OUT/checkpoint`` (RLlib's own format, which holds pickles:
     load ``rllib:PATH`` only from a source you trust) and ``OUT/config.json``; returns the config. ``out``
-    must be new, empty or an earlier rllib run (``overwrite``: any folder; nothing in it is deleted)."""
+    must be new, empty or an earlier rllib run (``overwrite``: any folder; nothing in it is deleted).
+    ``runner_resources``: custom Ray resources each env runner needs (see :func:`build_config`). The config
+    records the cluster's nodes (``nodes``: id, address, resources) and the node each env runner ran on
+    (``env_runner_nodes``; the driver's is ``driver_node``)."""
     try:
         import ray
     except ImportError:
@@ -65,6 +69,12 @@ def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path =
             raise UsageError(f"{name} must be a positive integer, got {value!r}")
     if isinstance(env_runners, bool) or not isinstance(env_runners, int) or env_runners < 0:
         raise UsageError(f"env_runners must be an integer >= 0, got {env_runners!r}")
+    runner_resources = dict(runner_resources or {})
+    for name, amount in runner_resources.items():
+        if not (isinstance(name, str) and name and isinstance(amount, (int, float)) and not isinstance(amount, bool) and 0 < amount < 1e6):
+            raise UsageError(f"runner resources are NAME=AMOUNT with a positive amount, got {name!r}={amount!r}")
+    if runner_resources and not env_runners:
+        raise UsageError("runner resources place env runners: give --env-runners >= 1 with them")
     env_kwargs = {"max_steps": max_steps} if max_steps else {}
     try:
         import fleet_env
@@ -78,16 +88,21 @@ def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path =
     out.mkdir(parents=True, exist_ok=True)
     ray.init(address=address, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
     t0 = time.perf_counter()
-    algo = build_config(scenario, env_runners, train_batch, min(train_batch, 500), seed=seed, **env_kwargs).build_algo()
+    algo = build_config(scenario, env_runners, train_batch, min(train_batch, 500), seed=seed, runner_resources=runner_resources,
+                        **env_kwargs).build_algo()
+    runner_nodes = sorted(set(algo.env_runner_group.foreach_env_runner(lambda runner: ray.get_runtime_context().get_node_id(),
+                                                                        local_env_runner=False))) if env_runners else []
     returns = []
     for _ in range(iterations):
         result = algo.train()
         returns.append(float(result.get("env_runners", {}).get("episode_return_mean", float("nan"))))
     path = algo.save_to_path(str((out / "checkpoint").resolve()))
     algo.stop()
+    nodes = [{"id": n["NodeID"], "address": n["NodeManagerAddress"], "resources": n["Resources"]} for n in ray.nodes() if n["Alive"]]
     config = {"algo": "rllib-ppo", "scenario": scenario, "iterations": iterations, "env_runners": env_runners, "address": address,
-              "seed": seed, "train_batch": train_batch, "max_steps": max_steps, "episode_return_mean": returns,
-              "checkpoint": str(path), "seconds": time.perf_counter() - t0}
+              "runner_resources": runner_resources, "seed": seed, "train_batch": train_batch, "max_steps": max_steps,
+              "episode_return_mean": returns, "checkpoint": str(path), "seconds": time.perf_counter() - t0,
+              "nodes": nodes, "driver_node": ray.get_runtime_context().get_node_id(), "env_runner_nodes": runner_nodes}
     write_atomic(out / "config.json", json.dumps(config, indent=2, default=str))
     return config
 
