@@ -1,6 +1,6 @@
 """Training-side speed: SB3 PPO transitions/s on the SB3 VecEnv and expert demonstrations recorded per second.
 
-Only APIs that exist before and after issue 12's engine (``training.vec_env.FleetVecEnv``,
+Only APIs that exist before and after the batched engine (``training.vec_env.FleetVecEnv``,
 ``training.mixture.parse``, ``training.bc.record``), so the same script measures an older checkout beside
 this one in one run (``--compare DIR`` runs it again with DIR first on the path). Prints figures; asserts
 nothing.
