@@ -335,7 +335,8 @@ def main(argv: list[str] | None = None) -> int:
     bench = sub.add_parser("benchmark", help="benchmark policies on a held-out suite (markdown, CSV, JSON)")
     from fleet_env.rollout import policy_names
 
-    bench.add_argument("--policy", action="append", default=None, help=f"policy name (repeatable; default expert): {', '.join(policy_names())}")
+    bench.add_argument("--policy", action="append", default=None, help=f"policy name (repeatable; default expert): {', '.join(policy_names())} "
+                       "(bc: and ppo: models are data; rllib: checkpoints are pickles, which can run code: load them only from a trusted source)")
     from fleet_env.suites import SUITES
 
     bench.add_argument("--suite", default="standard", help=f"suite: {', '.join(SUITES)} (tiny: a smoke test of the machinery, too short to compare policies; default standard)")

@@ -149,6 +149,20 @@ def test_an_interrupted_bc_run_leaves_the_previous_model_intact(tmp_path, monkey
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
 
 
+def test_the_command_line_ends_an_interrupted_run_with_one_line_saying_what_was_kept(tmp_path, monkeypatch, capsys):
+    import training.bc as bc
+
+    def term(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)
+        raise AssertionError("not reached: SIGTERM stops the run")
+
+    monkeypatch.setattr(bc, "record", term)
+    assert main(["train", "bc", "--scenario", "paper", "--episodes", "1", "--out", str(tmp_path / "bc")]) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == f"fleet-env train bc: interrupted before the end: nothing was written, {tmp_path / 'bc'} is as it was"
+    assert not (tmp_path / "bc").exists()
+
+
 def test_an_interrupted_ppo_run_keeps_a_checkpoint_and_resumes_from_it(tmp_path, monkeypatch):
     import training.ppo as ppo
 
