@@ -1,6 +1,6 @@
 """Environment speed beside its peers, in one run, through public APIs only. Prints figures; asserts nothing.
 
-* fleet_env ``parallel_env("paper")`` (2 followers) against MPE2 ``simple_spread_v3`` with N = 3, one env,
+* fleet_env ``parallel_env("paper")`` (2 followers) against MPE2 ``simple_spread_v4`` (``_v3`` before MPE2 1.2) with N = 3, one env,
   random actions;
 * ``fleet_env.vector_env`` on ``random`` with 3 followers at 32 and 256 copies against VMAS ``navigation``
   with 3 agents at 32 and 256 envs on the CPU with one torch thread, random actions;
@@ -93,9 +93,12 @@ def fleet_vector(copies: int, policy: str | None):
 
 
 def mpe2_single():
-    from mpe2 import simple_spread_v3
+    try:  # MPE2 1.2 renamed simple_spread_v3 to simple_spread_v4
+        from mpe2 import simple_spread_v4 as simple_spread
+    except ImportError:
+        from mpe2 import simple_spread_v3 as simple_spread
 
-    env = simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=True)
+    env = simple_spread.parallel_env(N=3, max_cycles=25, continuous_actions=True)
     env.reset(seed=0)
     low, high = env.action_space(env.possible_agents[0]).low, env.action_space(env.possible_agents[0]).high
     rng = np.random.default_rng(0)
