@@ -224,3 +224,49 @@ def test_signals_are_held_while_files_are_renamed_and_delivered_after():
         assert got == ["term"]
     finally:
         signal.signal(signal.SIGTERM, old)
+
+
+def _pickled_as(monkeypatch, state: dict) -> bytes:
+    """A pickle of a 'training.common.FlooredVecNormalize' whose saved attributes are ``state``."""
+    import training.common
+
+    class Fake:
+        def __getstate__(self):
+            return state
+
+    Fake.__module__, Fake.__qualname__, Fake.__name__ = "training.common", "FlooredVecNormalize", "FlooredVecNormalize"
+    monkeypatch.setattr(training.common, "FlooredVecNormalize", Fake)
+    return pickle.dumps(Fake())
+
+
+@pytest.mark.parametrize("state, message", [
+    ({"__array_interface__": {"data": (16, True), "shape": (8,), "typestr": "<f8"}}, "sets the attribute"),
+    ({"obs_rms": None, "norm_reward": False}, "no obs_rms"),
+    ({"norm_reward": False, "epsilon": 1e-8, "clip_obs": 10.0, "gamma": 0.99, "clip_reward": 10.0}, "no obs_rms"),
+])
+def test_crafted_statistics_are_refused_by_the_converter(tmp_path, monkeypatch, state, message):
+    vec = make_vec_env("paper", 1)
+    model = PPO("MlpPolicy", vec, seed=0, policy_kwargs=POLICY_KWARGS, device="cpu")
+    old = tmp_path / "old"
+    old.mkdir()
+    model.save(old / "model.zip")
+    (old / "vecnormalize.pkl").write_bytes(_pickled_as(monkeypatch, state))
+    (old / "config.json").write_text(json.dumps({"algo": "ppo"}))
+    with pytest.raises(ModelFileError, match=message):
+        convert_legacy(old, tmp_path / "new")
+    assert not (tmp_path / "new" / "model.json").exists()
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda m: m["normalizer"].update(mean=[0.0]), "normalizer.mean must list 41 numbers"),
+    (lambda m: m["env"].update(name="another_env"), "not fleet_v2"),
+    (lambda m: m["architecture"].update(net_arch={"pi": [6000, 6000], "vf": [64]}), "net_arch must be"),
+    (lambda m: m["env"]["observation_layout"].update(lidar=[0, 3]), "observation_layout must cover"),
+])
+def test_a_model_json_that_does_not_describe_its_model_is_refused_before_anything_is_built(tmp_path, edit, message):
+    _saved(tmp_path)
+    meta = json.loads((tmp_path / "model.json").read_text())
+    edit(meta)
+    (tmp_path / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(ModelFileError, match=message):
+        LearnedPolicy(None, tmp_path)

@@ -165,8 +165,7 @@ def load_model(path: str | Path) -> SavedModel:
         raise ModelFileError(f"{path / WEIGHTS} is not the weights {meta_file} describes (SHA-256 differs): the folder mixes two saves")
     try:
         env, arch, action = meta["env"], meta["architecture"], meta["action"]
-        if arch.get("activation") != ACTIVATION:
-            raise ModelFileError(f"{meta_file}: unknown activation {arch.get('activation')!r}")
+        _check_meta(meta_file, env, arch, action, meta.get("normalizer"))
         obs_space = spaces.Box(np.asarray(env["observation_low"], np.float32), np.asarray(env["observation_high"], np.float32), dtype=np.float32)
         act_space = spaces.Box(np.asarray(action["low"], np.float32), np.asarray(action["high"], np.float32), dtype=np.float32)
         policy = ActorCriticPolicy(obs_space, act_space, lambda _progress: 0.0, net_arch=arch["net_arch"], activation_fn=torch.nn.Tanh)
@@ -183,12 +182,55 @@ def load_model(path: str | Path) -> SavedModel:
     return SavedModel(policy, normalizer, meta)
 
 
+#: the largest network a model.json may describe (checked before anything is built)
+MAX_LAYERS, MAX_WIDTH = 8, 4096
+
+
+def _check_meta(meta_file: Path, env: dict, arch: dict, action: dict, norm: dict | None) -> None:
+    """model.json's parts agree with each other and describe what the loader builds, or ModelFileError."""
+    def bad(what: str):
+        return ModelFileError(f"{meta_file}: {what}")
+
+    if env.get("name") != "fleet_v2":
+        raise bad(f"a model of the env {env.get('name')!r}, not fleet_v2")
+    size = env.get("observation_size")
+    if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= 100_000:
+        raise bad(f"observation_size must be an integer in [1, 100000], got {size!r}")
+    for key in ("observation_low", "observation_high"):
+        if not (isinstance(env.get(key), list) and len(env[key]) == size):
+            raise bad(f"env.{key} must list {size} numbers")
+    layout = env.get("observation_layout", {})
+    stops = sorted((v[0], v[1]) for v in layout.values()) if isinstance(layout, dict) and all(
+        isinstance(v, list) and len(v) == 2 and all(isinstance(i, int) for i in v) for v in layout.values()) else None
+    if stops is None or (stops and (stops[0][0] != 0 or stops[-1][1] != size or any(a[1] != b[0] for a, b in zip(stops, stops[1:])))):
+        raise bad(f"observation_layout must cover the observation's {size} values, each term's [start, stop] in turn")
+    if arch.get("activation") != ACTIVATION:
+        raise bad(f"unknown activation {arch.get('activation')!r}")
+    net = arch.get("net_arch")
+    layers = [net] if isinstance(net, list) else list(net.values()) if isinstance(net, dict) and set(net) <= {"pi", "vf"} else None
+    if layers is None or not all(isinstance(l, list) and len(l) <= MAX_LAYERS and all(
+            isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= MAX_WIDTH for w in l) for l in layers):
+        raise bad(f"net_arch must be a list (or pi/vf lists) of at most {MAX_LAYERS} layer widths in [1, {MAX_WIDTH}], got {net!r}")
+    if action.get("shape") != [2] or len(action.get("low", ())) != 2 or len(action.get("high", ())) != 2:
+        raise bad("the action must be 2 numbers (the env's (speed, steering) action)")
+    if norm is not None:
+        for key in ("mean", "var", "std_floor"):
+            if not (isinstance(norm.get(key), list) and len(norm[key]) == size):
+                raise bad(f"normalizer.{key} must list {size} numbers")
+
+
 # --------------------------------------------------------------------------- converting a trusted old model
 class _Record:
-    """What an old pickle's objects become: their saved attributes, no behaviour."""
+    """What an old pickle's objects become: their saved plain attributes, no behaviour. Names that are not
+    plain identifiers (dunders such as ``__array_interface__``, which numpy would read as a pointer) are
+    refused; the converter then reads only the fields it knows, checked by :func:`_stats_of`."""
 
     def __setstate__(self, state):
-        self.__dict__.update(state if isinstance(state, dict) else {"state": state})
+        state = state if isinstance(state, dict) else {"state": state}
+        bad = [k for k in state if not (isinstance(k, str) and k.isidentifier() and not k.startswith("__"))]
+        if bad:
+            raise ModelFileError(f"the statistics file sets the attribute(s) {bad[:3]!r}, which a VecNormalize does not have: not converted")
+        self.__dict__.update(state)
 
 
 def _numpy_global(module: str, name: str):
@@ -245,7 +287,9 @@ def convert_legacy(path: str | Path, out: str | Path | None = None, algo: str | 
         with open(path / "vecnormalize.pkl", "rb") as fh:
             try:
                 stats = _StatsUnpickler(fh).load()
-            except (pickle.UnpicklingError, EOFError, AttributeError, TypeError) as exc:
+            except (pickle.UnpicklingError, EOFError, AttributeError, TypeError, ValueError, IndexError, KeyError, MemoryError) as exc:
+                if isinstance(exc, ModelFileError):
+                    raise
                 raise ModelFileError(f"{path / 'vecnormalize.pkl'} is not a VecNormalize's statistics (not converted): {exc}") from None
     config = json.loads((path / "config.json").read_text()) if (path / "config.json").exists() else {}
     algo = algo or config.get("algo")
@@ -262,9 +306,44 @@ def convert_legacy(path: str | Path, out: str | Path | None = None, algo: str | 
     policy = ActorCriticPolicy(space, env.action_space("follower_0"), lambda _progress: 0.0, net_arch=net_arch, activation_fn=torch.nn.Tanh)
     policy.load_state_dict(state, strict=True)
 
-    class _Stats:  # the attributes normalizer_json reads, from the record
-        obs_rms, ret_rms = stats.obs_rms, stats.ret_rms
-        epsilon, clip_obs, norm_reward, gamma, clip_reward = stats.epsilon, stats.clip_obs, stats.norm_reward, stats.gamma, stats.clip_reward
-        std_floor = getattr(stats, "std_floor", np.zeros(size))
+    return save_model(out, policy, None if stats is None else _stats_of(stats, size), algo, env_info(space, env.observation_layout))
 
-    return save_model(out, policy, None if stats is None else _Stats, algo, env_info(space, env.observation_layout))
+
+def _stats_of(record, size: int):
+    """The fields :func:`normalizer_json` reads, taken from an unpickled VecNormalize record and checked:
+    real float arrays of ``size`` values (fresh copies), finite numbers, a bool; anything else is refused."""
+    from types import SimpleNamespace
+
+    def array(obj, name: str, n: int) -> np.ndarray:
+        if type(obj) is not np.ndarray or obj.dtype.kind != "f" or obj.size != n or obj.ndim > 1 or not np.all(np.isfinite(obj)):
+            raise ModelFileError(f"the statistics' {name} is not {n} finite float(s): not converted")
+        return np.array(obj, dtype=np.float64).reshape(-1)
+
+    def number(obj, name: str) -> float:
+        if type(obj) is np.ndarray:
+            return float(array(obj, name, 1).reshape(-1)[0])
+        if isinstance(obj, (bool, np.bool_)) or not isinstance(obj, (int, float, np.integer, np.floating)) or not np.isfinite(obj):
+            raise ModelFileError(f"the statistics' {name} is not a finite number: not converted")
+        return float(obj)
+
+    def rms(obj, name: str, n: int | None):
+        if not isinstance(obj, _Record):
+            raise ModelFileError(f"the statistics have no {name}: not converted")
+        d = obj.__dict__
+        if n is None:  # the return statistics: one number each
+            return SimpleNamespace(mean=number(d.get("mean"), f"{name}.mean"), var=number(d.get("var"), f"{name}.var"),
+                                   count=number(d.get("count"), f"{name}.count"))
+        return SimpleNamespace(mean=array(d.get("mean"), f"{name}.mean", n), var=array(d.get("var"), f"{name}.var", n),
+                               count=number(d.get("count"), f"{name}.count"))
+
+    if not isinstance(record, _Record):
+        raise ModelFileError("the statistics file does not hold a VecNormalize: not converted")
+    d = record.__dict__
+    norm_reward = d.get("norm_reward")
+    if not isinstance(norm_reward, bool):
+        raise ModelFileError("the statistics' norm_reward is not a bool: not converted")
+    floor = d.get("std_floor")
+    return SimpleNamespace(obs_rms=rms(d.get("obs_rms"), "obs_rms", size), ret_rms=rms(d.get("ret_rms"), "ret_rms", None) if norm_reward else None,
+                           epsilon=number(d.get("epsilon"), "epsilon"), clip_obs=number(d.get("clip_obs"), "clip_obs"), norm_reward=norm_reward,
+                           gamma=number(d.get("gamma"), "gamma"), clip_reward=number(d.get("clip_reward"), "clip_reward"),
+                           std_floor=np.zeros(size) if floor is None else array(floor, "std_floor", size))
