@@ -29,9 +29,18 @@ class Progress:
             sys.stderr.write("\n")
 
 
+def _ignore_interrupts() -> None:
+    """A worker's initializer: Ctrl-C at a terminal reaches the whole process group; the parent alone acts on it."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_tasks(fn, tasks: list, workers: int = 1, label: str = "", progress: bool = True) -> list:
     """``[fn(t) for t in tasks]``, in order, in this process (``workers`` <= 1) or in ``workers`` processes
-    (``fn`` and the tasks must pickle), with a progress bar labelled ``label`` unless ``progress`` is off."""
+    (``fn`` and the tasks must pickle), with a progress bar labelled ``label`` unless ``progress`` is off.
+    The workers ignore SIGINT; when the parent is interrupted (or a task fails) the queued tasks are
+    dropped and the workers, this call's own, are stopped at once."""
     from concurrent.futures import ProcessPoolExecutor
 
     bar = Progress(len(tasks), label) if progress else None
@@ -40,16 +49,21 @@ def run_tasks(fn, tasks: list, workers: int = 1, label: str = "", progress: bool
         results = map(fn, tasks)
         pool = None
     else:
-        pool = ProcessPoolExecutor(workers)
+        pool = ProcessPoolExecutor(workers, initializer=_ignore_interrupts)
         results = pool.map(fn, tasks, chunksize=1)
     try:
         for r in results:
             out.append(r)
             if bar:
                 bar.update()
+    except BaseException:
+        if pool is not None:
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):  # (the executor's own workers)
+                proc.terminate()
+        raise
     finally:
         if pool is not None:
-            pool.shutdown(cancel_futures=True)  # (an interrupt: the queued tasks are dropped)
+            pool.shutdown(cancel_futures=True)
     if bar:
         bar.close()
     return out

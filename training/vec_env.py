@@ -114,6 +114,9 @@ class _Copies:
 
 
 def _worker(conn, kwargs_per_copy: list[dict], ids: list[int], n_total: int, seeds: range) -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole process group: the parent ends the run
     copies = _Copies(kwargs_per_copy, ids, n_total, seeds)
     try:
         while True:
