@@ -236,27 +236,27 @@ def train_ppo(
         raise UsageError(str(exc)) from None
     a = args
     env_kwargs = {k: v for k, v in a.items() if k not in _ARGS}
-    run.mkdir(parents=True, exist_ok=True)
-    record = {"algo": "ppo", "args": a, "status": "running", "resumed_from": start_step or None}
-    write_atomic(run / "config.json", json.dumps(record, indent=2, default=str))
-    parts = mixture.parse(a["scenario"], **env_kwargs)
-    base = make_vec_env(a["scenario"], a["copies"], a["workers"], normalize=False, **env_kwargs)
-    base.results_writer = ResultsWriter(str(run / "monitor.csv"), header={"t_start": base.t_start}, override_existing=not resume)
-    vec = FlooredVecNormalize(base, norm_obs=True, norm_reward=True, clip_obs=10.0)
-    model = _model(vec, a, str(run / "tb") if importlib.util.find_spec("tensorboard") else None)
-    info = env_info(vec)
-    if resume:
-        folder = have[start_step]
-        ckpt = load_model(folder)
-        model.policy.load_state_dict(ckpt.policy.state_dict())
-        model.policy.optimizer.load_state_dict(torch.load(folder / "optimizer.pt", map_location="cpu", weights_only=True))
-        restore_normalizer(vec, ckpt.meta["normalizer"], observations_only=False)
-        model.num_timesteps = start_step
-        model._n_updates = json.loads((folder / "state.json").read_text())["n_updates"]
-    vec.seed(a["seed"] + start_step)  # (a resumed run plays on from other training seeds)
-    eval_base = make_vec_env(a["scenario"], len(parts), normalize=False, seeds=EVAL_SEEDS, **env_kwargs)
-    eval_env = FlooredVecNormalize(eval_base, training=False, norm_reward=False, clip_obs=10.0)
-    with run_folder.StopRequest() as stop:
+    with run_folder.StopRequest() as stop:  # (from the first file written: a signal during setup ends the run cleanly too)
+        run.mkdir(parents=True, exist_ok=True)
+        record = {"algo": "ppo", "args": a, "status": "running", "resumed_from": start_step or None}
+        write_atomic(run / "config.json", json.dumps(record, indent=2, default=str))
+        parts = mixture.parse(a["scenario"], **env_kwargs)
+        base = make_vec_env(a["scenario"], a["copies"], a["workers"], normalize=False, **env_kwargs)
+        base.results_writer = ResultsWriter(str(run / "monitor.csv"), header={"t_start": base.t_start}, override_existing=not resume)
+        vec = FlooredVecNormalize(base, norm_obs=True, norm_reward=True, clip_obs=10.0)
+        model = _model(vec, a, str(run / "tb") if importlib.util.find_spec("tensorboard") else None)
+        info = env_info(vec)
+        if resume:
+            folder = have[start_step]
+            ckpt = load_model(folder)
+            model.policy.load_state_dict(ckpt.policy.state_dict())
+            model.policy.optimizer.load_state_dict(torch.load(folder / "optimizer.pt", map_location="cpu", weights_only=True))
+            restore_normalizer(vec, ckpt.meta["normalizer"], observations_only=False)
+            model.num_timesteps = start_step
+            model._n_updates = json.loads((folder / "state.json").read_text())["n_updates"]
+        vec.seed(a["seed"] + start_step)  # (a resumed run plays on from other training seeds)
+        eval_base = make_vec_env(a["scenario"], len(parts), normalize=False, seeds=EVAL_SEEDS, **env_kwargs)
+        eval_env = FlooredVecNormalize(eval_base, training=False, norm_reward=False, clip_obs=10.0)
         callbacks = [Checkpoints(run, eval_env, a["eval_episodes"] * eval_env.num_envs, a["eval_every"], stop, info)]
         if a["init_from"] is not None and a["bc_steps"]:
             data = np.load(Path(a["init_from"]) / "demos.npz")
@@ -264,7 +264,7 @@ def train_ppo(
             callbacks.append(BCTerm(x, data["actions"], a["bc_steps"], a["batch_size"], a["bc_lr"], a["seed"]))
         t0 = time.perf_counter()
         warm = min(a["critic_warmup"], a["timesteps"]) if a["init_from"] is not None else 0
-        if warm > start_step:
+        if warm > start_step and not stop.requested:
             for p in _actor_params(model.policy):
                 p.requires_grad_(False)
             model.lr_schedule = _constant(a["warmup_lr"])  # the critic starts from scratch: its own, larger rate
@@ -282,10 +282,11 @@ def train_ppo(
             eval_env.close()
             raise run_folder.Interrupted(f"{stop.requested}: stopped at {model.num_timesteps} transitions; kept the checkpoint {kept} "
                                          f"(go on with --resume); the model in {out} is unchanged")
-    save_model(run / "final", model.policy, vec, "ppo", info)  # the last weights
-    selected = select_best(out, run) if a["select"] else None
-    if selected is None:
-        copy_model(run / "final", out)
+    with signals_deferred():  # the run's end is written whole (a signal now acts once it is)
+        save_model(run / "final", model.policy, vec, "ppo", info)  # the last weights
+        selected = select_best(out, run) if a["select"] else None
+        if selected is None:
+            copy_model(run / "final", out)
     done = time.perf_counter() - t0
     config = {"algo": "ppo", "run": str(run.relative_to(out)), "scenario": mixture.label(parts), **{k: a[k] for k in _ARGS if k != "scenario"},
               "critic_warmup": warm, "warmup_lr": a["warmup_lr"] if warm else None, "bc_steps": a["bc_steps"] if a["init_from"] else 0,
