@@ -3,7 +3,7 @@
 ``write_atomic(path, data)`` writes ``data`` to a temporary file beside ``path`` and renames it onto
 ``path`` (``os.replace``): a reader sees the old file or the new one, never half of one, and an interrupted
 write leaves the old file as it was. ``output_folder(path, option)`` checks, before a command does any
-work, that ``path`` is or can become a folder the command may write (nothing is created). ``signals_deferred()``
+work, that ``path`` is a folder the command can write (made if missing). ``signals_deferred()``
 holds SIGINT / SIGTERM while a group of files is renamed into place, so a model is never half-replaced.
 """
 
@@ -42,23 +42,18 @@ def write_atomic(path: str | Path, data: bytes | str) -> Path:
 
 
 def output_folder(path: str | Path, option: str = "--out") -> Path:
-    """``path`` as a Path once it is known that the command can write there: an existing writable folder,
-    or a missing one whose nearest existing parent is a writable folder. Raises :class:`UsageError`
-    naming ``option`` otherwise (an existing file, a read-only place). Creates nothing."""
+    """``path`` as a Path once it is known that the command can write there, before it does any work: the
+    folder is made if missing (with its parents) and a temporary file is made and removed in it. Raises
+    :class:`UsageError` naming ``option`` otherwise (an existing file, a place that cannot be written)."""
     path = Path(path)
-    if path.exists():
-        if not path.is_dir():
-            raise UsageError(f"{option} {path} is an existing file, not a folder")
-        if not os.access(path, os.W_OK | os.X_OK):
-            raise UsageError(f"{option} {path} is not writable")
-        return path
-    parent = path.absolute().parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise UsageError(f"{option} {path} cannot be made: {parent} is a file")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UsageError(f"{option} {path} cannot be made: {parent} is not writable")
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{option} {path} is an existing file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise UsageError(f"{option} {path} cannot be written: {exc.strerror or exc}") from None
     return path
 
 

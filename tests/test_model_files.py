@@ -142,7 +142,7 @@ def test_an_interrupted_bc_run_leaves_the_previous_model_intact(tmp_path, monkey
         return record(parts, episodes, seed, driver, rnd, *args, **kwargs)
 
     monkeypatch.setattr(bc, "record", term_in_a_dagger_round)
-    with pytest.raises(Interrupted, match="nothing was written"):
+    with pytest.raises(Interrupted, match="nothing was written into"):
         bc.train_bc("paper", episodes=1, epochs=1, dagger=2, dagger_episodes=1, out=tmp_path, max_steps=30, progress=False)
     assert _files(tmp_path) == before
     LearnedPolicy(None, tmp_path)  # still loads
@@ -159,8 +159,8 @@ def test_the_command_line_ends_an_interrupted_run_with_one_line_saying_what_was_
     monkeypatch.setattr(bc, "record", term)
     assert main(["train", "bc", "--scenario", "paper", "--episodes", "1", "--out", str(tmp_path / "bc")]) == 130
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1] == f"fleet-env train bc: interrupted before the end: nothing was written, {tmp_path / 'bc'} is as it was"
-    assert not (tmp_path / "bc").exists()
+    assert err[-1] == f"fleet-env train bc: interrupted before the end: nothing was written into {tmp_path / 'bc'}"
+    assert not any((tmp_path / "bc").iterdir())  # (the folder the --out check made, empty)
 
 
 def test_an_interrupted_ppo_run_keeps_a_checkpoint_and_resumes_from_it(tmp_path, monkeypatch):
@@ -199,6 +199,8 @@ def test_an_unwritable_out_is_refused_before_any_work(argv, tmp_path, capsys):
     assert main(argv + ["--out", str(taken)]) == 2
     out, err = capsys.readouterr()
     assert f"--out {taken} is an existing file" in err and "wrote" not in out and taken.read_text() == "mine"
+    assert main(argv + ["--out", str(taken / "sub")]) == 2  # a folder that cannot be made (a file is in the way)
+    assert f"--out {taken / 'sub'} cannot be written" in capsys.readouterr().err
 
 
 def test_an_interrupted_write_leaves_the_old_file(tmp_path, monkeypatch):

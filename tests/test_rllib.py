@@ -22,6 +22,11 @@ def test_one_rllib_iteration_trains_checkpoints_and_acts(tmp_path):
         out = tmp_path / "run"
         assert main(["train", "rllib", "--iterations", "1", "--train-batch", "400", "--max-steps", "100", "--out", str(out)]) == 0
         assert (out / "checkpoint").is_dir() and (out / "config.json").exists()
+        first = sorted(p.relative_to(out) for p in (out / "checkpoint").rglob("*"))
+        # a second run into the same folder swaps its checkpoint in whole, leaving no temporary folder
+        assert main(["train", "rllib", "--iterations", "1", "--train-batch", "400", "--max-steps", "100", "--out", str(out)]) == 0
+        assert sorted(p.relative_to(out) for p in (out / "checkpoint").rglob("*")) == first
+        assert sorted(p.name for p in out.iterdir()) == ["checkpoint", "config.json"]
         env = fleet_env.parallel_env("paper", max_steps=10)
         policy = make_policy(f"rllib:{out}", env)
         obs, infos = env.reset(seed=0)
@@ -53,9 +58,12 @@ def test_a_bad_scenario_is_one_line(capsys):
 def test_two_ray_nodes_on_this_machine_train_with_the_env_runners_on_the_second(tmp_path):
     """A Ray head and a second node on this machine (`ray start --head`, `ray start --address=...` with a
     resource of its own), two iterations with the env runner placed on the second node by that resource, the
-    checkpoint acting as rllib:, both nodes stopped."""
+    checkpoint acting as rllib:, both nodes stopped. Each node runs as `ray start --block` in a session of
+    its own and is stopped by ending that session (no `ray stop`, which would stop every Ray on the machine)."""
     import json
     import secrets
+    import shutil
+    import signal
     import socket
     import subprocess
     import sys
@@ -72,17 +80,26 @@ def test_two_ray_nodes_on_this_machine_train_with_the_env_runners_on_the_second(
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     temp = tempfile.mkdtemp(prefix="ray-", dir="/tmp")  # short: Ray's socket paths live under it
-    run = lambda *args, **kw: subprocess.run(list(args), env=env, capture_output=True, text=True, timeout=300, **kw)  # noqa: E731
+    nodes = []
+
+    def start_node(*args):
+        node = subprocess.Popen([ray_cli, "start", "--block", "--node-ip-address=127.0.0.1", "--disable-usage-stats", *args], env=env,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        nodes.append(node)
+        seen = []
+        for line in node.stdout:  # up once it says it blocks
+            seen.append(line)
+            if "block forever" in line:
+                return
+        raise AssertionError("ray start ended: " + "".join(seen[-20:]))
+
     try:
-        head = run(ray_cli, "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}", "--num-cpus=1", '--resources={"head_node": 1}',
-                   "--include-dashboard=false", "--disable-usage-stats", f"--temp-dir={temp}")
-        assert head.returncode == 0, head.stderr[-2000:]
-        second = run(ray_cli, "start", f"--address=127.0.0.1:{port}", "--node-ip-address=127.0.0.1", "--num-cpus=2", '--resources={"sampler": 2}',
-                     "--disable-usage-stats")
-        assert second.returncode == 0, second.stderr[-2000:]
+        start_node("--head", f"--port={port}", "--num-cpus=1", '--resources={"head_node": 1}', "--include-dashboard=false", f"--temp-dir={temp}")
+        start_node(f"--address=127.0.0.1:{port}", "--num-cpus=2", '--resources={"sampler": 2}')
         out = tmp_path / "run"
-        train = run(sys.executable, "-m", "fleet_env.cli", "train", "rllib", "--address", f"127.0.0.1:{port}", "--env-runners", "1",
-                    "--runner-resource", "sampler=1", "--iterations", "2", "--train-batch", "200", "--max-steps", "50", "--out", str(out))
+        train = subprocess.run([sys.executable, "-m", "fleet_env.cli", "train", "rllib", "--address", f"127.0.0.1:{port}", "--env-runners", "1",
+                                "--runner-resource", "sampler=1", "--iterations", "2", "--train-batch", "200", "--max-steps", "50", "--out", str(out)],
+                               env=env, capture_output=True, text=True, timeout=600)
         assert train.returncode == 0, train.stderr[-3000:]
         config = json.loads((out / "config.json").read_text())
         samplers = [n["id"] for n in config["nodes"] if "sampler" in n["resources"]]
@@ -95,5 +112,11 @@ def test_two_ray_nodes_on_this_machine_train_with_the_env_runners_on_the_second(
         while env1.agents:
             obs, _, _, _, infos = env1.step(policy.act(obs, infos))
     finally:
-        stop = run(ray_cli, "stop", "--force")
-    assert stop.returncode == 0 and "Stopped" in stop.stderr + stop.stdout
+        for node in nodes[::-1]:  # each node's session: `ray start` and the daemons it started
+            os.killpg(node.pid, signal.SIGKILL)
+            node.wait(60)
+        shutil.rmtree(temp, ignore_errors=True)  # (the folder this test made)
+        current = Path("/tmp/ray/ray_current_cluster")  # `ray start --head` names its cluster there: ours is gone
+        if current.exists() and current.read_text().strip().endswith(f":{port}"):
+            current.unlink()
+    assert all(node.returncode == -signal.SIGKILL for node in nodes)

@@ -20,6 +20,7 @@ the chunks in ``workers`` processes; results do not depend on their number.
 from __future__ import annotations
 
 import io
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -213,12 +214,16 @@ def train_bc(
         raise UsageError(str(exc)) from None
     t0 = time.perf_counter()
     torch.manual_seed(seed)
+    scratch = Path(tempfile.mkdtemp(prefix="fleet-bc-"))  # the DAgger rounds' drivers
     try:
-        with run_folder.RaiseOnTerm(), tempfile.TemporaryDirectory(prefix="fleet-bc-") as scratch:
+        with run_folder.RaiseOnTerm():
             data, vec, model, rounds = _train(parts, scenario, episodes, epochs, dagger, dagger_episodes, seed, batch_size, learning_rate,
-                                              workers, progress, dataset, Path(scratch), env_kwargs)
+                                              workers, progress, dataset, scratch, env_kwargs)
     except KeyboardInterrupt:
-        raise run_folder.Interrupted(f"interrupted before the end: nothing was written, {out} is as it was") from None
+        raise run_folder.Interrupted(f"interrupted before the end: nothing was written into {out}") from None
+    finally:
+        with signals_deferred():  # (a second Ctrl-C does not leave the folder half removed)
+            shutil.rmtree(scratch, ignore_errors=True)  # our own temporary folder
     config = {"algo": "bc", "scenario": mixture.label(parts), "dataset": dataset, "episodes": episodes, "epochs": epochs, "dagger": dagger,
               "dagger_episodes": dagger_episodes, "seed": seed, "samples": int(len(data["obs"])),
               "loss_first": rounds[0][0], "loss_last": rounds[-1][-1], "losses": rounds,

@@ -86,18 +86,27 @@ def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path =
 
     out = claim(out, "rllib-ppo", overwrite)
     out.mkdir(parents=True, exist_ok=True)
-    ray.init(address=address, include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
-    t0 = time.perf_counter()
-    algo = build_config(scenario, env_runners, train_batch, min(train_batch, 500), seed=seed, runner_resources=runner_resources,
-                        **env_kwargs).build_algo()
-    runner_nodes = sorted(set(algo.env_runner_group.foreach_env_runner(lambda runner: ray.get_runtime_context().get_node_id(),
-                                                                        local_env_runner=False))) if env_runners else []
-    returns = []
-    for _ in range(iterations):
-        result = algo.train()
-        returns.append(float(result.get("env_runners", {}).get("episode_return_mean", float("nan"))))
-    path = algo.save_to_path(str((out / "checkpoint").resolve()))
-    algo.stop()
+    from training.run_folder import Interrupted, StopRequest
+
+    with StopRequest() as stop:  # SIGINT / SIGTERM: the run ends after the iteration under way
+        # address None: a new local Ray ("local"), never a cluster a `ray start` left behind on this machine
+        ray.init(address=address or "local", include_dashboard=False, ignore_reinit_error=True, log_to_driver=False)
+        t0 = time.perf_counter()
+        algo = build_config(scenario, env_runners, train_batch, min(train_batch, 500), seed=seed, runner_resources=runner_resources,
+                            **env_kwargs).build_algo()
+        runner_nodes = sorted(set(algo.env_runner_group.foreach_env_runner(lambda runner: ray.get_runtime_context().get_node_id(),
+                                                                            local_env_runner=False))) if env_runners else []
+        returns = []
+        for _ in range(iterations):
+            if stop.requested:
+                break
+            result = algo.train()
+            returns.append(float(result.get("env_runners", {}).get("episode_return_mean", float("nan"))))
+        path = _save_checkpoint(algo, out, "interrupted-checkpoint" if stop.requested else "checkpoint")
+        algo.stop()
+        if stop.requested:
+            raise Interrupted(f"{stop.requested}: stopped after {len(returns)} of {iterations} iterations; kept {path}; "
+                              f"{out / 'checkpoint'} and {out / 'config.json'} are as they were")
     nodes = [{"id": n["NodeID"], "address": n["NodeManagerAddress"], "resources": n["Resources"]} for n in ray.nodes() if n["Alive"]]
     config = {"algo": "rllib-ppo", "scenario": scenario, "iterations": iterations, "env_runners": env_runners, "address": address,
               "runner_resources": runner_resources, "seed": seed, "train_batch": train_batch, "max_steps": max_steps,
@@ -105,6 +114,30 @@ def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path =
               "nodes": nodes, "driver_node": ray.get_runtime_context().get_node_id(), "env_runner_nodes": runner_nodes}
     write_atomic(out / "config.json", json.dumps(config, indent=2, default=str))
     return config
+
+
+def _save_checkpoint(algo, out: Path, name: str) -> Path:
+    """RLlib's checkpoint into ``out/name``, written into a temporary folder beside it and swapped in (the one
+    it replaces, this command's own earlier output, is removed after the swap), signals held meanwhile."""
+    import shutil
+    import tempfile
+
+    from fleet_env._files import signals_deferred
+
+    target = out / name
+    tmp = Path(tempfile.mkdtemp(prefix=f".{name}-", dir=out))
+    try:
+        algo.save_to_path(str(tmp.resolve()))
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)  # (our own temporary folder)
+        raise
+    with signals_deferred():
+        old = out / f".{name}-old-{tmp.name}"
+        if target.exists():
+            target.rename(old)
+        tmp.rename(target)
+        shutil.rmtree(old, ignore_errors=True)
+    return target.resolve()
 
 
 class RLlibPolicy:
