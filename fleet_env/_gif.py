@@ -25,11 +25,17 @@ def _palette(first: list[tuple[int, int, int]]) -> list[tuple[int, int, int]]:
     return colours + [(0, 0, 0)] * (256 - len(colours))
 
 
+#: the longest delay one GIF frame can hold [1/100 s] (a 16-bit field)
+MAX_DELAY = 65535
+
+
 class GifStream:
     def __init__(self, path: str | Path, delay_ms: int, colours: list[tuple[int, int, int]] = ()):
         from PIL import Image
 
         self.path, self.delay = Path(path), max(2, int(round(delay_ms / 10)))  # GIF delays are in 1/100 s
+        if self.delay > MAX_DELAY:
+            raise ValueError(f"a GIF frame shows for at most {MAX_DELAY / 100:.0f} s, asked for {delay_ms / 1000:.1f} s")
         self._pal = Image.new("P", (1, 1))
         self._pal.putpalette([c for rgb in _palette(list(colours)) for c in rgb])
         fd, self._tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
@@ -44,7 +50,12 @@ class GifStream:
 
         frame = np.ascontiguousarray(frame, dtype=np.uint8)
         if self._last is not None and np.array_equal(frame, self._last):
-            self._held = (self._held[0], self._held[1] + self.delay)
+            if self._held[1] + self.delay <= MAX_DELAY:
+                self._held = (self._held[0], self._held[1] + self.delay)
+            else:  # the delay field is 16 bits: the same frame again
+                data = self._held[0]
+                self._flush()
+                self._held = (data, self.delay)
             return
         if self._size is None:
             self._size = (frame.shape[1], frame.shape[0])

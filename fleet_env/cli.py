@@ -111,7 +111,11 @@ def _demo(args) -> int:
         from fleet_env._gif import GifStream
         from fleet_env.render import COLOURS
 
-        stream = GifStream(out / "episode.gif", int(1000 * env.dt * every / args.gif_speed), COLOURS)
+        try:
+            stream = GifStream(out / "episode.gif", int(1000 * env.dt * every / args.gif_speed), COLOURS)
+        except ValueError as exc:
+            print(f"fleet-env demo: --gif-every / --gif-speed: {exc}", file=sys.stderr)
+            return 2
 
     def on_step(actions, step_out):
         if not progress:  # the horizon is known once the episode has been reset
@@ -140,8 +144,11 @@ def _demo(args) -> int:
     print(format_table(summary))
     write_atomic(out / "metrics.json", json.dumps(json_ready(summary), indent=2, allow_nan=False))
     print(f"wrote {out / 'metrics.json'}")
-    if stream is not None:
+    if stream is not None and stream.frames:
         print(f"wrote {stream.close()} ({stream.frames} frames)")
+    elif stream is not None:
+        stream.abort()
+        print(f"no GIF written: the episode ended before step {every}, the first frame --gif-every {every} keeps")
     env.close()
     return 0
 
@@ -239,7 +246,7 @@ def _convert(args) -> int:
     try:
         out = Path(args.out or args.path)
         output_folder(out)
-        convert_legacy(args.path, out, args.algo)
+        convert_legacy(args.path, out, args.algo, overwrite=args.overwrite)
     except (ModelFileError, UsageError, OSError) as exc:
         print(f"fleet-env convert-model: {exc}", file=sys.stderr)
         return 2
@@ -323,7 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     from fleet_env.scenarios import SCENARIOS
 
     demo.add_argument("--scenario", default="paper", help=f"scenario name: {', '.join(SCENARIOS)} (default paper)")
-    demo.add_argument("--seed", type=_at_least(0), default=None, help=f"reset seed (default {DEMO_SEEDS}, else 0: a layout with a reconfiguration around an obstacle)")
+    demo.add_argument("--seed", type=_at_least(0), default=None, help="reset seed (default: " + ", ".join(f"{k} {v}" for k, v in DEMO_SEEDS.items()) + ", a layout with a reconfiguration around an obstacle; 0 for the others)")
     demo.add_argument("--followers", type=_positive(int), default=None, help="number of followers (random scenario)")
     demo.add_argument("--perception", choices=["oracle", "lidar"], default="oracle", help="expert perception")
     demo.add_argument("--max-steps", type=_positive(int), default=None, help="cut the episode after this many steps")
@@ -402,6 +409,7 @@ def main(argv: list[str] | None = None) -> int:
     conv.add_argument("path", help="the old model's folder (only convert a model whose source you trust)")
     conv.add_argument("--out", default=None, help="where to write model.json and policy.safetensors (default: the same folder)")
     conv.add_argument("--algo", choices=["bc", "ppo"], default=None, help="bc or ppo (default: from the folder's config.json)")
+    conv.add_argument("--overwrite", action="store_true", help="replace a model already in the --out folder")
     nums = sub.add_parser("paper-numbers", help="print the paper's numbers computed by the formation layer")
     nums.add_argument("--seconds", type=_positive(float), default=30.0, help="simulated time [s] (default 30)")
     args = parser.parse_args(argv)

@@ -12,8 +12,9 @@ A model folder holds
 Loading builds the network from ``model.json`` and fills it from the safetensors file: no code is run from
 the files. Models saved before this format (``model.zip``, ``vecnormalize.pkl``: pickles, which can run code
 when loaded) are refused with the command that converts one you trust: ``fleet-env convert-model PATH``
-(:func:`convert_legacy`, which reads the zip's weights with ``torch.load(weights_only=True)`` and the
-statistics through an unpickler that builds nothing but numpy arrays and plain records).
+(:func:`convert_legacy`, which reads only the zip's weights, with ``torch.load(weights_only=True)``, the
+network's widths from their shapes, and the statistics through an unpickler that builds nothing but numpy
+arrays and attribute records, of which it takes only the checked fields it knows).
 """
 
 from __future__ import annotations
@@ -261,7 +262,19 @@ class _StatsUnpickler(pickle.Unpickler):
         raise ModelFileError(f"the statistics file refers to {module}.{name}, which a VecNormalize does not hold: not converted")
 
 
-def convert_legacy(path: str | Path, out: str | Path | None = None, algo: str | None = None) -> Path:
+def _net_arch_of(state: dict) -> dict:
+    """The actor's and the critic's layer widths, read from an ActorCriticPolicy's state dict."""
+    widths = {}
+    for part, key in (("pi", "policy_net"), ("vf", "value_net")):
+        layers, i = [], 0
+        while f"mlp_extractor.{key}.{i}.weight" in state:
+            layers.append(int(state[f"mlp_extractor.{key}.{i}.weight"].shape[0]))
+            i += 2  # (Linear, activation, Linear, ...)
+        widths[part] = layers
+    return widths
+
+
+def convert_legacy(path: str | Path, out: str | Path | None = None, algo: str | None = None, overwrite: bool = False) -> Path:
     """Convert a trusted old model folder (``model.zip`` + ``vecnormalize.pkl``) into this format, in
     ``out`` (default: the same folder; the old files are left where they are). The observation layout is
     taken from the env its ``config.json`` names (``env_kwargs``), checked against the weights."""
@@ -269,19 +282,17 @@ def convert_legacy(path: str | Path, out: str | Path | None = None, algo: str | 
 
     path = Path(path)
     out = path if out is None else Path(out)
+    if (out / META).exists() and not overwrite:
+        raise ModelFileError(f"{out} already holds a model ({META}): choose another --out, or pass --overwrite to replace it")
     if not (path / "model.zip").exists():
         raise ModelFileError(f"no old model to convert at {path} (expected {path / 'model.zip'})")
     try:
         with zipfile.ZipFile(path / "model.zip") as z:
-            state = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu", weights_only=True)
-            data = json.loads(z.read("data"))  # plain JSON; its ':serialized:' entries are never decoded
+            state = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu", weights_only=True)  # (the zip's other entries are never read)
     except (zipfile.BadZipFile, KeyError, pickle.UnpicklingError, RuntimeError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ModelFileError(f"{path / 'model.zip'}: its policy.pth is not a plain state dict of tensors (not converted): {first}") from None
-    kwargs = data.get("policy_kwargs") or {}
-    net_arch = kwargs.get("net_arch")
-    if not isinstance(net_arch, (dict, list)):
-        raise ModelFileError(f"{path / 'model.zip'} does not state its net_arch in readable form: not converted")
+    net_arch = _net_arch_of(state)  # (from the weights' shapes: SB3's default MlpPolicy states none)
     stats = None
     if (path / "vecnormalize.pkl").exists():
         with open(path / "vecnormalize.pkl", "rb") as fh:
@@ -294,7 +305,7 @@ def convert_legacy(path: str | Path, out: str | Path | None = None, algo: str | 
     config = json.loads((path / "config.json").read_text()) if (path / "config.json").exists() else {}
     algo = algo or config.get("algo")
     if algo not in ("bc", "ppo"):
-        raise ModelFileError(f"cannot tell whether {path} is a bc or a ppo run (config.json's algo): pass algo")
+        raise ModelFileError(f"cannot tell whether {path} is a bc or a ppo run (its config.json names no algo): pass --algo bc or --algo ppo")
     import fleet_env
     from stable_baselines3.common.policies import ActorCriticPolicy
 

@@ -229,6 +229,9 @@ def train_ppo(
                 raise ValueError(f"--resume: run {run} has no checkpoint yet: start it again instead")
             start_step = max(have)
             args = dict(saved["args"], **({"timesteps": timesteps} if timesteps is not None else {}))
+            if isinstance(args["timesteps"], int) and args["timesteps"] <= start_step:
+                raise ValueError(f"--resume: the run's last checkpoint is at {start_step} transitions; --timesteps {args['timesteps']} "
+                                 "is no more: give a larger total")
         else:
             run, start_step = out / "runs" / str((_runs(out) or [0])[-1] + 1), 0
         args = _checked(args)

@@ -63,7 +63,7 @@ def train_rllib(scenario: str = "paper", iterations: int = 10, out: str | Path =
     try:
         import ray
     except ImportError:
-        raise UsageError("RLlib training needs the rllib extra: pip install torch==2.13.0 'fleet-env[rllib]'") from None
+        raise UsageError("RLlib training needs the rllib extra in a venv of its own (Ray pins gymnasium 1.2): make test-rllib builds .venv-rllib/") from None
     for name, value in (("iterations", iterations), ("train_batch", train_batch)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise UsageError(f"{name} must be a positive integer, got {value!r}")
@@ -149,7 +149,7 @@ class RLlibPolicy:
         try:
             from ray.rllib.core.rl_module.rl_module import RLModule
         except ImportError:
-            raise UsageError("rllib:PATH policies need the rllib extra: pip install torch==2.13.0 'fleet-env[rllib]'") from None
+            raise UsageError("rllib:PATH policies need the rllib extra in a venv of its own (Ray pins gymnasium 1.2): make test-rllib builds .venv-rllib/") from None
         path = Path(path)
         ckpt = path / "checkpoint" if (path / "checkpoint").exists() else path
         module_dir = ckpt / "learner_group" / "learner" / "rl_module" / POLICY
