@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import stat
 import tempfile
 from pathlib import Path
 
@@ -28,7 +29,7 @@ def write_atomic(path: str | Path, data: bytes | str) -> Path:
     raw = data.encode() if isinstance(data, str) else bytes(data)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        os.chmod(tmp, 0o666 & ~_UMASK)  # as open() would make it (mkstemp's are private)
+        os.chmod(tmp, stat.S_IMODE(os.stat(path).st_mode) if path.exists() else 0o666 & ~_UMASK)  # the old file's, or open()'s
         with os.fdopen(fd, "wb") as fh:
             fh.write(raw)
             fh.flush()

@@ -2,7 +2,8 @@
 
 PPO runs: mean episode return per follower (from ``monitor.csv``, smoothed over 200 follower-episodes; the
 mixture's scenarios have different lengths, so this mixes them) and the mean return of the evaluations
-(``eval/evaluations.npz``: the same episodes on evaluation seeds every time) against transitions; BC:
+(``evaluations.npz``: the same episodes on evaluation seeds every time; both in the run folder's latest
+``runs/K``, or at its top for models saved before run folders) against transitions; BC:
 regression loss per epoch, DAgger rounds after one another.
 """
 
@@ -14,6 +15,13 @@ import json
 from pathlib import Path
 
 import numpy as np
+
+
+def _logs(run: Path) -> Path:
+    """Where a run folder's training logs are: the latest ``runs/K`` of ``fleet-env train ppo``, else the
+    folder itself (models saved before run folders kept ``monitor.csv`` and ``eval/`` at the top)."""
+    runs = sorted((p for p in (run / "runs").glob("*") if p.name.isdigit()), key=lambda p: int(p.name)) if run.is_dir() else []
+    return runs[-1] if runs else run
 
 
 def main() -> None:
@@ -28,7 +36,8 @@ def main() -> None:
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for run in sorted(Path(args.models).iterdir()):
-        mon = run / "monitor.csv"
+        logs = _logs(run)
+        mon = logs / "monitor.csv"
         if mon.exists():
             rows = list(csv.DictReader(line for line in open(mon) if not line.startswith("#")))
             r = np.array([float(x["r"]) for x in rows])
@@ -38,7 +47,7 @@ def main() -> None:
                 smooth = np.convolve(r, np.ones(k) / k, mode="valid")
                 # monitor rows are per follower row; transitions are summed over the rows that ended
                 axes[0].plot(steps[k - 1 :], smooth, label=f"{run.name} (training)")
-            ev = run / "eval" / "evaluations.npz"
+            ev = logs / "evaluations.npz" if (logs / "evaluations.npz").exists() else logs / "eval" / "evaluations.npz"
             if ev.exists():
                 d = np.load(ev)
                 axes[0].plot(d["timesteps"], d["results"].mean(axis=1), "o--", label=f"{run.name} (evaluation seeds)")
