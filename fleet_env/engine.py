@@ -22,6 +22,7 @@ behaves exactly as a one-copy engine seeded with s (the single env is the one-co
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -114,17 +115,26 @@ class Engine:
         self.spaces: list[SharedSpace | None] = [None] * -(-K // SharedSpace.SLOTS)  # the copies' pymunk Spaces
 
     # ------------------------------------------------------------------ reset
-    def reset_copy(self, c: int, seed: int | None) -> None:
-        """A new episode for copy ``c``: from ``seed`` (a new generator), or on with its generator."""
+    def draw_layout(self, c: int, seed: int | None):
+        """Copy ``c``'s generator for its next episode (new from ``seed``, else its own, advanced) and the
+        layout drawn from it, changing nothing yet: a scenario that fails to build leaves the copy as it was."""
         seed = check_seed(seed)
         if seed is not None:
-            self.rngs[c], _ = seeding.np_random(seed)
+            rng, _ = seeding.np_random(seed)
         elif self.rngs[c] is None:
-            self.rngs[c], _ = seeding.np_random()
-        rng = self.rngs[c]
+            rng, _ = seeding.np_random()
+        else:  # a copy of the copy's generator, which it replaces only once the layout is built
+            rng = copy.deepcopy(self.rngs[c])
         sc = self.fixed if self.fixed is not None else self.spec.build(rng)
         if sc.n_followers != self.n_followers:
             raise ValueError(f"scenario built {sc.n_followers} followers, the env has {self.n_followers}")
+        return rng, sc
+
+    def reset_copy(self, c: int, seed: int | None = None, layout=None) -> None:
+        """A new episode for copy ``c``: from ``seed`` (a new generator), or on with its generator; ``layout``:
+        what :meth:`draw_layout` gave for it (drawn already)."""
+        rng, sc = self.draw_layout(c, seed) if layout is None else layout
+        self.rngs[c] = rng
         self._bind(sc.vehicle, sc.dt, c)
         max_steps = self.config.max_steps or sc.horizon
         shared = None

@@ -71,9 +71,10 @@ class FollowerVectorEnv(VectorEnv):
         arr = np.asarray(actions)
         if arr.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2) (one per copy), got {arr.shape}")
+        dead = np.flatnonzero(self._ended)  # ended on the last step: reset now, their actions ignored (not even checked)
         full = self._next.copy()
         full[:, 0] = arr
-        dead = np.flatnonzero(self._ended)  # ended on the last step: reset now, their actions ignored
+        full[dead] = 0.0
         rngs = self.venv.engine.rngs
         drawn = [rngs[c].bit_generator.state for c in dead.tolist()]
         obs, rewards, terminations, truncations, infos = self.venv.step(full)
@@ -88,8 +89,8 @@ class FollowerVectorEnv(VectorEnv):
         self._t += 1
         self._t[dead] = 0
         self._ended = self.venv.done.copy()
-        if self.max_episode_steps is not None:  # (TimeLimit: truncated, unless the episode ended by itself)
-            capped = (self._t >= self.max_episode_steps) & ~self._ended
+        if self.max_episode_steps is not None:  # (as TimeLimit: truncated at the limit, terminated or not)
+            capped = self._t >= self.max_episode_steps
             truncations[capped] = True
             self._ended |= capped
         return obs[:, 0], rewards[:, 0], terminations[:, 0], truncations[:, 0], self._label(obs, infos)

@@ -111,8 +111,9 @@ class FleetVectorEnv:
         if len(set(ids.tolist())) != len(ids):
             raise ValueError(f"reset_copies names a copy twice: {ids.tolist()}")
         seeds = [check_seed(s, f"the seed of copy {c}") for c, s in zip(ids.tolist(), seeds)]
-        for c, s in zip(ids.tolist(), seeds):
-            self.engine.reset_copy(c, s)
+        layouts = [self.engine.draw_layout(c, s) for c, s in zip(ids.tolist(), seeds)]  # every layout built before any copy changes
+        for c, layout in zip(ids.tolist(), layouts):
+            self.engine.reset_copy(c, layout=layout)
             self.done[c] = False
             self.episode[c] += 1
         if len(ids) == self.num_envs and (ids == np.arange(self.num_envs)).all():

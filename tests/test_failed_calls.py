@@ -134,3 +134,29 @@ def test_aec_a_bad_action_is_refused_before_it_is_buffered():
         env.step(np.array([np.nan, 0.0]))
     env.step(np.zeros(2, np.float32))
     assert env.unwrapped.step_count == 1
+
+
+def test_a_layout_that_fails_to_build_resets_no_copy():
+    """A user's spec whose build() fails for some seed: reset_copies builds every layout before it changes any copy."""
+    from fleet_env.scenarios import make_spec
+
+    paper = make_spec("paper")
+
+    class Picky:
+        n_followers = 2
+        seeded = True
+
+        def build(self, rng):
+            if rng.random() < 0.5:
+                raise ValueError("no layout for this draw")
+            return paper.build(rng)
+
+    venv = fleet_env.vector_env(2, Picky(), max_steps=20)
+    seeds = [s for s in range(50) if np.random.default_rng(s).random() >= 0.5][:3]  # (the generator numpy's seeding gives)
+    bad = next(s for s in range(50) if s not in seeds and np.random.default_rng(s).random() < 0.5)
+    venv.reset(seed=[seeds[0], seeds[1]])
+    venv.step(np.zeros((2, 2, 2)))
+    before = _snapshot(venv)
+    with pytest.raises(ValueError, match="no layout for this draw"):
+        venv.reset_copies([0, 1], [seeds[2], bad])
+    _same(before, _snapshot(venv))

@@ -84,3 +84,22 @@ def test_a_mappo_collector_trains_on_it():
             opt.step()
     assert ends >= 8  # episodes of 30 steps in 80: every copy was reset mid-batch
     assert any(not torch.equal(p, q) for p, q in zip(before, actor.parameters()))
+
+
+def test_a_partial_reset_resets_only_the_masked_copies():
+    kwargs = {"scenario_options": {"n_followers": 2}, "max_steps": 30}
+    env = FleetTorchRLEnv(3, "random", **kwargs)
+    env.set_seed(40)
+    td = env.reset()
+    for _ in range(5):
+        td = env.step(td.set(env.action_key, torch.zeros(3, 2, 2)))["next"].clone()
+    kept = td["follower", "observation"].clone()
+    mask = torch.tensor([[False], [True], [False]])
+    out = env.reset(td.clone().set("_reset", mask))  # (as a collector asks: the step's outputs with the mask)
+    torch.testing.assert_close(out["follower", "observation"][[0, 2]], kept[[0, 2]])  # the others as they were
+    plain = fleet_env.parallel_env("random", **kwargs)
+    plain.reset(seed=41)
+    for _ in range(5):
+        plain.step({a: np.zeros(2, np.float32) for a in plain.agents})
+    o, _ = plain.reset()  # copy 1 from its own generator, as the single env goes on
+    np.testing.assert_allclose(out["follower", "observation"][1].numpy(), np.stack(list(o.values())), atol=1e-6)
