@@ -160,3 +160,30 @@ def test_a_layout_that_fails_to_build_resets_no_copy():
     with pytest.raises(ValueError, match="no layout for this draw"):
         venv.reset_copies([0, 1], [seeds[2], bad])
     _same(before, _snapshot(venv))
+
+
+@pytest.mark.parametrize("change, field", [
+    ({"leader_start": ("5", True, 0.0)}, "scenario.leader_start"), ({"leader_start": (1e300, 0.0, 0.0)}, "scenario.leader_start"),
+    ({"vehicle": "x"}, "scenario.vehicle"), ({"follower_starts": ()}, "scenario.follower_starts"),
+])
+def test_a_user_built_scenario_is_checked_field_by_field(change, field):
+    import dataclasses
+
+    from fleet_env.scenarios import make_spec
+
+    base = make_spec("paper").build(None)
+    with pytest.raises(ValueError, match=field.replace(".", r"\.")):
+        dataclasses.replace(base, **change)
+
+
+def test_a_route_too_long_to_record_is_refused_at_construction():
+    import dataclasses
+
+    from fleet_env.scenarios import NarrowZone, Waypoint, make_spec
+
+    base = make_spec("paper").build(None)
+    far = tuple(Waypoint(x, 0.0, 0.0, 1.0) for x in (1e5, -1e5, 1e5))
+    with pytest.raises(ValueError, match="route must hold at most 1000 waypoints and be at most 200000 m"):
+        dataclasses.replace(base, route=far)
+    with pytest.raises(ValueError, match="zone.s_end must be >= zone.s_start"):
+        NarrowZone(50.0, 10.0)

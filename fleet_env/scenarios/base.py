@@ -9,9 +9,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from fleet_env import formation as fm
-from fleet_env._validate import check_declared, declared, documented, required
+from fleet_env._validate import Bound, check_declared, declared, documented, required
 from fleet_env.vehicle import T_S, VehicleParams
 from fleet_env.world import Scene
+
+
+#: the bounds of a user-built layout: positions within +-MAX_COORD m, a route of at most MAX_WAYPOINTS waypoints
+#: and MAX_ROUTE m (the leader's recorded path grows with the route: 1e6 m took a GB at reset)
+MAX_COORD, MAX_WAYPOINTS, MAX_ROUTE, MAX_FOLLOWERS = 1e5, 1000, 2e5, 64
+_POSE_ITEM = Bound(float, -MAX_COORD, MAX_COORD)
 
 
 @documented
@@ -19,8 +25,8 @@ from fleet_env.world import Scene
 class Waypoint:
     """A leader waypoint: pose (x, y [m], theta [rad]) and set-point speed v [m/s] (SPEC 5)."""
 
-    x: float = required(float, -1e6, 1e6, unit="m")
-    y: float = required(float, -1e6, 1e6, unit="m")
+    x: float = required(float, -MAX_COORD, MAX_COORD, unit="m")
+    y: float = required(float, -MAX_COORD, MAX_COORD, unit="m")
     theta: float = required(float, -1e3, 1e3, unit="rad")
     v: float = required(float, 0.0, 100.0, unit="m/s")
 
@@ -34,12 +40,14 @@ class NarrowZone:
     the leader asks for the narrow formation before it and restores the nominal one once the rearmost
     target is past it. ``reason`` names the obstacle or corridor."""
 
-    s_start: float = required(float, unit="m")
-    s_end: float = required(float, unit="m")
+    s_start: float = required(float, -MAX_ROUTE, MAX_ROUTE, unit="m")
+    s_end: float = required(float, -MAX_ROUTE, MAX_ROUTE, unit="m")
     reason: str = declared("", str)
 
     def __post_init__(self) -> None:
         check_declared(self, "zone")
+        if self.s_end < self.s_start:
+            raise ValueError(f"zone.s_end must be >= zone.s_start, got [{self.s_start}, {self.s_end}]")
 
 
 @documented
@@ -73,16 +81,17 @@ class Scenario:
             :mod:`fleet_env.formation.curved`); None: eq. (30).
     """
 
-    name: str
-    vehicle: VehicleParams
-    scene: Scene
-    leader_start: tuple[float, float, float]
-    follower_starts: tuple[tuple[float, float, float], ...]
+    name: str = required(str)
+    vehicle: VehicleParams = dataclasses.field(metadata={"section": VehicleParams})
+    scene: Scene = dataclasses.field(metadata={"section": Scene})
+    leader_start: tuple[float, float, float] = required(tuple, item=_POSE_ITEM, size=(3, 3), note="x, y [m], theta [rad]")
+    follower_starts: tuple[tuple[float, float, float], ...] = required(
+        tuple, item=Bound(tuple, item=_POSE_ITEM, size=(3, 3)), size=(1, MAX_FOLLOWERS), note="one (x, y [m], theta [rad]) per follower")
     formations: dict
     nominal: str
     narrow: str | None
     matrices: dict
-    route: tuple[Waypoint, ...]
+    route: tuple[Waypoint, ...] = dataclasses.field(default=())
     zones: tuple[NarrowZone, ...] = ()
     horizon: int = declared(1500, int, 1, 10**9, unit="steps")
     d_min: float = declared(2.0, float, 1e-3, 100.0, unit="m")
@@ -107,8 +116,18 @@ class Scenario:
             name = getattr(self, key)
             if name is not None and name not in forms:
                 raise ValueError(f"{key} formation {name!r} is not among the scenario's formations {sorted(forms)}")
-        if not self.route:
-            raise ValueError("route must hold at least one waypoint")
+        route = tuple(self.route) if isinstance(self.route, (tuple, list)) else None
+        if not route or not all(isinstance(w, Waypoint) for w in route):
+            raise ValueError("route must hold at least one waypoint (Waypoint objects)")
+        legs = np.hypot(*np.diff(np.array([self.leader_start[:2]] + [(w.x, w.y) for w in route]), axis=0).T)
+        if len(route) > MAX_WAYPOINTS or float(legs.sum()) > MAX_ROUTE:
+            raise ValueError(f"route must hold at most {MAX_WAYPOINTS} waypoints and be at most {MAX_ROUTE:.0f} m long "
+                             f"(from the leader's start), got {len(route)} waypoints over {float(legs.sum()):.0f} m")
+        object.__setattr__(self, "route", route)
+        zones = tuple(self.zones) if isinstance(self.zones, (tuple, list)) else None
+        if zones is None or not all(isinstance(z, NarrowZone) for z in zones):
+            raise ValueError("zones must be NarrowZone objects")
+        object.__setattr__(self, "zones", zones)
         for name, F in forms.items():
             check_formation(F, name, self.vehicle, self.d_min, self.min_leader_speed)
         mats = {}
@@ -136,8 +155,6 @@ class Scenario:
                     )
             mats[(a, b)] = A
         object.__setattr__(self, "matrices", mats)
-        object.__setattr__(self, "leader_start", tuple(float(v) for v in self.leader_start))
-        object.__setattr__(self, "follower_starts", tuple(tuple(float(v) for v in p) for p in self.follower_starts))
 
     @property
     def n_followers(self) -> int:
