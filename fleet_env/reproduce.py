@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fleet_env._files import write_atomic
 from fleet_env.actions import to_commands
 from fleet_env import formation as fm
 
@@ -298,9 +299,14 @@ def figures(series: dict, out: Path) -> list[Path]:
 
 
 def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    import io
+
     import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=110, format="png")
+    write_atomic(path, buf.getvalue())
 
     plt.close(fig)
     return path
@@ -315,6 +321,6 @@ def reproduce(out: str | Path, max_steps: int | None = None) -> tuple[list[dict]
     result.append({"claim": "fig9_pair_safe", "paper": "the Fig. 9 gains keep the two targets >= d_T_min = 0.5 m apart",
                    "measured": cert.min_distance, "unit": "m (closest approach)", "pass": bool(cert.safe)})
     paths = figures(series, out)
-    (out / "claims.json").write_text(json.dumps({"steps": int(len(series["t"]) - 1), "claims": result}, indent=2))
-    (out / "measured.json").write_text(json.dumps(measured(series), indent=2))
+    write_atomic(out / "claims.json", json.dumps({"steps": int(len(series["t"]) - 1), "claims": result}, indent=2))
+    write_atomic(out / "measured.json", json.dumps(measured(series), indent=2))
     return result, paths
