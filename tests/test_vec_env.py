@@ -113,14 +113,14 @@ def test_a_mixture_of_scenarios_draws_distinct_training_seeds_only():
     assert env.copy_labels == ["paper", "random:2", "random:4"] * 2
     assert env.num_envs == 2 * (2 + 2 + 4) and list(env.offsets) == [0, 2, 4, 8, 10, 12, 16]
     seen = []
-    for venv, _ in env._local.groups:  # record every reset's seed
-        orig = venv.engine.reset_copy
+    for venv, _ in env._local.groups:  # record every reset's seed (each reset draws its copy's layout with it)
+        orig = venv.engine.draw_layout
 
         def spy(c, seed, _orig=orig):
             seen.append(seed)
             return _orig(c, seed)
 
-        venv.engine.reset_copy = spy
+        venv.engine.draw_layout = spy
     env.seed(3)
     env.reset()
     for _ in range(3 * 4):  # four episodes of three steps per copy
