@@ -95,12 +95,3 @@ class GifStream:
         self._fh.close()
         Path(self._tmp).unlink(missing_ok=True)
 
-
-def encode(frames, delay_ms: int, colours=()) -> bytes:
-    """The GIF of ``frames`` as bytes (for tests)."""
-    with tempfile.TemporaryDirectory() as d:
-        gif = GifStream(Path(d) / "x.gif", delay_ms, colours)
-        for f in frames:
-            gif.add(f)
-        return gif.close().read_bytes()
-

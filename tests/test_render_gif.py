@@ -8,8 +8,20 @@ pygame = pytest.importorskip("pygame")
 PIL = pytest.importorskip("PIL")
 
 import fleet_env  # noqa: E402
-from fleet_env._gif import GifStream, encode  # noqa: E402
+from fleet_env._gif import GifStream  # noqa: E402
 from fleet_env.render import COLOURS, VEHICLES  # noqa: E402
+
+
+def encode(frames, delay_ms: int, colours=()) -> bytes:
+    """The GIF of ``frames`` as bytes."""
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        gif = GifStream(Path(d) / "x.gif", delay_ms, colours)
+        for f in frames:
+            gif.add(f)
+        return gif.close().read_bytes()
 
 
 def _frame(env):

@@ -11,7 +11,7 @@ from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from fleet_env._files import write_atomic
 from fleet_env.seeds import EVAL_SEEDS
-from training.model_files import env_info, load_model, save_model, scale
+from training.model_files import env_info, floored_std, load_model, save_model, scale
 from training.vec_env import FleetVecEnv
 
 #: Evaluation during training uses seeds from here on: above the training seeds and below the benchmark's
@@ -53,14 +53,11 @@ class FlooredVecNormalize(VecNormalize):
         super().__init__(venv, **kwargs)
         self.std_floor = std_floor(venv.observation_space)
 
-    def _std(self, obs_rms) -> np.ndarray:
-        return np.maximum(np.sqrt(obs_rms.var + self.epsilon), self.std_floor)
-
     def _normalize_obs(self, obs, obs_rms):
         return scale(obs, obs_rms.mean, obs_rms.var, self.epsilon, self.std_floor, self.clip_obs)
 
     def _unnormalize_obs(self, obs, obs_rms):
-        return obs * self._std(obs_rms) + obs_rms.mean
+        return obs * floored_std(obs_rms.var, self.epsilon, self.std_floor) + obs_rms.mean
 
 
 def make_vec_env(scenario, copies: int, workers: int = 0, normalize: bool = True, monitor: str | None = None, seeds=None, **env_kwargs):

@@ -58,9 +58,14 @@ class Normalizer:
         return scale(obs, self.mean, self.var, self.epsilon, self.std_floor, self.clip)
 
 
+def floored_std(var, epsilon: float, std_floor) -> np.ndarray:
+    """The scaling's std: sqrt(var + epsilon), never below ``std_floor``."""
+    return np.maximum(np.sqrt(var + epsilon), std_floor)
+
+
 def scale(obs, mean, var, epsilon: float, std_floor, clip: float) -> np.ndarray:
     """The floored observation scaling (one place: training's VecNormalize and the loaded models use it)."""
-    return np.clip((obs - mean) / np.maximum(np.sqrt(var + epsilon), std_floor), -clip, clip)
+    return np.clip((obs - mean) / floored_std(var, epsilon, std_floor), -clip, clip)
 
 
 @dataclass
