@@ -23,26 +23,29 @@ the decisions to reconfigure); a running SFR is its copy's own object, and all r
 (:func:`fleet_env.formation.step_all`, :func:`step_scales`). :class:`Leader` is one copy's view
 (or a leader of its own).
 
-The SFR runs on a scaled clock (:class:`fleet_env.formation.Reconfiguration`, :class:`TimeScale`): it
-starts from a standstill and changes smoothly, so the targets' velocities do not step when a reconfiguration
-starts; it keeps every rate within a share of the scenario's ``max_rate`` while letting eq. (7)'s slow
-tail run up to ``SIGMA_MAX`` times faster; and sigma <= v_L / max_i(-h_i') keeps every target's along-path
-speed v_L + sigma h_i' >= 0 (targets never move backwards). The formation still follows its certified path in
-formation coordinates: only its timing changes. While it
-runs the leader keeps at least ``CRAWL`` m/s, so it always finishes; before a narrow zone the leader slows
-so as to reach the zone when the narrow formation has settled (a bounded wait instead of a stop).
+The SFR runs on a clock per metre the leader drives (:mod:`fleet_env.formation.clock`): it starts from
+rest and changes smoothly, keeps every rate within the scenario's ``max_rate`` and every target moving
+forward, and keeps every target's curvature within 1 / (steering_margin r_c_min) on every layout (the
+reconfiguration pauses while the leader turns at its limit). The formation still follows its certified
+path in formation coordinates: only its timing changes. The leader limits of eq. (29)-(30) are computed
+for steering_margin r_c_min, so a follower on a target that turns at the bound still has steering to
+correct errors. While a reconfiguration runs the leader keeps at least ``CRAWL`` m/s, so it always
+finishes; before a narrow zone the leader slows so as to reach the zone when the narrow formation has
+settled (a bounded wait instead of a stop; a slower leader lets the clock run faster per metre, up to the
+curvature bound).
 """
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
 
 from fleet_env import vehicle as vm
 from fleet_env import formation as fm
+from fleet_env.formation.clock import TimeScale, schedule, step_scales
 from fleet_env.formation.limits import limits_for_offset, speed_bound
+from fleet_env.formation.targets import path_slopes
 from fleet_env.control.ellipses import inflate, scene_ellipses
 from fleet_env.control.limit_cycle import AvoidanceSelector, LimitCycleConfig, avoidance_command, ellipse_distance
 from fleet_env.control.lyapunov import LyapunovGains, lyapunov_control, tracking_errors
@@ -50,86 +53,12 @@ from fleet_env.scenarios.base import NarrowZone, Scenario
 
 _PASS_MARGIN = 2.0  # [m] the rearmost target must clear a narrow zone by this much
 _WAIT_MARGIN = 2.0  # [m] the narrow formation should have settled this far before a narrow zone
-SCALE_BANDWIDTH = 1.0  # [rad/s] of the SFR time scale's filter (95 % of a change in 4.7 s)
-SIGMA_MAX = 10.0  # the SFR's clock runs at most this much faster than eq. (7)'s (its slow tail)
-RATE_FRACTION = 0.5  # formation rates stay within this share of the scenario's max_rate
 CRAWL = 0.3  # [m/s] the leader's least speed while a reconfiguration runs or it waits for one
 ACCEL, DECEL = 0.5, 1.0  # [m/s^2] the leader's comfortable acceleration and braking
 STEER_RATE = 0.2  # [rad/s] the leader's comfortable steering rate
 _STOP_DISTANCE = 0.3  # [m] the route is done when the leader is this close to a final waypoint with v = 0
 _STOPPED = 0.05  # [m/s] ... or has come to rest within the waypoint threshold of it
 _PASSED_RADIUS = 6.0  # [m] a waypoint the leader has driven past within this distance counts as reached
-
-
-class TimeScale:
-    """The SFR's time scale sigma (:class:`fleet_env.formation.Reconfiguration`) during one reconfiguration.
-
-    sigma follows the goal min(SIGMA_MAX, RATE_FRACTION max_rate / max_i,c |f'_ic|) (f' = -A E at
-    sigma = 1: every rate component stays within a share of the bound the matrix was designed for, while
-    eq. (7)'s slow tail runs faster) through a critically damped second-order filter of bandwidth
-    ``SCALE_BANDWIDTH``, from sigma = sigma' = 0: it starts without a step in the targets' velocities or
-    accelerations and never changes abruptly. Hard bounds then keep every rate within the design bound,
-    sigma <= max_rate / max |f'|, and every target moving forward: sigma <= v_L / max_i(-h_i')
-    (v_L + sigma h_i' >= 0).
-    """
-
-    def __init__(self, max_rate: float):
-        self.max_rate = float(max_rate)
-        self.sigma, self.rate = 0.0, 0.0
-
-    def step(self, dt: float, unscaled_rate: np.ndarray, v_leader: float) -> tuple[float, float]:
-        """Advance by ``dt`` [s] (:func:`step_scales` with this one); returns (sigma, sigma')."""
-        step_scales([self], dt, np.asarray(unscaled_rate, dtype=float)[None], np.array([float(v_leader)]))
-        return self.sigma, self.rate
-
-
-def step_scales(scales, dt: float, unscaled_rate: np.ndarray, v_leader: np.ndarray) -> None:
-    """Advance each TimeScale of ``scales`` by ``dt`` [s], with its SFR's unscaled rates (k, N, 2) and
-    its leader's speed (k,), all at once. (Each min / max is an ``np.where`` that picks as Python's
-    ``min(a, b)`` / ``max(a, b)`` do, b only if strictly smaller / larger: the same zeros' signs and
-    NaN handling as the scalar rule.)"""
-    max_rate = np.array([s.max_rate for s in scales])
-    sigma, rate = np.array([s.sigma for s in scales]), np.array([s.rate for s in scales])
-    fastest = np.abs(unscaled_rate).max(axis=(1, 2))
-    still = fastest == 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):  # (where np.where drops the quotient)
-        wanted = RATE_FRACTION * max_rate / fastest
-        goal = np.where(still, SIGMA_MAX, np.where(wanted < SIGMA_MAX, wanted, SIGMA_MAX))
-        w = SCALE_BANDWIDTH
-        rate = rate + (w * w * (goal - sigma) - 2.0 * w * rate) * dt
-        sigma = sigma + rate * dt
-        sigma = np.where(sigma > 0.0, sigma, 0.0)
-        hard = np.where(still, math.inf, max_rate / fastest)  # the design bound itself
-        back = -unscaled_rate[:, :, 0].min(axis=1)
-        ahead = np.where(v_leader < 0.0, 0.0, v_leader) / back  # (max(v_leader, 0.0))
-        hard = np.where(back > 0.0, np.where(ahead < hard, ahead, hard), hard)
-    over = sigma > hard
-    sigma, rate = np.where(over, hard, sigma), np.where(over, np.where(0.0 < rate, 0.0, rate), rate)
-    for s, sg, r in zip(scales, sigma.tolist(), rate.tolist()):
-        s.sigma, s.rate = sg, r
-
-
-@functools.lru_cache(maxsize=256)
-def _schedule(a_bytes: bytes, n: int, from_bytes: bytes, to_bytes: bytes, tol: float, max_rate: float, dt: float) -> tuple[float, float]:
-    A = np.frombuffer(a_bytes, dtype=float).reshape(n, n)
-    F_from, F_to = (np.frombuffer(b, dtype=float).reshape(n, -1) for b in (from_bytes, to_bytes))
-    sfr = fm.Reconfiguration(A, F_from, F_to, tol=tol, speed=0.0)
-    scale = TimeScale(max_rate)
-    settle, limit = math.inf, 0.05 * sfr.error_norm
-    while not sfr.done and sfr.elapsed < 3600.0:
-        sfr.set_speed(*scale.step(dt, sfr.unscaled_rate, math.inf))
-        sfr.step(dt)
-        if settle == math.inf and sfr.error_norm <= limit:
-            settle = sfr.elapsed
-    return (sfr.elapsed if sfr.done else math.inf), min(settle, sfr.elapsed)
-
-
-def schedule(A, F_from, F_to, tol: float, max_rate: float, dt: float) -> tuple[float, float]:
-    """(duration, settling time) [s] of a reconfiguration with matrix A from F_from to F_to under
-    :class:`TimeScale` with a leader fast enough not to slow it: until |E| <= ``tol`` and until
-    |E| <= 5 % of |E0| (cached)."""
-    A, F_from, F_to = (np.ascontiguousarray(a, dtype=float) for a in (A, F_from, F_to))
-    return _schedule(A.tobytes(), len(A), F_from.tobytes(), F_to.tobytes(), float(tol), float(max_rate), float(dt))
 
 
 class Route:
@@ -183,13 +112,16 @@ class _Plan:
             if reach > narrow_reach:
                 zones += obstacle_zones(self.route, self.ellipses, reach)
         self.zones = sorted(zones, key=lambda z: z.s_start)
-        self.limits = limits_for_offset(max(float(np.abs(F[:, 1]).max()) for F in sc.formations.values()), p.v_max, p.r_c_min)
+        # eq. (29)-(30) for r_c_min times the steering margin: the targets then turn at most 1 / (margin r_c_min)
+        self.kappa_limit = 1.0 / (sc.steering_margin * p.r_c_min)
+        self.limits = limits_for_offset(max(float(np.abs(F[:, 1]).max()) for F in sc.formations.values()), p.v_max, sc.steering_margin * p.r_c_min)
         self.prefill = float(max(-np.min(F[:, 0]) for F in sc.formations.values())) + 10.0
         # each reconfiguration's duration (until |E| <= the tolerance) and settling time (5 % of |E0|) on
-        # the wall clock, with the time scale of TimeScale (a leader fast enough not to slow it)
+        # the wall clock, with the clock of TimeScale and the leader driving straight at its cruise speed
         self.duration, self.settle = {}, {}
         for (a, b), A in sc.matrices.items():
-            self.duration[(a, b)], self.settle[(a, b)] = schedule(A, sc.formations[a], sc.formations[b], sc.sfr_tolerance, sc.max_rate, sc.dt)
+            self.duration[(a, b)], self.settle[(a, b)] = schedule(A, sc.formations[a], sc.formations[b], sc.sfr_tolerance, sc.max_rate, sc.dt,
+                                                                  min(sc.leader_speed, self.limits.v_max), self.kappa_limit)
         # route length the leader covers while the nominal formation is restored (so as not to start a
         # restore that cannot finish before the next narrow zone)
         self.restore_length = 0.0
@@ -399,7 +331,10 @@ class Leaders:
         (:func:`fleet_env.formation.motion_all`) go into the arrays."""
         plans = [self.plans[c] for c in rows.tolist()]
         sfrs = [p.sfr for p in plans]
-        step_scales([p.scale for p in plans], self.dt, fm.unscaled_rates(sfrs), v)
+        U = fm.unscaled_rates(sfrs)
+        F = np.stack([r.formation for r in sfrs])
+        kappa, slope = path_slopes(self.store, rows, F[..., 0], U[..., 1] != 0.0)
+        step_scales([p.scale for p in plans], self.dt, U, np.stack([r.A for r in sfrs]), F[..., 1], kappa, slope, v)
         for r, p in zip(sfrs, plans):
             r.set_speed(p.scale.sigma, p.scale.rate)
         self.F[rows], self.rate[rows], self.accel[rows], self.goal[rows] = fm.motion_all(sfrs)
@@ -457,7 +392,7 @@ class Leaders:
         A = sc.matrices[(plan.formation_name, want)]
         plan.sfr = fm.Reconfiguration(A, self.F[c].copy(), sc.formations[want], tol=sc.sfr_tolerance, speed=0.0)
         plan.sfr_target, plan.source = want, plan.formation_name
-        plan.scale = TimeScale(sc.max_rate)
+        plan.scale = TimeScale(sc.max_rate, plan.kappa_limit)
         plan.E0 = plan.sfr.error_norm
         plan.events.append({"from": plan.formation_name, "to": want, "start_step": int(self.step_count[c]), "end_step": None})
         self.reconfiguring[c] = True

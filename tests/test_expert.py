@@ -4,8 +4,6 @@ import numpy as np
 import pytest
 
 import fleet_env
-from fleet_env import formation as fm
-from fleet_env.leader import schedule
 from baselines.expert import ExpertPolicy
 from fleet_env.metrics import EpisodeRecorder
 
@@ -70,9 +68,8 @@ def test_paper_reconfigures_both_ways(paper_oracle):
     assert [(r["from"], r["to"]) for r in recs] == [("triangle", "line"), ("line", "triangle")]
     assert all(r["end_s"] is not None for r in recs)
     for r in recs:
-        # the 5 % settling time the leader plans with (its time scale, with a leader fast enough)
-        F_from, F_to = (env.scenario.formations[r[k]] for k in ("from", "to"))
-        _, settle = schedule(fm.PAPER_A, F_from, F_to, env.scenario.sfr_tolerance, env.scenario.max_rate, env.dt)
+        # the 5 % settling time the leader plans with (its clock, the leader driving straight at cruise)
+        settle = env.leader.plan.settle[(r["from"], r["to"])]
         assert r["settling_time_s"] == pytest.approx(settle, abs=0.2)
         assert 12.0 < settle < 22.1  # faster than eq. (7)'s own 22.1 s (its tail runs faster), not abrupt
 

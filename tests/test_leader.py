@@ -10,18 +10,20 @@ from fleet_env import formation as fm
 from fleet_env import vehicle as vm
 from fleet_env.config import EnvConfig
 from fleet_env.formation.curved import curved_clearance, scenario_formations
-from fleet_env.leader import CRAWL, RATE_FRACTION, Leader, Leaders, TimeScale, schedule
+from fleet_env.leader import CRAWL, Leader, Leaders
 from fleet_env.scenarios.paper import PaperSpec
 from fleet_env.scenarios.random import RandomSpec, turn_radius
 
 CTRL = EnvConfig().control
 
 
-def leaders_alone(scenarios):
+def leaders_alone(scenarios, attainable=None):
     """Leaders driving their routes with no followers (the world's kinematics, its actuator limits), all
     scenarios (the same number of followers) at once, each until it is done or its horizon: per scenario
     the closest approach of any two targets or a target and the leader, the least along-path target speed
-    u = (v_L + h')(1 - l kappa), and its leader (a :class:`Leader` view)."""
+    u = (v_L + h')(1 - l kappa), and its leader (a :class:`Leader` view). ``attainable``: a dict that
+    receives, per scenario, the largest r_c_min |omega_T| / v_T over targets with v_T >= 0.1 m/s
+    ("curvature", eq. (22): <= 1 means attainable) and the largest v_T ("speed", eq. (21))."""
     K, sc0 = len(scenarios), scenarios[0]
     batch = Leaders(K, CTRL.gains, CTRL.limit_cycle)
     for c, sc in enumerate(scenarios):
@@ -29,6 +31,7 @@ def leaders_alone(scenarios):
     pose, v, g = np.array([sc.leader_start for sc in scenarios], dtype=float), np.zeros(K), np.zeros(K)
     horizon = np.array([sc.horizon for sc in scenarios])
     closest, slowest = np.full(K, math.inf), np.full(K, math.inf)
+    curvature, fastest = np.zeros(K), np.zeros(K)
     iu, ju = np.triu_indices(sc0.n_followers + 1, 1)
     for step in range(int(horizon.max())):
         on = (step < horizon) & ~batch.done  # (a done leader stands still: nothing more to measure)
@@ -41,8 +44,12 @@ def leaders_alone(scenarios):
         # the target's speed along the path, u = (v_L + h')(1 - l kappa) (v_T = |(u, l')| is >= 0 anyway)
         u = ((v[:, None] + batch.rate[..., 0]) * (1.0 - batch.F[..., 1] * tg.kappa)).min(axis=1)
         closest, slowest = np.where(on, np.minimum(closest, gap), closest), np.where(on, np.minimum(slowest, u), slowest)
+        bent = np.where(tg.v >= 0.1, np.abs(tg.omega) / np.maximum(tg.v, 0.1), 0.0).max(axis=1) * sc0.vehicle.r_c_min
+        curvature, fastest = np.where(on, np.maximum(curvature, bent), curvature), np.where(on, np.maximum(fastest, tg.v.max(axis=1)), fastest)
         if not (((step + 1) < horizon) & ~batch.done).any():
             break
+    if attainable is not None:
+        attainable["curvature"], attainable["speed"] = curvature.tolist(), fastest.tolist()
     return [(float(closest[c]), float(slowest[c]), Leader(batch=batch, copy=c)) for c in range(K)]
 
 
@@ -66,6 +73,28 @@ def test_500_random_layouts_keep_targets_apart_forward_and_finish_every_reconfig
     assert not failures
 
 
+@pytest.mark.slow
+def test_every_target_is_attainable_on_500_random_layouts_never_used():
+    """Eq. (21)-(22) with the SFR's rates in the targets' motion, on the layouts the env draws from seeds
+    91000-91499 (1-6 followers in turn; seeds no training or benchmark uses): every target with
+    v_T >= 0.1 m/s turns at most 1 / r_c_min (+ 1 %), and v_T <= v_max. (The design bound is
+    1 / (steering_margin r_c_min): the margin is what the test leaves.)"""
+    from gymnasium.utils import seeding
+
+    failures, worst = [], 0.0
+    for n in range(1, 7):
+        seeds = [seed for seed in range(91000, 91500) if 1 + seed % 6 == n]
+        layouts = [RandomSpec(n_followers=n).build(seeding.np_random(seed)[0]) for seed in seeds]
+        got = {}
+        leaders_alone(layouts, got)
+        for seed, sc, bent, fastest in zip(seeds, layouts, got["curvature"], got["speed"]):
+            worst = max(worst, bent)
+            if bent > 1.01 or fastest > sc.vehicle.v_max:
+                failures.append((seed, n, round(bent, 3), round(fastest, 3)))
+    assert not failures
+    assert 0.5 < worst  # (the targets do turn: the check is not empty)
+
+
 def test_paper_targets_forward_apart_and_both_reconfigurations_end():
     """... and the leader's wait for the narrow formation is a bounded slowdown, never a stop: from the
     moment it first cruises until its final approach it keeps at least CRAWL."""
@@ -86,38 +115,6 @@ def test_paper_targets_forward_apart_and_both_reconfigurations_end():
     assert closest >= sc.d_min and slowest >= 0.0 and L.done
     assert [(e["from"], e["to"]) for e in L.events] == [("triangle", "line"), ("line", "triangle")]
     assert all(e["end_step"] is not None for e in L.events)
-
-
-def test_the_time_scale_starts_at_rest_stays_smooth_and_within_the_rate_bound():
-    """From sigma = sigma' = 0 the formation rate rises without a step, changes by little per step, stays
-    within the design bound max_rate, and the whole change ends (|E| <= tol) sooner than eq. (7) alone."""
-    sc = PaperSpec().build()
-    A, F_from, F_to = fm.PAPER_A, sc.formations["triangle"], sc.formations["line"]
-    sfr, scale = fm.Reconfiguration(A, F_from, F_to, tol=sc.sfr_tolerance, speed=0.0), TimeScale(sc.max_rate)
-    rates = []
-    while not sfr.done:
-        sfr.set_speed(*scale.step(sc.dt, sfr.unscaled_rate, 1.0))
-        rates.append(sfr.rate.copy())
-        sfr.step(sc.dt)
-    rates = np.array(rates)
-    assert np.abs(rates[0]).max() < 0.01  # no step at the start: under 1.5 % of the peak
-    assert np.abs(rates).max() <= sc.max_rate + 1e-12
-    assert 0.6 * RATE_FRACTION * sc.max_rate < np.abs(rates).max() <= 1.05 * RATE_FRACTION * sc.max_rate  # the soft share
-    assert np.abs(np.diff(rates, axis=0)).max() < 0.02  # [m/s] per 0.1 s step (0.2 m/s^2; the vehicles: 3)
-    duration, settle = schedule(A, F_from, F_to, sc.sfr_tolerance, sc.max_rate, sc.dt)
-    assert sfr.elapsed == pytest.approx(duration)
-    assert duration < fm.time_to_reach(A, F_to - F_from, sc.sfr_tolerance, sc.dt)
-
-
-def test_a_slow_leader_holds_targets_forward():
-    """sigma <= v_L / max(-h'): at v_L = 0.1 m/s no target's along-path speed v_L + sigma h_i' is negative."""
-    sc = PaperSpec().build()
-    sfr, scale = fm.Reconfiguration(fm.PAPER_A, sc.formations["triangle"], sc.formations["line"], speed=0.0), TimeScale(sc.max_rate)
-    for _ in range(300):
-        sfr.set_speed(*scale.step(sc.dt, sfr.unscaled_rate, 0.1))
-        assert np.min(0.1 + sfr.rate[:, 0]) >= -1e-12
-        sfr.step(sc.dt)
-    assert np.min(sfr.rate[:, 0]) < -0.05  # the bound does bind: a target slides back in the leader's frame
 
 
 def test_time_to_reach_matches_the_closed_form_decay():
@@ -162,43 +159,3 @@ def test_paper_formations_clear_d_min_on_every_turn():
     lim = fm.leader_limits(list(sc.formations.values()), sc.vehicle.v_max, sc.vehicle.r_c_min)
     c = curved_clearance(scenario_formations(sc.formations, sc.matrices), lim.kappa_max)
     assert c.distance >= sc.d_min
-
-
-def _time_scale_rule(ts, dt, unscaled_rate, v_leader):
-    """The scalar TimeScale step as written before the batched one (frozen here as the reference)."""
-    from fleet_env.leader import RATE_FRACTION, SCALE_BANDWIDTH, SIGMA_MAX
-
-    fastest = float(np.max(np.abs(unscaled_rate)))
-    goal = SIGMA_MAX if fastest == 0.0 else min(SIGMA_MAX, RATE_FRACTION * ts.max_rate / fastest)
-    w = SCALE_BANDWIDTH
-    ts.rate += (w * w * (goal - ts.sigma) - 2.0 * w * ts.rate) * dt
-    ts.sigma = max(0.0, ts.sigma + ts.rate * dt)
-    hard = math.inf if fastest == 0.0 else ts.max_rate / fastest
-    back = float(np.max(-unscaled_rate[:, 0]))
-    if back > 0.0:
-        hard = min(hard, max(v_leader, 0.0) / back)
-    if ts.sigma > hard:
-        ts.sigma, ts.rate = hard, min(ts.rate, 0.0)
-
-
-def test_step_scales_is_the_scalar_rule_bit_for_bit():
-    """A batch of time scales stepped together (zeros of both signs, tiny and large values, rates
-    that stand still, leaders at rest or backing) lands every sigma and sigma' on the scalar rule's bits."""
-    from fleet_env.leader import TimeScale, step_scales
-
-    rng = np.random.default_rng(4)
-    special = [0.0, -0.0, 1e-300, -1e-300, 0.3, -0.3, 2.0]
-    k = 600
-    rates = rng.choice(special + list(rng.normal(size=8)), size=(k, 3, 2))
-    v = rng.choice(special + [1.5], size=k)
-    batch, alone = [TimeScale(0.7) for _ in range(k)], [TimeScale(0.7) for _ in range(k)]
-    for a, b, sg, r in zip(batch, alone, rng.choice(special + [5.0, 12.0], size=k), rng.choice(special + [0.5, -0.5], size=k)):
-        a.sigma = b.sigma = float(sg)
-        a.rate = b.rate = float(r)
-    for _ in range(3):
-        step_scales(batch, 0.1, rates, v)
-        for b, U, vl in zip(alone, rates, v.tolist()):
-            _time_scale_rule(b, 0.1, U, vl)
-        got = np.array([[a.sigma, a.rate] for a in batch])
-        want = np.array([[b.sigma, b.rate] for b in alone])
-        np.testing.assert_array_equal(got.view(np.int64), want.view(np.int64))

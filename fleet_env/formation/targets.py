@@ -153,6 +153,19 @@ def batch_targets(store: Trajectories, copies, v_leader, formation, formation_ra
     return targets, _preview_positions(store, sel, Ft, s_ahead, queried)
 
 
+def path_slopes(store: Trajectories, copies, h, sloped) -> tuple[np.ndarray, np.ndarray]:
+    """The leader path's curvature at each target's arc length s_head + h (k, N) of the records ``copies``
+    and its change per metre over the ``_SLOPE_STEP`` metres just ahead (where ``sloped``, else 0): the
+    same numbers :func:`batch_targets` uses for beta'."""
+    s = store.s_head[copies][:, None] + h
+    ahead = np.minimum(_SLOPE_STEP, -h)
+    sloped = sloped & (ahead > 1e-6)
+    _, kappa_all = store.query(np.concatenate([s, np.where(sloped, s + ahead, s)], axis=1), copies)
+    n = h.shape[1]
+    kappa = kappa_all[:, :n]
+    return kappa, np.where(sloped, (kappa_all[:, n:] - kappa) / np.where(sloped, ahead, 1.0), 0.0)
+
+
 def batch_preview(store: Trajectories, copies, v_leader, formation, formation_rate, goal, times) -> np.ndarray:
     """Where each target will be ``times`` (P,) [s] ahead, world frame (k, N, P, 2), for k copies: on the
     leader's recorded path at s_L + h_i + v_L t (beyond the leader's head: straight on along its heading),

@@ -79,6 +79,10 @@ class Scenario:
         leader_turn_radius: the leader's least turning radius [m] outside obstacle avoidance, when it must
             be wider than eq. (30)'s r_c_min + l_m to keep the targets apart on turns (see
             :mod:`fleet_env.formation.curved`); None: eq. (30).
+        steering_margin: the leader limits of eq. (29)-(30) are computed for r_c_min times this, and the
+            SFR's clock keeps every target's curvature within 1 / (steering_margin r_c_min) while the
+            formation changes (:mod:`fleet_env.formation.clock`): a follower on its target keeps this share
+            of its steering for corrections (a choice where the paper is silent).
     """
 
     name: str = required(str)
@@ -103,6 +107,7 @@ class Scenario:
     max_rate: float = declared(0.715, float, 1e-3, 100.0, unit="m/s")
     sfr_tolerance: float = declared(0.05, float, 1e-6, 10.0, unit="m")
     leader_turn_radius: float | None = declared(None, float, 1e-3, 1e4, optional=True, unit="m")
+    steering_margin: float = declared(1.15, float, 1.0, 10.0)
     extra: dict = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:

@@ -1,0 +1,173 @@
+"""The SFR's clock: how far a reconfiguration advances per metre the leader drives (SPEC 3, eq. (7), (22)).
+
+Eq. (7) runs on a scaled clock, E' = sigma A E (:class:`fleet_env.formation.Reconfiguration`): the formation
+follows its certified path in formation coordinates, only its timing changes. A car cannot move sideways,
+so what a follower can track depends on the *distance* over which its target changes lane, not the time:
+here the SFR's clock advances by ``lam`` seconds of eq. (7) per metre the leader drives (sigma = lam v_L).
+Along the leader's arc length s_L every target then traces a curve fixed by the leader's path and lam(s_L)
+alone, whatever the leader's speed does, and its curvature is known exactly
+(:func:`target_curvature`). The clock keeps that curvature within eq. (22)'s 1 / r_c_min divided by the
+scenario's ``steering_margin`` for every target, on every layout (a choice where the paper is silent: it
+bounds eq. (22) for a constant formation only):
+
+* lam follows a goal through a critically damped second-order filter in arc length (bandwidth
+  ``SPATIAL_BANDWIDTH`` per metre), from lam = lam' = 0, so the targets' velocities never step;
+* the goal is the smallest of: the time scale that keeps every rate within ``RATE_FRACTION`` of the
+  scenario's ``max_rate`` (at most ``SIGMA_MAX``, which lets eq. (7)'s slow tail run faster), per metre at
+  the leader's speed (at least ``SPEED_FLOOR``); the largest lam whose targets turn at most
+  ``GOAL_SHARE`` of the bound with lam constant;
+* each step lam' is then projected onto the interval that keeps every target's curvature within the bound
+  (the curvature is affine in lam': the rest of the bound is for changing lam);
+* hard bounds: every rate within ``max_rate`` (the design bound) and every target moving forward at
+  least ``FORWARD`` times the leader's along-path speed, 1 + lam h_i' >= FORWARD.
+
+While the leader turns at its limit the inner target already uses the bound: the reconfiguration then
+pauses (lam falls to 0) and goes on after the turn.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+SPATIAL_BANDWIDTH = 1.0  # [1/m] of the clock's filter in arc length (95 % of a change in 4.7 m)
+SIGMA_MAX = 10.0  # the SFR's clock runs at most this much faster than eq. (7)'s (its slow tail)
+RATE_FRACTION = 0.5  # the goal keeps formation rates within this share of the scenario's max_rate
+SPEED_FLOOR = 0.3  # [m/s] a time goal becomes a goal per metre at the leader's speed, at least this
+GOAL_SHARE = 0.8  # the goal turns the targets at most this share of the curvature bound
+FORWARD = 0.25  # every target slides along the path at least this share of the leader's speed
+_GRID = np.geomspace(1e-3, 30.0, 96)  # [s/m] the lam values the goal is chosen from
+
+
+def target_curvature(lam, lam_s, rate, rate2, l, kappa, dkappa):
+    """The curvature omega_Ti / v_Ti [1/m] of each target's path while the formation changes, eq. (22)'s
+    quantity, exactly: the target at arc length s_L + h_i of the leader's path, offset l_i (eq. (2)),
+    with h_i, l_i moving at d f / d s_L = lam f_tau, where f_tau = -A E and f_tau_tau = A f_tau are
+    eq. (7)'s unscaled rate and its derivative (``rate``, ``rate2``, (..., N, 2)), lam [s/m] the clock
+    and ``lam_s`` its change per metre. ``kappa``, ``dkappa``: the path's curvature and its change per
+    metre at each target. With u = (1 + lam h_tau)(1 - l kappa), w = lam l_tau (the target's velocity
+    along and across the path per metre of the leader's travel), p = 1 + lam h_tau:
+    kappa_T = (u w_s - w u_s + p kappa (u^2 + w^2)) / (u^2 + w^2)^(3/2); with lam = 0 this is eq. (3)-(4)'s
+    kappa / (1 - l kappa). It does not depend on the leader's speed, and it is affine in lam_s."""
+    return _curvature(lam, lam_s, rate[..., 0], rate[..., 1], rate2[..., 0], rate2[..., 1], l, kappa, dkappa)
+
+
+def _curvature(lam, lam_s, H1, L1, H2, L2, l, kappa, dkappa):
+    p = 1.0 + lam * H1
+    g = 1.0 - l * kappa
+    u, w = p * g, lam * L1
+    u_s = (lam_s * H1 + lam * lam * H2) * g - p * (lam * L1 * kappa + l * dkappa * p)
+    w_s = lam_s * L1 + lam * lam * L2
+    n2 = u * u + w * w
+    return (u * w_s - w * u_s + p * kappa * n2) / (n2 * np.sqrt(n2))
+
+
+class TimeScale:
+    """One reconfiguration's clock (the module docstring): lam [s/m] and lam' [s/m^2], and the time scale
+    they give the SFR, sigma = lam v_L and sigma' = lam' v_L^2 (the leader's own acceleration left out:
+    it moves a target along its fixed curve, and cancels in its yaw rate omega_T = kappa_T v_T).
+    ``kappa_limit``: the targets' curvature bound [1/m], 1 / (steering_margin r_c_min)."""
+
+    def __init__(self, max_rate: float, kappa_limit: float):
+        self.max_rate, self.kappa_limit = float(max_rate), float(kappa_limit)
+        self.lam, self.lam_rate = 0.0, 0.0
+        self.sigma, self.rate = 0.0, 0.0
+
+    def step(self, dt: float, sfr, v_leader: float, kappa=None, dkappa=None) -> tuple[float, float]:
+        """Advance by ``dt`` [s] for the Reconfiguration ``sfr`` whose leader drives at ``v_leader`` [m/s],
+        the path's curvature (and its change per metre) at its targets ``kappa``, ``dkappa`` (N,) (None: a
+        straight path): :func:`step_scales` with this one; returns (sigma, sigma')."""
+        n = len(sfr.A)
+        zero = np.zeros(n)
+        k, dk = (zero if a is None else np.asarray(a, dtype=float) for a in (kappa, dkappa))
+        step_scales([self], dt, sfr.unscaled_rate[None], sfr.A[None], sfr.formation[None, :, 1], k[None], dk[None], np.array([float(v_leader)]))
+        return self.sigma, self.rate
+
+
+def step_scales(scales, dt: float, rate, A, l, kappa, dkappa, v_leader) -> None:
+    """Advance each TimeScale of ``scales`` by ``dt`` [s] at once: their SFRs' unscaled rates f_tau (k, N, 2),
+    matrices A (k, N, N), lateral offsets l (k, N), the leader path's curvature and its change per metre
+    at the targets (k, N), and the leaders' speeds (k,) (the module docstring)."""
+    rate = np.asarray(rate, dtype=float)
+    rate2 = np.matmul(np.asarray(A, dtype=float), rate)  # f_tau_tau = A f_tau
+    l, kappa, dkappa = (np.asarray(a, dtype=float) for a in (l, kappa, dkappa))
+    lam = np.array([s.lam for s in scales])
+    lam_s = np.array([s.lam_rate for s in scales])
+    max_rate = np.array([s.max_rate for s in scales])
+    limit = np.array([s.kappa_limit for s in scales])
+    V = np.maximum(np.asarray(v_leader, dtype=float), 0.0)
+    ds = V * dt
+    fastest = np.abs(rate).max(axis=(1, 2))
+    still = fastest == 0.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        time_goal = np.where(still, SIGMA_MAX, np.minimum(SIGMA_MAX, RATE_FRACTION * max_rate / fastest))
+        goal = np.minimum(time_goal / np.maximum(V, SPEED_FLOOR), _curvature_goal(rate, rate2, l, kappa, dkappa, limit))
+        w = SPATIAL_BANDWIDTH
+        lam_s = lam_s + (w * w * (goal - lam) - 2.0 * w * lam_s) * ds
+        for _ in range(2):  # the interval at the lam it leads to (twice: lam moves with lam')
+            lam_s = _project(lam + lam_s * ds, lam_s, rate, rate2, l, kappa, dkappa, limit)
+        lam = lam + lam_s * ds
+        hard = np.where(still | (V == 0.0), math.inf, max_rate / (fastest * V))  # the design bound itself
+        back = -rate[..., 0].min(axis=1)
+        hard = np.where(back > 0.0, np.minimum(hard, (1.0 - FORWARD) / back), hard)
+    over, under = lam > hard, lam < 0.0
+    lam, lam_s = np.where(over, hard, lam), np.where(over, np.minimum(lam_s, 0.0), lam_s)
+    lam, lam_s = np.where(under, 0.0, lam), np.where(under, np.maximum(lam_s, 0.0), lam_s)
+    sigma, sigma_rate = lam * V, lam_s * V * V
+    for s, a, b, sg, r in zip(scales, lam.tolist(), lam_s.tolist(), sigma.tolist(), sigma_rate.tolist()):
+        s.lam, s.lam_rate, s.sigma, s.rate = a, b, sg, r
+
+
+def _curvature_goal(rate, rate2, l, kappa, dkappa, limit) -> np.ndarray:
+    """The largest lam of ``_GRID`` (k,) up to which every target turns at most GOAL_SHARE of ``limit``
+    with lam constant (0 where even the first does not)."""
+    grid = _GRID[None, None, :]
+    H1, L1, H2, L2 = (a[..., None] for a in (rate[..., 0], rate[..., 1], rate2[..., 0], rate2[..., 1]))
+    curv = _curvature(grid, 0.0, H1, L1, H2, L2, l[..., None], kappa[..., None], dkappa[..., None])
+    ok = (np.abs(curv) <= GOAL_SHARE * limit[:, None, None]) & (1.0 + grid * H1 >= 2.0 * FORWARD)
+    run = np.cumprod(ok.all(axis=1), axis=1).sum(axis=1)  # how many grid values from the first are fine
+    return np.where(run > 0, _GRID[np.maximum(run - 1, 0)], 0.0)
+
+
+def _project(lam, lam_s, rate, rate2, l, kappa, dkappa, limit) -> np.ndarray:
+    """lam' (k,) moved into the interval where every target's curvature at ``lam`` (k,) is within
+    ``limit``; where no lam' serves every target, the middle of the intervals' gap (the least worst)."""
+    L1 = rate[..., 1]
+    at = lam[:, None]
+    base = target_curvature(at, 0.0, rate, rate2, l, kappa, dkappa)  # (k, N)
+    slope = target_curvature(at, 1.0, rate, rate2, l, kappa, dkappa) - base  # (affine in lam')
+    lim = limit[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a, b = (-lim - base) / slope, (lim - base) / slope
+    active = (slope != 0.0) & np.isfinite(a) & np.isfinite(b) & (L1 != 0.0)
+    lo = np.where(active, np.minimum(a, b), -math.inf).max(axis=1)
+    hi = np.where(active, np.maximum(a, b), math.inf).min(axis=1)
+    fits = lo <= hi
+    return np.where(fits, np.minimum(np.maximum(lam_s, lo), hi), 0.5 * (lo + hi))
+
+
+def schedule(A, F_from, F_to, tol: float, max_rate: float, dt: float, v_leader: float, kappa_limit: float) -> tuple[float, float]:
+    """(duration, settling time) [s] of a reconfiguration with matrix A from F_from to F_to under
+    :class:`TimeScale`, its leader driving straight at ``v_leader``: until |E| <= ``tol`` and until
+    |E| <= 5 % of |E0| (cached)."""
+    A, F_from, F_to = (np.ascontiguousarray(a, dtype=float) for a in (A, F_from, F_to))
+    return _schedule(A.tobytes(), len(A), F_from.tobytes(), F_to.tobytes(), float(tol), float(max_rate), float(dt), float(v_leader), float(kappa_limit))
+
+
+@functools.lru_cache(maxsize=256)
+def _schedule(a_bytes, n, from_bytes, to_bytes, tol, max_rate, dt, v_leader, kappa_limit) -> tuple[float, float]:
+    from fleet_env.formation.sfr import Reconfiguration
+
+    A = np.frombuffer(a_bytes, dtype=float).reshape(n, n)
+    F_from, F_to = (np.frombuffer(b, dtype=float).reshape(n, -1) for b in (from_bytes, to_bytes))
+    sfr = Reconfiguration(A, F_from, F_to, tol=tol, speed=0.0)
+    scale = TimeScale(max_rate, kappa_limit)
+    settle, limit = math.inf, 0.05 * sfr.error_norm
+    while not sfr.done and sfr.elapsed < 3600.0:
+        sfr.set_speed(*scale.step(dt, sfr, v_leader))
+        sfr.step(dt)
+        if settle == math.inf and sfr.error_norm <= limit:
+            settle = sfr.elapsed
+    return (sfr.elapsed if sfr.done else math.inf), min(settle, sfr.elapsed)
