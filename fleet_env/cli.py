@@ -228,8 +228,9 @@ def _reproduce(args) -> int:
     result, paths = reproduce(args.out, args.max_steps)
     width = max(len(c["claim"]) for c in result)
     for c in result:
-        measured = f"{c['measured']:.4g}" if isinstance(c["measured"], float) else str(c["measured"])
-        print(f"{'PASS' if c['pass'] else 'FAIL'}  {c['claim']:<{width}}  {measured} {c['unit']}")
+        measured, bound = (f"{c[k]:.4g}" if isinstance(c[k], float) else str(c[k]) for k in ("measured", "bound"))
+        margin = "" if c["margin"] is None else f", margin {100 * c['margin']:+.1f} %"
+        print(f"{'PASS' if c['pass'] else 'FAIL'}  {c['claim']:<{width}}  {measured} (bound {c['sense']} {bound}{margin}) {c['unit']}")
     for path in paths:
         print(f"wrote {path}")
     print(f"wrote {Path(args.out) / 'claims.json'}")

@@ -68,7 +68,8 @@ def run_paper(max_steps: int | None = None, seed: int = 0) -> dict:
             rows["command"].append(np.stack(to_commands(np.stack([actions[a] for a in env.agents]), env.params), axis=-1))
             return actions
 
-    run_episode(env, _Recording(), seed, lambda actions, out: record(out[4], any(i["collision"] for i in out[4].values())))
+    # a contact of any vehicle, the leader's too (the followers' infos carry only their own)
+    run_episode(env, _Recording(), seed, lambda actions, out: record(out[4], bool(env.engine.hit[0].any())))
     series = {k: np.asarray(v) for k, v in rows.items()}
     series["t"] = np.arange(len(series["pose"])) * env.dt
     series["events"] = [dict(e) for e in env.leader.events]
@@ -104,32 +105,45 @@ def claims(series: dict) -> list[dict]:
     lim = p.actuator
     change = _command_change(series)  # the largest per-step change of the expert's commands / the actuator's
     v_L, r_L = _leader_motion(series)
-    leader_lim = fm.leader_limits(list(sc.formations.values()), p.v_max, p.r_c_min)
+    leader_lim = fm.leader_limits(list(sc.formations.values()), p.v_max, p.r_c_min)  # the paper's eq. (29)-(30)
+    # (name, the paper's statement, measured, unit, bound, sense: the claim holds when measured <= / >= / == bound)
     out = [
-        ("no_collision", "no collision among the vehicles or with the obstacle", int(np.sum(series["collision"])), "contacts", lambda m: m == 0),
+        ("no_collision", "no collision among the vehicles (the leader included) or with the obstacle",
+         int(np.sum(series["collision"])), "steps with a contact", 0, "=="),
         ("distance_above_minimum", f"inter-vehicle distance always above the authorised minimum d_T_min = {sc.d_min} m",
-         float(dist.min()), "m (closest footprint centres)", lambda m: m >= sc.d_min),
+         float(dist.min()), "m (closest footprint centres)", sc.d_min, ">="),
         ("target_speed_within_v_max", f"leader limits keep every target attainable, eq. (21): |v_Ti| <= v_max = {p.v_max} m/s",
-         v_t_max, "m/s (largest |v_T|)", lambda m: m <= p.v_max + 1e-9),
+         v_t_max, "m/s (largest |v_T|)", p.v_max, "<="),
         ("target_radius_within_r_c_min", f"leader limits keep every target attainable, eq. (22): |v_Ti / omega_Ti| >= r_c_min = {p.r_c_min} m",
-         r_t_min, "m (tightest target turning radius)", lambda m: m >= p.r_c_min - 1e-9),
+         r_t_min, "m (tightest target turning radius)", p.r_c_min, ">="),
         ("smooth_formation", "smooth f_i(t): no step moves a target by more than the SFR's rate allows "
          f"(|h_i'|, |l_i'| <= 0.715 m/s) or the {sc.sfr_tolerance} m completion snap",
-         float(steps.max()), f"m (largest per-step change of f_i; bound {step_bound:.4f} m)", lambda m: m <= step_bound + 1e-9),
+         float(steps.max()), "m (largest per-step change of f_i)", step_bound, "<="),
         ("both_shapes_reached_and_kept", "formation reached and kept in both shapes (triangle -> line -> triangle)",
-         held, "m (mean tracking error while a shape is held, after settling)",
-         lambda m: {("triangle", "line"), ("line", "triangle")} <= kinds and m < 0.25),
+         held if {("triangle", "line"), ("line", "triangle")} <= kinds else math.inf,
+         "m (mean tracking error while a shape is held, after settling; inf: a shape never reached)", 0.25, "<="),
         ("converges_while_reconfiguring", "the followers keep converging to their targets during the reconfigurations",
-         reconf_err, "m (largest tracking error while the SFR runs, after the first 10 s; bound 0.5 m)", lambda m: m <= 0.5),
+         reconf_err, "m (largest tracking error while the SFR runs, after the first 10 s)", 0.5, "<="),
         ("commands_smooth", f"smooth commands: per-step changes of the expert's own v and gamma (before the world's actuator "
          f"limits) within those limits ({lim.max_accel} m/s^2, {lim.max_steer_rate} rad/s), after the first command from rest",
-         change, "(largest per-step change / the limit's per-step change, worst of v and gamma)", lambda m: m <= 1.0),
+         change, "(largest per-step change / the limit's per-step change, worst of v and gamma)", 1.0, "<="),
         ("leader_within_eq29_30", f"the leader's motion within its limits: speed <= v_L_max = {leader_lim.v_max:.3f} m/s (eq. (29), "
          f"corrected) and turning radius >= r_cL_min = {leader_lim.r_c_min:.2f} m (eq. (30)), measured from its recorded poses",
-         max(v_L / leader_lim.v_max, leader_lim.r_c_min / r_L), "(largest of speed / v_L_max and r_cL_min / radius)", lambda m: m <= 1.0 + 1e-6),
+         max(v_L / leader_lim.v_max, leader_lim.r_c_min / r_L), "(largest of speed / v_L_max and r_cL_min / radius)", 1.0, "<="),
     ]
-    return [{"claim": name, "paper": text, "measured": measured, "unit": unit, "pass": bool(ok(measured))}
-            for name, text, measured, unit, ok in out]
+    return [claim(*row) for row in out]
+
+
+def claim(name: str, text: str, measured, unit: str, bound, sense: str) -> dict:
+    """One claim's record: the statement, the measured figure, its bound, pass or fail, and the margin:
+    the relative slack (bound - measured) / bound for "<=", (measured - bound) / bound for ">=" (negative:
+    the claim fails by that much; None for a count that must equal its bound)."""
+    ok = {"<=": measured <= bound + 1e-9 * abs(bound), ">=": measured >= bound - 1e-9 * abs(bound), "==": measured == bound}[sense]
+    margin = None
+    if sense != "==" and bound != 0 and math.isfinite(measured):
+        margin = float((bound - measured) / abs(bound) if sense == "<=" else (measured - bound) / abs(bound))
+    return {"claim": name, "paper": text, "measured": measured, "bound": bound, "sense": sense, "unit": unit,
+            "margin": margin, "pass": bool(ok)}
 
 
 def measured(series: dict) -> dict:
@@ -318,8 +332,8 @@ def reproduce(out: str | Path, max_steps: int | None = None) -> tuple[list[dict]
     series = run_paper(max_steps)
     result = claims(series)
     cert = fm.certify(FIG9_A, FIG9_FROM, FIG9_TO, FIG9_D_MIN, leader=False)
-    result.append({"claim": "fig9_pair_safe", "paper": "the Fig. 9 gains keep the two targets >= d_T_min = 0.5 m apart",
-                   "measured": cert.min_distance, "unit": "m (closest approach)", "pass": bool(cert.safe)})
+    result.append(claim("fig9_pair_safe", "the Fig. 9 gains keep the two targets >= d_T_min = 0.5 m apart",
+                        cert.min_distance, "m (closest approach, exact trajectory)", FIG9_D_MIN, ">="))
     paths = figures(series, out)
     write_atomic(out / "claims.json", json.dumps({"steps": int(len(series["t"]) - 1), "claims": result}, indent=2))
     write_atomic(out / "measured.json", json.dumps(measured(series), indent=2))
