@@ -107,6 +107,7 @@ class ObservationConfig:
             (max_vehicle_distance, 0) with zero velocity.
         preview_times: the target's path ahead is observed at these times [s] ahead (increasing; () for
             none): where the target will be, from the leader's recorded path (``Leader.preview``).
+        max_broadcast_age: bound on the observed broadcast age [s] (values are clipped to it).
     """
 
     lidar: LidarConfig = section(LidarConfig, lambda: LidarConfig(n_beams=16, max_range=10.0))
@@ -115,6 +116,7 @@ class ObservationConfig:
     max_vehicle_distance: float = declared(20.0, float, 1e-3, 1e3, unit="m")
     preview_times: tuple[float, ...] = declared((1.5, 3.0, 4.5, 6.0), tuple, item=Bound(float, 0.0, 60.0, open_low=True, unit="s"),
                                                 size=(0, 16), note="increasing")
+    max_broadcast_age: float = declared(10.0, float, 1e-3, 1e4, unit="s")
 
     def __post_init__(self) -> None:
         check_declared(self, "observation")

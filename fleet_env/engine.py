@@ -356,10 +356,11 @@ class Engine:
         neighbours, nearest = self._neighbours(z, u, v, gamma)
         self._nearest = nearest
         reconf = self.leaders.reconfiguring[sel].astype(float)
+        self._ages = self._broadcast_ages(idx, len(pose))
         return terms.View(
             seen_error=seen_error, seen_heading_error=seen_heading_error, seen_speed=seen_v, seen_yaw_rate=seen_w,
             path=path_rel, speed=v[:, 1:], steering=gamma[:, 1:],
-            sensors=readings, neighbours=neighbours, reconfiguring=reconf,
+            sensors=readings, neighbours=neighbours, reconfiguring=reconf, broadcast_age=self._ages * self.dt,
             true_distance=np.abs(true_error), true_cos_heading_error=np.cos(true_heading_error), jerk=jerk,
             collided=self.hit[sel, 1:],
         )
@@ -377,6 +378,12 @@ class Engine:
                 seen_pose[j], seen_v[j], seen_w[j], path[j] = ch.pose, ch.v, ch.omega, ch.path
             me[j] = ch.localise(pose[j, 1:], self.rngs[c])
         return seen_pose, seen_v, seen_w, me, path
+
+    def _broadcast_ages(self, idx, k: int) -> np.ndarray:
+        """Each follower's broadcast age (k, N) [steps]: how long ago the one it holds was sent."""
+        if self.config.conditions.ideal_link:  # (no broadcast is ever late)
+            return np.zeros((k, self.n_followers), dtype=int)
+        return np.array([self.copies[c].channel.age for c in self._copy_ids(idx)])
 
     def _neighbours(self, z, u, v, gamma):
         """(dx, dy, dvx, dvy) of each follower's k nearest other vehicles (leader included; nearest first,
@@ -437,7 +444,6 @@ class Engine:
     def _infos(self, idx, view: terms.View, reward_terms: dict) -> dict:
         """Numeric infos with a copy axis, one level of named arrays (see the env docstring's table)."""
         sel = slice(None) if idx is None else idx
-        ids = self._copy_ids(idx)
         L = self.leaders
         pose = self.pose[sel]
         k, V = pose.shape[:2]
@@ -458,8 +464,7 @@ class Engine:
             "collision": view.collided.copy(),
             "command": cmd,
             **{f"reward_{name}": value for name, value in reward_terms.items()},
-            "broadcast_age": (np.zeros((k, V - 1), dtype=int) if self.config.conditions.ideal_link  # (no broadcast is ever late)
-                              else np.array([self.copies[c].channel.age for c in ids])),
+            "broadcast_age": self._ages.copy(),
             "step": self.step_count[sel].copy(),
             "formation": L.F[sel].copy(),
             "reconfiguring": L.reconfiguring[sel].copy(),

@@ -100,6 +100,13 @@ ValueError, each listing the valid ones.
 
 ## Version history
 
+* v3 (issue 21): the observation gains ``broadcast_age`` (its last value: how long ago the broadcast the
+  target terms come from was sent, so a follower can predict its target over a late or lost packet; the
+  expert does, :mod:`fleet_env.control.estimator`); the leader's limits of eq. (29)-(30) are computed for
+  r_c_min times the scenario's ``steering_margin`` (1.15) and the SFR's clock runs per metre the leader
+  drives, keeping every target's curvature within 1 / (1.15 r_c_min) on every layout
+  (:mod:`fleet_env.formation.clock`). Observations and the leader's dynamics change, so v2 models do not
+  carry over; rewards unchanged.
 * v2 (issue 13): infos one level of numbers and fixed-shape arrays (``reward_<term>`` for
   ``reward_terms``, the ``fleet`` and ``privileged`` entries at the top level, obstacle rows padded to a
   fixed count); a global ``state()``; observations, rewards and dynamics unchanged.
@@ -128,6 +135,7 @@ from pettingzoo import ParallelEnv
 from fleet_env import actions as act
 from fleet_env import config as cfgmod
 from fleet_env import terms
+from fleet_env._version import ENV_NAME
 from fleet_env.engine import Engine
 from fleet_env.vector import agent_infos
 
@@ -137,7 +145,7 @@ __doc__ = __doc__.replace("{observation_table}", terms.observation_table(cfgmod.
 class FleetParallelEnv(ParallelEnv):
     __doc__ = __doc__
 
-    metadata = {"name": "fleet_v2", "render_modes": ["human", "rgb_array"], "render_fps": 10, "is_parallelizable": True}
+    metadata = {"name": ENV_NAME, "render_modes": ["human", "rgb_array"], "render_fps": 10, "is_parallelizable": True}
 
     def __init__(self, scenario="paper", render_mode: str | None = None, **overrides):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

@@ -39,6 +39,7 @@ class View:
     sensors: dict  # name -> (k, N, size) readings
     neighbours: np.ndarray  # (k, N, 4 k_nearest) (dx, dy, dvx, dvy) of the nearest other vehicles
     reconfiguring: np.ndarray  # (k,) 1.0 while the SFR runs
+    broadcast_age: np.ndarray  # (k, N) how long ago the broadcast the follower holds was sent [s]
     true_distance: np.ndarray  # (k, N) |target - follower|
     true_cos_heading_error: np.ndarray  # (k, N) cos(theta_T - theta)
     jerk: np.ndarray  # (k, N) min(1, (dv / v_max)^2 + (dgamma / gamma_max)^2) of the follower's commands
@@ -110,6 +111,9 @@ OBSERVATION: tuple[ObsTerm, ...] = (
             lambda w: w.neighbours),
     ObsTerm("reconfiguring", "1 while the SFR changes the formation, else 0", "[0, 1]", lambda oc: 1,
             lambda p, oc: ([0.0], [1.0]), lambda w: w.reconfiguring[:, None, None]),  # (one for all followers)
+    ObsTerm("broadcast_age", "how long ago the leader sent the broadcast the target terms (e_x .. target_path) come from "
+            "[s]: 0 on the ideal link, the latency, more after lost packets", "[0, max_broadcast_age]", lambda oc: 1,
+            lambda p, oc: ([0.0], [oc.max_broadcast_age]), lambda w: _col(w.broadcast_age)),
 )
 
 

@@ -35,6 +35,7 @@ from gymnasium.vector import AutoresetMode
 
 from fleet_env import actions as act
 from fleet_env import config as cfgmod
+from fleet_env._version import ENV_NAME
 from fleet_env.engine import Engine
 from fleet_env.seeds import check_seed
 
@@ -42,7 +43,7 @@ from fleet_env.seeds import check_seed
 class FleetVectorEnv:
     """``num_envs`` copies of ``scenario`` (see the module docstring)."""
 
-    metadata = {"name": "fleet_v2", "autoreset_mode": AutoresetMode.SAME_STEP}  # (the module docstring says what it means here)
+    metadata = {"name": ENV_NAME, "autoreset_mode": AutoresetMode.SAME_STEP}  # (the module docstring says what it means here)
     render_mode = None  # the copies are not rendered; render one with fleet_env.parallel_env(render_mode=...)
 
     def __init__(self, num_envs: int, scenario="paper", autoreset: bool = True, **overrides):

@@ -36,7 +36,7 @@ def test_record_writes_a_minari_dataset_that_train_bc_reads(tmp_path, monkeypatc
 
     assert main(["record", "--dataset-id", "fleet/paper-test-v0", "--episodes", "2", "--max-steps", "40"]) == 0
     data = load_minari("fleet/paper-test-v0")
-    assert data["obs"].shape == (80, 41) and data["actions"].shape == (80, 2)
+    assert data["obs"].shape == (80, 42) and data["actions"].shape == (80, 2)
     # the actions are the expert's for those observations
     from fleet_env.control.expert import ExpertPolicy
 
@@ -61,7 +61,7 @@ def test_every_follower_info_has_the_same_keys_the_last_included():
     """Minari's DataCollector(record_infos=True) stacks infos as one pytree: every step's keys must match."""
     import gymnasium
 
-    env = gymnasium.make("fleet_env/Follower-v2", max_steps=5)
+    env = gymnasium.make("fleet_env/Follower-v3", max_steps=5)
     _, info = env.reset(seed=0)
     keys = [set(info)]
     done = False

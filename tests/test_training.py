@@ -1,4 +1,4 @@
-"""Training: BC fits the expert, a short run beats an untrained policy, save/load round trip, Follower-v2
+"""Training: BC fits the expert, a short run beats an untrained policy, save/load round trip, Follower-v3
 with plain SB3 PPO, trained models in the benchmark."""
 
 import gymnasium
@@ -142,7 +142,7 @@ def test_a_critic_warmup_leaves_the_actor_unchanged(bc_run, tmp_path):
 
 
 def test_follower_v1_trains_with_plain_sb3_ppo():
-    env = gymnasium.make("fleet_env/Follower-v2", max_steps=50)
+    env = gymnasium.make("fleet_env/Follower-v3", max_steps=50)
     model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(128)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
@@ -197,9 +197,9 @@ def test_a_learned_policy_names_an_observation_size_it_was_not_trained_for(bc_ru
     in words, at construction where the env is known, else at the first act()."""
     out, _ = bc_run
     wide = {"observation": {"lidar": {"n_beams": 32}}}
-    with pytest.raises(ValueError, match="takes observations of 41 values, the env gives 57"):
+    with pytest.raises(ValueError, match="takes observations of 42 values, the env gives 58"):
         make_policy(f"bc:{out}", fleet_env.parallel_env("paper", **wide))
-    with pytest.raises(ValueError, match="takes observations of 41 values, the env gives 57"):
+    with pytest.raises(ValueError, match="takes observations of 42 values, the env gives 58"):
         LearnedPolicy(fleet_env.vector_env(2, "paper", **wide), out)
     env = fleet_env.parallel_env("paper", **wide)
     obs, _ = env.reset(seed=0)

@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from fleet_env._files import signals_deferred, write_atomic
+from fleet_env._version import ENV_NAME
 
 FORMAT = "fleet-env/policy-1"
 WEIGHTS, META = "policy.safetensors", "model.json"
@@ -131,7 +132,7 @@ def env_info(venv_or_space, layout: dict | None = None) -> dict:
     from fleet_env._version import __version__
 
     space = getattr(venv_or_space, "observation_space", venv_or_space)
-    info = {"name": "fleet_v2", "package_version": __version__, "observation_size": int(np.prod(space.shape)),
+    info = {"name": ENV_NAME, "package_version": __version__, "observation_size": int(np.prod(space.shape)),
             "observation_low": _floats(space.low), "observation_high": _floats(space.high)}
     if layout is None:
         layout = getattr(getattr(venv_or_space, "unwrapped", venv_or_space), "observation_layout", None)
@@ -197,8 +198,8 @@ def _check_meta(meta_file: Path, env: dict, arch: dict, action: dict, norm: dict
     def bad(what: str):
         return ModelFileError(f"{meta_file}: {what}")
 
-    if env.get("name") != "fleet_v2":
-        raise bad(f"a model of the env {env.get('name')!r}, not fleet_v2")
+    if env.get("name") != ENV_NAME:
+        raise bad(f"a model of the env {env.get('name')!r}, not {ENV_NAME}")
     size = env.get("observation_size")
     if isinstance(size, bool) or not isinstance(size, int) or not 1 <= size <= 100_000:
         raise bad(f"observation_size must be an integer in [1, 100000], got {size!r}")

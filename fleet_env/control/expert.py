@@ -8,7 +8,9 @@ space (:mod:`fleet_env.actions`). On a :func:`fleet_env.vector_env` it acts on t
 combines (the env's single-follower view uses it for the other followers; :mod:`baselines` registers it).
 Everything is computed in each follower's own frame from its observation:
 
-* target reaching from (e_x, e_y, e_theta, v_T, omega_T);
+* target reaching from (e_x, e_y, e_theta, v_T, omega_T), predicted over the broadcast's age and filtered
+  against the link's noise (:class:`fleet_env.control.estimator.TargetEstimator`; on the ideal link the
+  observation itself);
 * anticipatory avoidance: an obstacle counts once it cuts the polyline follower -> target -> the target's
   previewed path (the observation's ``target_path``), with the selector's release hysteresis
   (:class:`fleet_env.control.limit_cycle.AvoidanceSelector`);
@@ -29,6 +31,7 @@ from fleet_env import unwrap
 from fleet_env import vehicle as vm
 from fleet_env.actions import to_actions
 from fleet_env.control.ellipses import ellipses_from_scan, inflate
+from fleet_env.control.estimator import TargetEstimator
 from fleet_env.control.limit_cycle import AvoidanceSelector, avoidance_command
 from fleet_env.control.lyapunov import errors_from_frame, lyapunov_control
 
@@ -65,9 +68,11 @@ class ExpertPolicy:
         keys = [(c, i) for c in (range(self.n_copies) if copies is None else copies) for i in range(n)]
         if copies is None:
             self.selector = AvoidanceSelector(self.lc, self.n_copies * n)  # row c * N + i: copy c's follower i
+            self.estimator = TargetEstimator(self.n_copies * n, self.env.config.conditions, self.env.dt, self.params.wheelbase, self.params.r_c_min)
             self._tracks, self._next_id = {}, {}
         else:
             self.selector.reset([c * n + i for c, i in keys])
+            self.estimator.reset([c * n + i for c, i in keys])
         for key in keys:
             self._tracks[key] = []
             self._next_id[key] = 0
@@ -75,7 +80,8 @@ class ExpertPolicy:
     def _split(self, obs: np.ndarray):
         L = self.layout
         col = lambda name: obs[..., L[name]][..., 0].astype(float)  # noqa: E731
-        return {name: col(name) for name in ("e_x", "e_y", "sin_e_theta", "cos_e_theta", "target_speed", "target_yaw_rate", "speed", "steering")}
+        names = ("e_x", "e_y", "sin_e_theta", "cos_e_theta", "target_speed", "target_yaw_rate", "speed", "steering", "broadcast_age")
+        return {name: col(name) for name in names}
 
     def act(self, observations, infos=None):
         """{agent: action} for the single env's dicts; actions (num_envs, N, 2) for a vector env's arrays."""
@@ -106,12 +112,14 @@ class ExpertPolicy:
         (flattened) row; ``ellipses`` (k, n, M, 5) the oracle ellipses in each follower's frame (NaN rows:
         none), or None (lidar)."""
         k, n = obs.shape[:2]
-        f = self._split(obs)
-        err = errors_from_frame(f["e_x"].ravel(), f["e_y"].ravel(), np.arctan2(f["sin_e_theta"], f["cos_e_theta"]).ravel())
-        v, gamma = lyapunov_control(err, f["target_speed"].ravel(), f["target_yaw_rate"].ravel(), self.gains, self.params)
+        f = {name: a.ravel() for name, a in self._split(obs).items()}
+        flat_rows = [c * len(self.agents) + i for c, i in rows]
+        sp, st = f["speed"], f["steering"]
+        ex, ey, eth, v_t, w_t = self.estimator.estimate(flat_rows, f["e_x"], f["e_y"], np.arctan2(f["sin_e_theta"], f["cos_e_theta"]),
+                                                        f["target_speed"], f["target_yaw_rate"], f["broadcast_age"], sp, st)
+        v, gamma = lyapunov_control(errors_from_frame(ex, ey, eth), v_t, w_t, self.gains, self.params)
         margin = self.params.enclosing_radius + self.lc.margin
         flat = obs.reshape(k * n, -1)
-        ex, ey, sp, st = (f[name].ravel() for name in ("e_x", "e_y", "speed", "steering"))
         paths = flat[:, self.layout["target_path"]].astype(float).reshape(k * n, -1, 2)
         if ellipses is not None:
             ell, ids = self._inflated(ellipses, margin).reshape(k * n, -1, 5), None
@@ -123,7 +131,7 @@ class ExpertPolicy:
                 ell[r, : len(e)], ids[r, : len(e)] = inflate(e, margin), i
         origin = np.zeros((k * n, 3))
         target = np.stack([ex, ey], axis=-1)
-        avoid, around, m = self.selector.select(ell, origin, target, paths, ids, rows=[c * len(self.agents) + i for c, i in rows])
+        avoid, around, m = self.selector.select(ell, origin, target, paths, ids, rows=flat_rows)
         if avoid.any():
             va, ga = avoidance_command(around[avoid], origin[avoid], v[avoid], m[avoid], self.lc, self.params)
             v, gamma = np.array(v, dtype=float), np.array(gamma, dtype=float)

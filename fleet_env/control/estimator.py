@@ -1,0 +1,123 @@
+"""The expert's estimate of its target from the broadcasts it receives (SPEC 8; a choice where the paper,
+whose link is ideal, is silent).
+
+Each follower holds the last broadcast it received: the target's pose, v_T and omega_T as they were
+``broadcast_age`` seconds ago (the observation's last term), seen from where the follower believes it is now.
+:class:`TargetEstimator` turns that into an estimate of the target *now*:
+
+1. **Prediction**: the broadcast target moves on along its arc (v_T, omega_T constant) for its age
+   (:func:`arc`): a late or lost packet no longer makes the target jump back.
+2. **Filter**: the estimate is carried from step to step (the target along its arc for one step, the
+   follower's own motion from its applied (v, gamma) by dead reckoning), then corrected towards the
+   prediction with the steady-state gains of Kalman filters whose measurement noise is the link's configured
+   noise (``ConditionsConfig``: the follower knows its link's specification, as it would know its
+   sensors'): along the target's heading, position and speed together (a constant-velocity model with white
+   acceleration of ``ACCEL_STD``: the positions tell the speed where the speed is noisier); across it, the
+   heading and the yaw rate each a random walk of ``PROCESS_STD`` per step. With no noise configured every
+   gain is 1 and the estimate is the prediction itself.
+
+On the ideal link (age 0, no noise) the estimate is the observation, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fleet_env.vehicle import curvature, wrap_angle
+
+#: process noise per 0.1 s step of the target's (cross-track position [m], heading [rad], yaw rate [rad/s]):
+#: about what its motion adds to a constant-arc prediction in one step
+PROCESS_STD = (0.02, 0.01, 0.005)
+ACCEL_STD = 0.1  # [m/s^2] the target's along-track acceleration, as white noise (small: a smooth speed estimate)
+#: [m] the least position noise the along-track filter assumes once any noise is configured: with exact
+#: positions its steady state differentiates them with a pole at -1 (a speed estimate that alternates)
+POSITION_FLOOR = 0.005
+
+
+def arc(x, y, theta, v, omega, t):
+    """A pose moving on at speed v and yaw rate omega for t seconds (an exact arc; a straight line when
+    omega t = 0): (x', y', theta')."""
+    half = 0.5 * omega * t
+    chord = v * t * np.sinc(half / math.pi)  # 2 (v / omega) sin(omega t / 2), and v t at omega = 0
+    return x + chord * np.cos(theta + half), y + chord * np.sin(theta + half), theta + 2.0 * half
+
+
+def kalman_gain(process_std: float, measurement_std: float) -> float:
+    """The steady-state gain of a scalar random walk (process variance q per step) observed with noise
+    variance r: P = (q + sqrt(q^2 + 4 q r)) / 2 before the update, K = P / (P + r); 1 when r = 0."""
+    q, r = process_std**2, measurement_std**2
+    if r == 0.0:
+        return 1.0
+    p = 0.5 * (q + math.sqrt(q * q + 4.0 * q * r))
+    return p / (p + r)
+
+
+def along_track_gain(accel_std: float, position_std: float, speed_std: float, dt: float) -> np.ndarray:
+    """The steady-state Kalman gain (2, 2) of (s, v) with s' = v, white acceleration ``accel_std``, both
+    measured (noise ``position_std``, ``speed_std``), step ``dt``: the identity when neither is noisy."""
+    if position_std == 0.0 and speed_std == 0.0:
+        return np.eye(2)
+    F = np.array([[1.0, dt], [0.0, 1.0]])
+    G = np.array([[0.5 * dt * dt], [dt]])
+    Q, R = accel_std**2 * (G @ G.T), np.diag([position_std**2, speed_std**2])
+    P = np.eye(2)
+    for _ in range(2000):  # the Riccati recursion to its fixed point
+        prior = F @ P @ F.T + Q
+        K = prior @ np.linalg.inv(prior + R)
+        P = (np.eye(2) - K) @ prior
+    return K
+
+
+class TargetEstimator:
+    """Estimates for ``n_rows`` followers (rows of a flattened (copy, follower) batch) on a link with the
+    conditions ``cond`` (:class:`fleet_env.conditions.ConditionsConfig`), step ``dt`` [s], vehicles of
+    wheelbase ``wheelbase`` [m] and least turning radius ``r_c_min`` [m]."""
+
+    def __init__(self, n_rows: int, cond, dt: float, wheelbase: float, r_c_min: float):
+        self.dt, self.wheelbase = float(dt), float(wheelbase)
+        position = math.hypot(cond.broadcast_position_std, cond.localisation_position_std)
+        heading = math.hypot(cond.broadcast_heading_std, cond.localisation_heading_std)
+        speed = cond.broadcast_speed_std
+        self.gains = tuple(kalman_gain(q, r) for q, r in zip(PROCESS_STD, (position, heading, speed / r_c_min)))
+        self.along = along_track_gain(ACCEL_STD, max(position, POSITION_FLOOR) if position or speed else 0.0, speed, self.dt)
+        self.exact = all(k == 1.0 for k in self.gains) and bool(np.all(self.along == np.eye(2)))  # no noise
+        self.ideal = self.exact and cond.latency_steps == 0 and cond.packet_loss == 0.0
+        self.state = np.full((int(n_rows), 5), np.nan)  # x, y, theta (own frame), v, omega; NaN: none yet
+
+    def reset(self, rows=None) -> None:
+        """Forget the estimates of ``rows`` (default all)."""
+        self.state[slice(None) if rows is None else np.asarray(rows)] = np.nan
+
+    def estimate(self, rows, e_x, e_y, e_theta, v_t, omega_t, age, own_v, own_gamma):
+        """The target now (e_x, e_y, e_theta, v_T, omega_T), arrays (n,), for the followers ``rows`` (n,)
+        that observe the broadcast (e_x .. omega_T, ``age`` [s]) after driving (own_v, own_gamma) for the
+        last step."""
+        if self.ideal:
+            return e_x, e_y, e_theta, v_t, omega_t
+        px, py, pth = arc(e_x, e_y, e_theta, v_t, omega_t, age)  # the broadcast's target, now
+        z = np.stack([px, py, pth, v_t, omega_t], axis=-1)
+        if self.exact:
+            return z[:, 0], z[:, 1], z[:, 2], z[:, 3], z[:, 4]
+        rows = np.asarray(rows)
+        old = self.state[rows]
+        fresh = np.isnan(old[:, 0])
+        # the last estimate one step on (the target along its arc), in the frame the follower has moved to
+        tx, ty, tth = arc(old[:, 0], old[:, 1], old[:, 2], old[:, 3], old[:, 4], self.dt)
+        mx, my, mth = arc(0.0, 0.0, 0.0, own_v, own_v * curvature(own_gamma, self.wheelbase), self.dt)
+        c, s = np.cos(mth), np.sin(mth)
+        dx, dy = tx - mx, ty - my
+        pred = np.stack([c * dx + s * dy, -s * dx + c * dy, tth - mth, old[:, 3], old[:, 4]], axis=-1)
+        d = z - pred
+        d[:, 2] = wrap_angle(d[:, 2])
+        ch, sh = np.cos(pred[:, 2]), np.sin(pred[:, 2])
+        along, across = ch * d[:, 0] + sh * d[:, 1], -sh * d[:, 0] + ch * d[:, 1]
+        K = self.along
+        ds, dv = K[0, 0] * along + K[0, 1] * d[:, 3], K[1, 0] * along + K[1, 1] * d[:, 3]
+        dc = self.gains[0] * across
+        est = pred + np.stack([ch * ds - sh * dc, sh * ds + ch * dc, self.gains[1] * d[:, 2], dv, self.gains[2] * d[:, 4]], axis=-1)
+        est = np.where(fresh[:, None], z, est)
+        est[:, 2] = wrap_angle(est[:, 2])
+        self.state[rows] = est
+        return est[:, 0], est[:, 1], est[:, 2], est[:, 3], est[:, 4]
