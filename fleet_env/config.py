@@ -101,7 +101,8 @@ class ObservationConfig:
 
     Attributes:
         lidar: the range sensor.
-        k_nearest: how many nearest other vehicles (leader included) are observed.
+        k_nearest: how many nearest other vehicles (leader included) are observed (default 6: every other
+            vehicle of the largest fleet, so the lidar expert can tell every vehicle from an obstacle).
         max_error: bound on |e_x|, |e_y| [m] (values are clipped to it).
         max_vehicle_distance: bound on the observed relative positions [m]; missing neighbours read as
             (max_vehicle_distance, 0) with zero velocity.
@@ -111,7 +112,7 @@ class ObservationConfig:
     """
 
     lidar: LidarConfig = section(LidarConfig, lambda: LidarConfig(n_beams=16, max_range=10.0))
-    k_nearest: int = declared(2, int, 0, 32)
+    k_nearest: int = declared(6, int, 0, 32)
     max_error: float = declared(20.0, float, 1e-3, 1e3, unit="m")
     max_vehicle_distance: float = declared(20.0, float, 1e-3, 1e3, unit="m")
     preview_times: tuple[float, ...] = declared((1.5, 3.0, 4.5, 6.0), tuple, item=Bound(float, 0.0, 60.0, open_low=True, unit="s"),

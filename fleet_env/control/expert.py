@@ -16,9 +16,11 @@ Everything is computed in each follower's own frame from its observation:
   (:class:`fleet_env.control.limit_cycle.AvoidanceSelector`);
 * obstacles: ``"oracle"`` reads the true enclosing ellipses from ``infos[agent]["obstacle_ellipses"]`` (the
   first ``n_obstacles`` rows);
-  ``"lidar"`` uses only the observation: it clusters the scan, drops the points on the observed
-  neighbours, and fits ellipses (SPEC 6's substitute). Its avoidance memory is carried between steps by
-  dead reckoning with the follower's own (v, gamma) and the shared kinematics (:func:`fleet_env.vehicle.arc_pose`).
+  ``"lidar"`` uses only the observation: it remembers the scan's hit points for a short while, drops the
+  points on the observed neighbours, clusters them and fits ellipses (SPEC 6's substitute;
+  :class:`fleet_env.control.perception.ScanMemory`). Its memory (points and avoidance) is carried between
+  steps by dead reckoning with the follower's own (v, gamma) and the shared kinematics
+  (:func:`fleet_env.vehicle.arc_pose`).
 """
 
 from __future__ import annotations
@@ -30,12 +32,17 @@ import numpy as np
 from fleet_env import unwrap
 from fleet_env import vehicle as vm
 from fleet_env.actions import to_actions
-from fleet_env.control.ellipses import ellipses_from_scan, inflate
+from fleet_env.control.ellipses import inflate
 from fleet_env.control.estimator import TargetEstimator
 from fleet_env.control.limit_cycle import AvoidanceSelector, avoidance_command
 from fleet_env.control.lyapunov import errors_from_frame, lyapunov_control
+from fleet_env.control.perception import ScanMemory
 
 _MATCH_RADIUS = 1.5  # [m] a lidar ellipse within this of a remembered one is the same obstacle
+#: yielding to a vehicle ahead: one within YIELD_CONE of the heading whose closest approach in the next
+#: YIELD_HORIZON seconds (constant relative velocity) is under YIELD_SAFE metres is a danger; the speed
+#: command is then scaled by (d - YIELD_STOP) / (YIELD_SLOW - YIELD_STOP), clipped to [0, 1], d its distance
+YIELD_CONE, YIELD_HORIZON, YIELD_SAFE, YIELD_STOP, YIELD_SLOW = math.radians(75.0), 2.0, 2.2, 1.8, 3.0
 
 
 class ExpertPolicy:
@@ -70,11 +77,13 @@ class ExpertPolicy:
             self.selector = AvoidanceSelector(self.lc, self.n_copies * n)  # row c * N + i: copy c's follower i
             self.estimator = TargetEstimator(self.n_copies * n, self.env.config.conditions, self.env.dt, self.params.wheelbase, self.params.r_c_min)
             self._tracks, self._next_id = {}, {}
+            self._memory = ScanMemory(self.bearings, self.lidar_cfg.max_range, self.env.dt, self.params)
         else:
             self.selector.reset([c * n + i for c, i in keys])
             self.estimator.reset([c * n + i for c, i in keys])
         for key in keys:
             self._tracks[key] = []
+            self._memory.forget(key)
             self._next_id[key] = 0
 
     def _split(self, obs: np.ndarray):
@@ -136,6 +145,7 @@ class ExpertPolicy:
             va, ga = avoidance_command(around[avoid], origin[avoid], v[avoid], m[avoid], self.lc, self.params)
             v, gamma = np.array(v, dtype=float), np.array(gamma, dtype=float)
             v[avoid], gamma[avoid] = va, ga
+        v = v * yield_factor(flat[:, self.layout["neighbours"]].astype(float).reshape(k * n, -1, 4))
         return to_actions(v, gamma, self.params).reshape(k, n, 2)
 
     def _inflated(self, ellipses: np.ndarray, margin: float) -> np.ndarray:
@@ -157,22 +167,11 @@ class ExpertPolicy:
         return out
 
     def _lidar_obstacles(self, agent, obs_row: np.ndarray, v: float, gamma: float):
-        """Ellipses (vehicle frame) fitted to this step's scan, with ids matched to the previous step's."""
+        """Ellipses (vehicle frame) fitted to the remembered scans, with ids matched to the previous step's."""
         L = self.layout
         ranges = obs_row[L["lidar"]].astype(float)
         nb = obs_row[L["neighbours"]].astype(float).reshape(-1, 4)[:, :2]
-        # the scan and the neighbours are relative to the footprint centre; ellipses move to the rear-axle frame
-        off = self.params.center_offset
-        exclude = nb
-        ell = ellipses_from_scan(
-            ranges,
-            self.bearings,
-            self.lidar_cfg.max_range,
-            full_circle=self.lidar_cfg.fov >= 2 * math.pi - 1e-9,
-            exclude=exclude,
-            exclude_radius=self.params.enclosing_radius + 0.3,
-        )
-        ell[:, 0] += off
+        ell = self._memory.update(agent, ranges, nb, v, gamma)  # (the rear-axle frame)
         # dead reckoning: where the remembered obstacles are in this step's frame
         dt = self.env.dt
         x, y, th = vm.arc_pose(0.0, 0.0, 0.0, vm.curvature(gamma, self.params.wheelbase), v * dt)
@@ -191,6 +190,20 @@ class ExpertPolicy:
                 self._next_id[agent] += 1
         self._tracks[agent] = [(tid, e[:2].copy()) for tid, e in zip(ids, ell)]
         return ell, ids
+
+
+def yield_factor(neighbours: np.ndarray) -> np.ndarray:
+    """The share (n,) of its speed command a follower keeps for the observed vehicles ``neighbours``
+    (n, K, 4) rows (dx, dy, dvx, dvy) in its frame (the module's ``YIELD_*``): a follower whose detour or
+    lag brings it onto a vehicle ahead gives way (the paper keeps vehicles apart through their targets, which
+    a follower off its target no longer guarantees). 1 in formation: no vehicle closes in on another."""
+    d, dv = neighbours[..., 0] + 1j * neighbours[..., 1], neighbours[..., 2] + 1j * neighbours[..., 3]
+    ahead = (neighbours[..., 0] > 0.0) & (np.abs(np.angle(d)) <= YIELD_CONE)
+    speed2 = np.abs(dv) ** 2
+    t = np.clip(-np.real(d * dv.conjugate()) / np.where(speed2 > 0.0, speed2, 1.0), 0.0, YIELD_HORIZON)
+    danger = ahead & (np.abs(d + dv * t) < YIELD_SAFE)
+    share = np.clip((np.abs(d) - YIELD_STOP) / (YIELD_SLOW - YIELD_STOP), 0.0, 1.0)
+    return np.where(danger, share, 1.0).min(axis=1) if neighbours.shape[1] else np.ones(len(neighbours))
 
 
 def _padded(ellipses: np.ndarray, counts) -> np.ndarray:
