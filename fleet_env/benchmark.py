@@ -35,7 +35,8 @@ from fleet_env.metrics import json_ready
 from fleet_env.seeds import BENCHMARK_SEED_BASE, EVAL_SEEDS, TRAIN_SEEDS  # noqa: F401  (part of this module's API)
 from fleet_env.suites import CONDITIONS, SUITES, Cell  # noqa: F401  (part of this module's API)
 
-METRICS = ("mean_tracking_error", "max_tracking_error", "min_vehicle_distance", "collision_free", "smoothness", "saturation", "route_completion")
+METRICS = ("mean_tracking_error", "max_tracking_error", "min_vehicle_distance", "collision_free", "smoothness", "saturation", "route_completion",
+           "target_curvature", "target_speed")
 
 
 def run_episodes(policy: str, cell: Cell, condition: str, episodes: list[int]) -> list[dict]:
@@ -219,6 +220,12 @@ def summary_markdown(result: dict) -> str:
             mean = float(np.mean(ratios)) if not any(math.isnan(r) for r in ratios) else math.nan
             lines.append(f"| {p} | " + " | ".join(_fmt(r, ".2f") + ("" if math.isnan(r) else "x") for r in ratios)
                          + f" | {_fmt(mean)}{'' if math.isnan(mean) else 'x'} |")
+    eps = result.get("episodes", [])
+    if eps and "target_curvature" in eps[0]:
+        curv, speed = max(e["target_curvature"] for e in eps), max(e["target_speed"] for e in eps)
+        lines += ["", f"Targets attainable over all {len(eps)} episodes (eq. (21)-(22), the leader's limits with their steering margin): "
+                  f"the largest r_c_min |omega_T| / v_T of any target with v_T >= 0.1 m/s is {curv:.3f} (bound 1: "
+                  f"{'holds' if curv <= 1.01 else 'FAILS'}), the largest v_T / v_max {speed:.3f} (bound 1: {'holds' if speed <= 1.0 else 'FAILS'})."]
     return "\n".join(lines) + "\n"
 
 

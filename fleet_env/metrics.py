@@ -23,6 +23,8 @@ Use::
 | fleet: steps | steps recorded |
 | fleet: leader_contact | the episode ended before its horizon with no follower in a contact: on the leader's |
 | fleet: collision_free | no follower contact and no leader contact |
+| fleet: target_curvature | eq. (22)'s ratio: the largest r_c_min \|omega_T\| / v_T of any target with v_T >= 0.1 m/s (<= 1: attainable) |
+| fleet: target_speed | eq. (21)'s ratio: the largest v_T / v_max of any target (<= 1: attainable) |
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ class EpisodeRecorder:
         self.reconfiguring: list[bool] = []  # per recorded step
         self.progress = 0.0
         self.steps = 0
+        self.curvature, self.speed = 0.0, 0.0  # the targets' largest r_c_min |omega_T| / v_T and v_T so far
         if infos:
             self.formations.append(next(iter(infos.values()))["formation"])
 
@@ -57,6 +60,10 @@ class EpisodeRecorder:
             row["coll"].append(bool(info["collision"]))
             row["cmd"].append(np.asarray(info["command"], dtype=float))
             row["rew"].append(0.0 if rewards is None else float(rewards.get(agent, 0.0)))
+            v, omega = (float(x) for x in info["target_velocity"])
+            self.speed = max(self.speed, abs(v))
+            if abs(v) >= 0.1:
+                self.curvature = max(self.curvature, abs(omega) / abs(v))
         if infos:
             fleet = next(iter(infos.values()))  # the fleet's entries are the same in every agent's info
             self.formations.append(fleet["formation"])
@@ -119,6 +126,8 @@ class EpisodeRecorder:
             "saturation": float(np.mean([f["saturation"] for f in followers.values()])) if followers else math.nan,
             "reconfigurations": recs,
             "route_completion": self.progress,
+            "target_curvature": self.curvature * p.r_c_min,
+            "target_speed": self.speed / p.v_max,
         }
         return {"followers": followers, "fleet": fleet}
 

@@ -43,7 +43,8 @@ def test_benchmark_seeds_are_disjoint_from_training_and_evaluation_seeds():
 
 def _episode(policy, err, free, route=1.0):
     return {"policy": policy, "scenario": "s", "condition": "ideal", "mean_tracking_error": err, "max_tracking_error": err,
-            "min_vehicle_distance": 3.0, "collision_free": free, "smoothness": 0.0, "saturation": 0.0, "route_completion": route}
+            "min_vehicle_distance": 3.0, "collision_free": free, "smoothness": 0.0, "saturation": 0.0, "route_completion": route,
+            "target_curvature": 0.9, "target_speed": 0.5}
 
 
 def test_tracking_error_is_taken_over_completed_episodes_only():
@@ -111,3 +112,12 @@ def test_the_stress_suite_builds_what_it_says():
     headings = [w.theta for w in env.scenario.route]
     assert len(headings) >= 5 and all(abs(b - a) > 1e-6 for a, b in zip(headings, headings[1:]))
     assert all(abs(math.remainder(b - a, 2 * math.pi)) <= math.pi / 3 + 1e-9 for a, b in zip(headings, headings[1:]))
+
+
+def test_the_summary_states_whether_every_target_was_attainable():
+    """The suite-wide claim of eq. (21)-(22): the worst episode's ratios, and FAILS when one exceeds 1."""
+    eps = [_episode("p", 0.1, True), dict(_episode("p", 0.1, True), target_curvature=0.95)]
+    md = bm.summary_markdown({"table": bm.aggregate(eps), "episodes": eps})
+    assert "is 0.950 (bound 1: holds)" in md and "v_T / v_max 0.500 (bound 1: holds)" in md
+    eps.append(dict(_episode("p", 0.1, True), target_curvature=1.3))
+    assert "is 1.300 (bound 1: FAILS)" in bm.summary_markdown({"table": bm.aggregate(eps), "episodes": eps})

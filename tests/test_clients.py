@@ -36,7 +36,7 @@ def test_record_writes_a_minari_dataset_that_train_bc_reads(tmp_path, monkeypatc
 
     assert main(["record", "--dataset-id", "fleet/paper-test-v0", "--episodes", "2", "--max-steps", "40"]) == 0
     data = load_minari("fleet/paper-test-v0")
-    assert data["obs"].shape == (80, 42) and data["actions"].shape == (80, 2)
+    assert data["obs"].shape == (80, 58) and data["actions"].shape == (80, 2)
     # the actions are the expert's for those observations
     from fleet_env.control.expert import ExpertPolicy
 

@@ -109,7 +109,7 @@ def test_the_committed_models_are_data():
         folder = fleet_env.__path__[0] + f"/../models/{name}"
         assert not [p for p in os.listdir(folder) if p.endswith((".pkl", ".zip"))]
         policy = LearnedPolicy(fleet_env.parallel_env("paper"), folder)
-        assert policy.meta["algo"] == name.split("_")[0] and policy.meta["env"]["observation_size"] == 42
+        assert policy.meta["algo"] == name.split("_")[0] and policy.meta["env"]["observation_size"] == 58
 
 
 def test_a_folder_that_is_not_a_run_is_not_written_without_overwrite(tmp_path, capsys):
@@ -260,7 +260,7 @@ def test_crafted_statistics_are_refused_by_the_converter(tmp_path, monkeypatch, 
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda m: m["normalizer"].update(mean=[0.0]), "normalizer.mean must list 42 numbers"),
+    (lambda m: m["normalizer"].update(mean=[0.0]), "normalizer.mean must list 58 numbers"),
     (lambda m: m["env"].update(name="another_env"), "not fleet_v3"),
     (lambda m: m["architecture"].update(net_arch={"pi": [6000, 6000], "vf": [64]}), "net_arch must be"),
     (lambda m: m["env"]["observation_layout"].update(lidar=[0, 3]), "observation_layout must cover"),

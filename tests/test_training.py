@@ -197,13 +197,13 @@ def test_a_learned_policy_names_an_observation_size_it_was_not_trained_for(bc_ru
     in words, at construction where the env is known, else at the first act()."""
     out, _ = bc_run
     wide = {"observation": {"lidar": {"n_beams": 32}}}
-    with pytest.raises(ValueError, match="takes observations of 42 values, the env gives 58"):
+    with pytest.raises(ValueError, match="takes observations of 58 values, the env gives 74"):
         make_policy(f"bc:{out}", fleet_env.parallel_env("paper", **wide))
-    with pytest.raises(ValueError, match="takes observations of 42 values, the env gives 58"):
+    with pytest.raises(ValueError, match="takes observations of 58 values, the env gives 74"):
         LearnedPolicy(fleet_env.vector_env(2, "paper", **wide), out)
     env = fleet_env.parallel_env("paper", **wide)
     obs, _ = env.reset(seed=0)
-    with pytest.raises(ValueError, match="the env gives 57"):
+    with pytest.raises(ValueError, match="the env gives 74"):
         LearnedPolicy(None, out).act(obs)
     assert set(LearnedPolicy(fleet_env.parallel_env("paper"), out).act(fleet_env.parallel_env("paper").reset(seed=0)[0])) == {"follower_0", "follower_1"}
 

@@ -136,7 +136,7 @@ def test_fewer_copies_than_parts_is_rejected():
 
 
 def test_a_mixture_with_different_observation_sizes_is_rejected():
-    with pytest.raises(ValueError, match=r"mixture parts 'paper' and 'random n_followers=2' have different observation sizes \(41 and 57\)"):
+    with pytest.raises(ValueError, match=r"mixture parts 'paper' and 'random n_followers=2' have different observation sizes \(58 and 74\)"):
         FleetVecEnv(2, ["paper", {"scenario": "random", "scenario_options": {"n_followers": 2}, "observation": {"lidar": {"n_beams": 32}}}])
     with pytest.raises(ValueError, match="mixture part 'papr': unknown scenario 'papr'"):
         FleetVecEnv(2, "paper,papr")
