@@ -5,8 +5,11 @@ Each follower holds the last broadcast it received: the target's pose, v_T and o
 ``broadcast_age`` seconds ago (the observation's last term), seen from where the follower believes it is now.
 :class:`TargetEstimator` turns that into an estimate of the target *now*:
 
-1. **Prediction**: the broadcast target moves on along its arc (v_T, omega_T constant) for its age
-   (:func:`arc`): a late or lost packet no longer makes the target jump back.
+1. **Prediction**: the broadcast target moves on along its arc for its age (:func:`arc`), its speed and yaw
+   rate changing at the rates the broadcasts received show (filtered, ``TREND_GAIN``; where the speed is
+   not noisy): a late or lost packet no longer makes the target jump back. The speed and yaw rate fed
+   forward to the control law move on only over the age beyond the link's latency (the lost packets), so
+   a steady delay does not amplify their changes.
 2. **Filter**: the estimate is carried from step to step (the target along its arc for one step, the
    follower's own motion from its applied (v, gamma) by dead reckoning), then corrected towards the
    prediction with the steady-state gains of Kalman filters whose measurement noise is the link's configured
@@ -31,6 +34,8 @@ from fleet_env.vehicle import curvature, wrap_angle
 #: about what its motion adds to a constant-arc prediction in one step
 PROCESS_STD = (0.02, 0.01, 0.005)
 ACCEL_STD = 0.1  # [m/s^2] the target's along-track acceleration, as white noise (small: a smooth speed estimate)
+#: the filter on the broadcasts' speed and yaw-rate changes: the share of a new difference taken per broadcast
+TREND_GAIN = 0.3
 #: [m] the least position noise the along-track filter assumes once any noise is configured: with exact
 #: positions its steady state differentiates them with a pole at -1 (a speed estimate that alternates)
 POSITION_FLOOR = 0.005
@@ -84,11 +89,33 @@ class TargetEstimator:
         self.along = along_track_gain(ACCEL_STD, max(position, POSITION_FLOOR) if position or speed else 0.0, speed, self.dt)
         self.exact = all(k == 1.0 for k in self.gains) and bool(np.all(self.along == np.eye(2)))  # no noise
         self.ideal = self.exact and cond.latency_steps == 0 and cond.packet_loss == 0.0
+        self.trend = speed == 0.0  # the broadcasts' speed and yaw-rate changes are believed
+        self.latency = cond.latency_steps * self.dt
         self.state = np.full((int(n_rows), 5), np.nan)  # x, y, theta (own frame), v, omega; NaN: none yet
+        # per row: its clock [s], the last broadcast's send time, v_T, omega_T, and their rates of change
+        self.clock = np.zeros(int(n_rows))
+        self.last = np.full((int(n_rows), 5), np.nan)
 
     def reset(self, rows=None) -> None:
         """Forget the estimates of ``rows`` (default all)."""
-        self.state[slice(None) if rows is None else np.asarray(rows)] = np.nan
+        sel = slice(None) if rows is None else np.asarray(rows)
+        self.state[sel], self.last[sel], self.clock[sel] = np.nan, np.nan, 0.0
+
+    def _rates(self, rows, v_t, omega_t, age):
+        """The rates of change (n,) of v_T and omega_T, from the last two broadcasts received (0 until two)."""
+        self.clock[rows] += self.dt
+        sent = self.clock[rows] - age
+        last = self.last[rows]
+        new = ~(np.abs(sent - last[:, 0]) < 0.5 * self.dt)  # (NaN: the first one)
+        span = sent - last[:, 0]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dv, dw = (v_t - last[:, 1]) / span, (omega_t - last[:, 2]) / span
+        first = np.isnan(last[:, 0])
+        before = np.nan_to_num(last[:, 3:5])
+        fresh = before + TREND_GAIN * (np.stack([dv, dw], axis=-1) - before)  # (a first-order filter per broadcast)
+        rates = np.where((new & ~first)[:, None], fresh, before)
+        self.last[rows] = np.where(new[:, None], np.column_stack([sent, v_t, omega_t, rates]), np.column_stack([last[:, :3], rates]))
+        return rates[:, 0], rates[:, 1]
 
     def estimate(self, rows, e_x, e_y, e_theta, v_t, omega_t, age, own_v, own_gamma):
         """The target now (e_x, e_y, e_theta, v_T, omega_T), arrays (n,), for the followers ``rows`` (n,)
@@ -96,11 +123,21 @@ class TargetEstimator:
         last step."""
         if self.ideal:
             return e_x, e_y, e_theta, v_t, omega_t
-        px, py, pth = arc(e_x, e_y, e_theta, v_t, omega_t, age)  # the broadcast's target, now
-        z = np.stack([px, py, pth, v_t, omega_t], axis=-1)
+        rows = np.asarray(rows)
+        if self.trend:  # the speed and yaw rate moving on at their last rates over the age
+            a_v, a_w = self._rates(rows, v_t, omega_t, age)
+            v_now, w_now = v_t + a_v * age, omega_t + a_w * age
+            px, py, pth = arc(e_x, e_y, e_theta, 0.5 * (v_t + v_now), 0.5 * (omega_t + w_now), age)
+            # the feed-forward moves on only over what lost packets add to the link's latency: a steady
+            # delay keeps it smooth (a trend over the whole latency would amplify every change of rate)
+            late = np.maximum(age - self.latency, 0.0)
+            v_now, w_now = v_t + a_v * late, omega_t + a_w * late
+        else:
+            v_now, w_now = v_t, omega_t
+            px, py, pth = arc(e_x, e_y, e_theta, v_t, omega_t, age)  # the broadcast's target, now
+        z = np.stack([px, py, pth, v_now, w_now], axis=-1)
         if self.exact:
             return z[:, 0], z[:, 1], z[:, 2], z[:, 3], z[:, 4]
-        rows = np.asarray(rows)
         old = self.state[rows]
         fresh = np.isnan(old[:, 0])
         # the last estimate one step on (the target along its arc), in the frame the follower has moved to

@@ -22,7 +22,7 @@ from fleet_env import vehicle as vm
 from fleet_env.control.ellipses import fit_ellipse, scan_points
 
 MEMORY_S = 2.0  # [s] how long a hit point is remembered
-PRIOR_RADIUS = 0.25  # [m] the disc behind each hit point that a fitted obstacle contains
+PRIOR_RADIUS = 0.1  # [m] the disc behind each hit point that a fitted obstacle contains
 GAP = 1.0  # [m] points closer than this belong to one obstacle
 _DISC = np.exp(1j * np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False))
 

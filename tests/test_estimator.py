@@ -1,0 +1,155 @@
+"""The expert's target estimate over a lossy, late, noisy link (fleet_env.control.estimator), its lidar memory
+(fleet_env.control.perception) and its yielding to vehicles ahead."""
+
+import math
+
+import numpy as np
+import pytest
+
+import fleet_env
+from baselines.expert import ExpertPolicy
+from fleet_env.actions import to_commands
+from fleet_env.conditions import ConditionsConfig
+from fleet_env.control.estimator import TargetEstimator, along_track_gain, arc, kalman_gain
+from fleet_env.control.expert import yield_factor
+from fleet_env.control.perception import MEMORY_S, PRIOR_RADIUS, ScanMemory
+from fleet_env.vehicle import VehicleParams
+
+P = VehicleParams()
+
+
+def test_arc_is_the_circle_and_the_line():
+    x, y, th = arc(1.0, 2.0, 0.3, 2.0, 0.5, 1.5)  # radius 4 about (1, 2) + 4 (-sin 0.3, cos 0.3)
+    cx, cy = 1.0 - 4.0 * math.sin(0.3), 2.0 + 4.0 * math.cos(0.3)
+    assert th == pytest.approx(0.3 + 0.75)
+    assert (x, y) == pytest.approx((cx + 4.0 * math.sin(th), cy - 4.0 * math.cos(th)))
+    assert arc(1.0, 2.0, 0.3, 2.0, 0.0, 1.5) == pytest.approx((1.0 + 3.0 * math.cos(0.3), 2.0 + 3.0 * math.sin(0.3), 0.3))
+
+
+def test_the_gains_are_the_kalman_filters_fixed_points():
+    assert kalman_gain(0.1, 0.0) == 1.0
+    assert kalman_gain(1.0, 1.0) == pytest.approx((math.sqrt(5.0) - 1.0) / 2.0)  # P = golden ratio, K = P / (P + 1)
+    np.testing.assert_array_equal(along_track_gain(0.5, 0.0, 0.0, 0.1), np.eye(2))
+    dt, q, r = 0.1, 0.3, (0.05, 0.2)
+    K = along_track_gain(q, *r, dt)
+    F, G = np.array([[1.0, dt], [0.0, 1.0]]), np.array([[dt * dt / 2], [dt]])
+    Q, R = q * q * G @ G.T, np.diag(np.square(r))
+    # the prior P- = F P F' + Q with P = (I - K) P-, and K = P- (P- + R)^-1: solve for P- from K and check
+    prior = np.linalg.solve(np.eye(2) - K, np.eye(2)) @ K @ R  # K (P- + R) = P-  =>  P- = (I - K)^-1 K R
+    np.testing.assert_allclose(F @ ((np.eye(2) - K) @ prior) @ F.T + Q, prior, rtol=1e-6, atol=1e-12)
+
+
+def _estimator(**cond):
+    return TargetEstimator(1, ConditionsConfig(**cond), 0.1, P.wheelbase, P.r_c_min)
+
+
+def test_on_the_ideal_link_the_estimate_is_the_observation_itself():
+    est = _estimator()
+    a = [np.array([0.3]), np.array([-0.1]), np.array([0.05]), np.array([1.0]), np.array([0.1])]
+    out = est.estimate([0], *a, np.array([0.0]), np.array([1.0]), np.array([0.0]))
+    assert all(o is x for o, x in zip(out, a))
+
+
+def test_a_late_broadcast_is_predicted_along_its_arc():
+    """Latency alone: the target 0.3 s ago, on a constant arc, predicted to now exactly."""
+    est = _estimator(latency_steps=3)
+    then = (np.array([0.0]), np.array([0.0]), np.array([0.2]))
+    now = arc(*then, 1.2, 0.3, 0.3)
+    got = est.estimate([0], *then, np.array([1.2]), np.array([0.3]), np.array([0.3]), np.array([0.0]), np.array([0.0]))
+    np.testing.assert_allclose(np.concatenate(got[:3]), np.concatenate(now), atol=1e-12)
+
+
+def test_the_filter_smooths_a_noisy_speed_without_bias():
+    """A target ahead at a steady 1 m/s, the follower beside it at the same speed (the target stays put in
+    its frame), broadcast speed noise 0.2 m/s: the estimated speed is within 0.05 m/s of the truth after the
+    filter settles, its spread under a quarter of the noise, its mean within 0.01 m/s."""
+    est = _estimator(broadcast_speed_std=0.2)
+    rng = np.random.default_rng(0)
+    speeds = []
+    for k in range(600):
+        v = 1.0 + rng.normal(0.0, 0.2)
+        out = est.estimate([0], np.array([2.0]), np.array([0.0]), np.array([0.0]), np.array([v]), np.array([0.0]),
+                           np.array([0.0]), np.array([1.0]), np.array([0.0]))
+        speeds.append(float(out[3][0]))
+    s = np.array(speeds[100:])
+    assert abs(s.mean() - 1.0) < 0.01 and s.std() < 0.05 and np.abs(s - 1.0).max() < 0.15
+
+
+@pytest.mark.parametrize("condition", [{"packet_loss": 0.2}, {"broadcast_speed_std": 0.2}, {"localisation_position_std": 0.1}])
+def test_a_lossy_or_noisy_link_barely_moves_the_experts_speed_commands(condition):
+    """On paper the expert's speed command moves by more than 0.05 m/s in a step about as often as on the
+    ideal link (within 10 steps), while the leader drives its route."""
+
+    def big_steps(cond):
+        env = fleet_env.parallel_env("paper", conditions=cond)
+        expert = ExpertPolicy(env)
+        obs, infos = env.reset(seed=0)
+        commands = []
+        while env.agents and not infos["follower_0"]["leader_done"]:
+            actions = expert.act(obs, infos)
+            commands.append(to_commands(np.stack([actions[a] for a in env.possible_agents]), env.params)[0])
+            obs, _, _, _, infos = env.step(actions)
+        return int(np.sum(np.abs(np.diff(np.asarray(commands), axis=0)) > 0.05))
+
+    assert big_steps(condition) <= big_steps({}) + 10
+
+
+def test_a_box_seen_a_point_at_a_time_is_remembered_and_given_depth():
+    """A box face 4 m ahead, hit by one beam a step at three places across it (the follower at rest): one
+    obstacle contains every hit and lies behind the face; after MEMORY_S without a hit it is gone."""
+    bearings = np.linspace(-math.pi, math.pi, 64, endpoint=False)
+    mem = ScanMemory(bearings, 10.0, 0.1, P)
+    ahead = int(np.argmin(np.abs(bearings)))
+    hits = []
+    for j in (ahead - 1, ahead, ahead + 1):
+        ranges = np.full(64, 10.0)
+        ranges[j] = 4.0 / math.cos(bearings[j])  # the face x = 4 m (from the footprint centre)
+        hits.append((4.0 + P.center_offset, 4.0 * math.tan(bearings[j])))
+        ell = mem.update("f", ranges, np.zeros((0, 2)), 0.0, 0.0)
+    assert len(ell) == 1
+    cx, cy, a, b, om = ell[0]
+    for x, y in hits:
+        u = (x - cx) * math.cos(om) + (y - cy) * math.sin(om)
+        w = -(x - cx) * math.sin(om) + (y - cy) * math.cos(om)
+        assert (u / a) ** 2 + (w / b) ** 2 <= 1.0 + 1e-9
+    assert cx > 4.0 + P.center_offset + 0.5 * PRIOR_RADIUS  # its centre behind the face
+    for _ in range(int(MEMORY_S / 0.1) + 1):
+        ell = mem.update("f", np.full(64, 10.0), np.zeros((0, 2)), 0.0, 0.0)
+    assert len(ell) == 0
+
+
+def test_the_points_of_observed_vehicles_are_not_obstacles():
+    bearings = np.linspace(-math.pi, math.pi, 16, endpoint=False)
+    mem = ScanMemory(bearings, 10.0, 0.1, P)
+    ranges = np.full(16, 10.0)
+    ranges[int(np.argmin(np.abs(bearings)))] = 4.0
+    assert len(mem.update("f", ranges, np.array([[4.5, 0.0]]), 0.0, 0.0)) == 0
+    assert len(mem.update("g", ranges, np.zeros((0, 2)), 0.0, 0.0)) == 1
+
+
+def test_a_follower_gives_way_to_a_vehicle_it_closes_in_on_ahead_only():
+    missing = [20.0, 0.0, 0.0, 0.0]
+    closing = [2.4, 0.5, -0.8, 0.0]  # ahead, 2.45 m, approaching at 0.8 m/s
+    beside = [0.0, 2.5, 0.0, 0.0]  # in formation beside: no relative motion
+    behind = [-2.4, 0.0, 0.8, 0.0]  # a vehicle closing in from behind: its business
+    steady = [3.0, 0.0, 0.0, 0.0]  # 3 m ahead, holding its distance
+    got = yield_factor(np.array([[closing, missing], [beside, missing], [behind, missing], [steady, missing]]))
+    assert got[0] == pytest.approx((math.hypot(2.4, 0.5) - 1.8) / 1.2) and list(got[1:]) == [1.0, 1.0, 1.0]
+
+
+def test_over_lost_packets_the_speed_moves_on_at_the_broadcasts_rate():
+    """Packet loss alone, a target braking at 1 m/s^2: broadcasts at 1.0 and 0.9 m/s (one step apart), then
+    two lost: the speed fed forward is 0.9 - 0.2 * TREND_GAIN-filtered rate, not the stale 0.9; with
+    latency alone (the age always the latency) the broadcast's own speed is fed forward."""
+    from fleet_env.control.estimator import TREND_GAIN
+
+    est = _estimator(packet_loss=0.2)
+    zero, one = np.array([0.0]), np.array([1.0])
+    for v, age in ((1.0, 0.0), (0.9, 0.0), (0.9, 0.1), (0.9, 0.2)):
+        out = est.estimate([0], np.array([2.0]), zero, zero, np.array([v]), zero, np.array([age]), one, zero)
+    rate = TREND_GAIN * (0.9 - 1.0) / 0.1
+    assert out[3][0] == pytest.approx(0.9 + rate * 0.2)
+    late = _estimator(latency_steps=3)
+    for v in (1.0, 0.9, 0.8):
+        out = late.estimate([0], np.array([2.0]), zero, zero, np.array([v]), zero, np.array([0.3]), one, zero)
+    assert out[3][0] == pytest.approx(0.8)
