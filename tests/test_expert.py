@@ -29,6 +29,15 @@ def paper_oracle():
     return env, rec, actions
 
 
+def test_the_steering_margin_keeps_the_expert_off_its_steering_lock_on_paper(paper_oracle):
+    """With the leader's limits for 1.15 r_c_min the inner follower's target turns at 3.25 m, so no follower
+    needs its 30 deg lock (with the paper's own bound follower 2 sat there twice for ~3 s): at most 1 % of
+    the steps at full steering or full speed."""
+    _, rec, _ = paper_oracle
+    for f in rec.summary()["followers"].values():
+        assert f["saturation"] <= 0.01
+
+
 def test_paper_expert_is_collision_free_and_keeps_its_distance(paper_oracle):
     env, rec, _ = paper_oracle
     fleet = rec.summary()["fleet"]
