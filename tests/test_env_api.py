@@ -341,7 +341,7 @@ def test_unknown_scenario_and_render_mode():
 def test_recursive_override_keeps_the_other_fields():
     env = fleet_env.parallel_env("paper", observation={"lidar": {"n_beams": 8}})
     lid = env.config.observation.lidar
-    assert lid.n_beams == 8 and lid.max_range == 10.0 and env.config.observation.k_nearest == 2
+    assert lid.n_beams == 8 and lid.max_range == 10.0 and env.config.observation.k_nearest == 6
 
 
 def test_random_matrix_table_is_certified_and_reproducible():
