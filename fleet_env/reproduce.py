@@ -68,13 +68,18 @@ def run_paper(max_steps: int | None = None, seed: int = 0) -> dict:
             rows["command"].append(np.stack(to_commands(np.stack([actions[a] for a in env.agents]), env.params), axis=-1))
             return actions
 
-    # a contact of any vehicle, the leader's too (the followers' infos carry only their own)
-    run_episode(env, _Recording(), seed, lambda actions, out: record(out[4], bool(env.engine.hit[0].any())))
+    run_episode(env, _Recording(), seed, lambda actions, out: record(out[4], any_contact(env)))
     series = {k: np.asarray(v) for k, v in rows.items()}
     series["t"] = np.arange(len(series["pose"])) * env.dt
     series["events"] = [dict(e) for e in env.leader.events]
     series["env"] = env
     return series
+
+
+def any_contact(env) -> bool:
+    """A contact of any vehicle of the single env ``env`` in its last step, the leader's too (the
+    followers' infos carry only their own)."""
+    return bool(env.engine.hit[0].any())
 
 
 def _distances(pose: np.ndarray, params) -> tuple[np.ndarray, list[tuple[int, int]]]:
