@@ -36,7 +36,7 @@ from fleet_env.control.ellipses import inflate
 from fleet_env.control.estimator import TargetEstimator
 from fleet_env.control.limit_cycle import AvoidanceSelector, avoidance_command
 from fleet_env.control.lyapunov import errors_from_frame, lyapunov_control
-from fleet_env.control.perception import ScanMemory
+from fleet_env.control.perception import ScanMemory, moved_frame
 
 _MATCH_RADIUS = 1.5  # [m] a lidar ellipse within this of a remembered one is the same obstacle
 #: yielding to a vehicle ahead: one within YIELD_CONE of the heading whose closest approach in the next
@@ -173,13 +173,9 @@ class ExpertPolicy:
         nb = obs_row[L["neighbours"]].astype(float).reshape(-1, 4)[:, :2]
         ell = self._memory.update(agent, ranges, nb, v, gamma)  # (the rear-axle frame)
         # dead reckoning: where the remembered obstacles are in this step's frame
-        dt = self.env.dt
-        x, y, th = vm.arc_pose(0.0, 0.0, 0.0, vm.curvature(gamma, self.params.wheelbase), v * dt)
-        c, s = math.cos(float(th)), math.sin(float(th))
-        tracks = []
-        for tid, centre in self._tracks[agent]:
-            dx, dy = centre[0] - float(x), centre[1] - float(y)
-            tracks.append((tid, np.array([c * dx + s * dy, -s * dx + c * dy])))
+        known = self._tracks[agent]
+        moved = moved_frame(np.array([centre for _, centre in known]).reshape(-1, 2), v, gamma, self.env.dt, self.params)
+        tracks = [(tid, centre) for (tid, _), centre in zip(known, moved)]
         ids = []
         for e in ell:
             best = min(tracks, key=lambda t: np.hypot(*(t[1] - e[:2])), default=None)

@@ -27,6 +27,15 @@ GAP = 1.0  # [m] points closer than this belong to one obstacle
 _DISC = np.exp(1j * np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False))
 
 
+def moved_frame(points: np.ndarray, v: float, gamma: float, dt: float, params: vm.VehicleParams) -> np.ndarray:
+    """Points (M, 2) of the vehicle's frame of the last step, in its frame now, after it drove (v, gamma)
+    for ``dt`` [s] (dead reckoning with the shared kinematics, :func:`fleet_env.vehicle.arc_pose`)."""
+    x, y, th = vm.arc_pose(0.0, 0.0, 0.0, vm.curvature(gamma, params.wheelbase), v * dt)
+    c, s = math.cos(float(th)), math.sin(float(th))
+    dx, dy = points[:, 0] - float(x), points[:, 1] - float(y)
+    return np.column_stack([c * dx + s * dy, -s * dx + c * dy])
+
+
 class ScanMemory:
     """Each key's (a follower's) remembered hit points, in its rear-axle frame, and their ages [s]."""
 
@@ -47,10 +56,7 @@ class ScanMemory:
         nb = np.asarray(neighbours, dtype=float).reshape(-1, 2) + [off, 0.0]
         old, age = self.points.get(key, (np.zeros((0, 2)), np.zeros(0)))
         if len(old):  # the remembered points in this step's frame
-            x, y, th = vm.arc_pose(0.0, 0.0, 0.0, vm.curvature(gamma, self.params.wheelbase), v * self.dt)
-            c, s = math.cos(float(th)), math.sin(float(th))
-            dx, dy = old[:, 0] - float(x), old[:, 1] - float(y)
-            old = np.column_stack([c * dx + s * dy, -s * dx + c * dy])
+            old = moved_frame(old, v, gamma, self.dt, self.params)
             keep = age + self.dt <= MEMORY_S + 1e-9
             old, age = old[keep], age[keep] + self.dt
         pts, age = np.concatenate([old, pts]), np.concatenate([age, np.zeros(len(pts))])
