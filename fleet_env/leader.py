@@ -43,7 +43,7 @@ import numpy as np
 
 from fleet_env import vehicle as vm
 from fleet_env import formation as fm
-from fleet_env.formation.clock import TimeScale, schedule, step_scales
+from fleet_env.formation.clock import GOAL_AHEAD, TimeScale, schedule, step_scales
 from fleet_env.formation.limits import limits_for_offset, speed_bound
 from fleet_env.formation.targets import path_slopes
 from fleet_env.control.ellipses import inflate, scene_ellipses
@@ -333,8 +333,8 @@ class Leaders:
         sfrs = [p.sfr for p in plans]
         U = fm.unscaled_rates(sfrs)
         F = np.stack([r.formation for r in sfrs])
-        kappa, slope = path_slopes(self.store, rows, F[..., 0], U[..., 1] != 0.0)
-        step_scales([p.scale for p in plans], self.dt, U, np.stack([r.A for r in sfrs]), F[..., 1], kappa, slope, v)
+        kappa, slope, ahead = path_slopes(self.store, rows, F[..., 0], U[..., 1] != 0.0, GOAL_AHEAD)
+        step_scales([p.scale for p in plans], self.dt, U, np.stack([r.A for r in sfrs]), F[..., 1], kappa, slope, v, ahead)
         for r, p in zip(sfrs, plans):
             r.set_speed(p.scale.sigma, p.scale.rate)
         self.F[rows], self.rate[rows], self.accel[rows], self.goal[rows] = fm.motion_all(sfrs)

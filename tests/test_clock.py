@@ -156,3 +156,46 @@ def test_schedule_is_what_a_run_gives():
             settled = sfr.elapsed
     assert duration == pytest.approx(sfr.elapsed) and settle == pytest.approx(settled)
     assert duration < fm.time_to_reach(A, LINE - TRIANGLE, SC.sfr_tolerance, SC.dt) + 60.0
+
+
+def test_in_eq7s_tail_the_clock_never_runs_past_its_ceiling():
+    """Near the end of a change the unscaled rates are tiny, so the lam' that holds a target's curvature
+    there is huge: the state of a stress-suite episode (dense field, seed 1,000,027: 4 followers, the
+    leader on a turn) where the projection drove lam from 17 to 278 s/m. lam stays within
+    SIGMA_MAX / max(v_L, SPEED_FLOOR)."""
+    from fleet_env.formation.clock import SIGMA_MAX, SPEED_FLOOR
+
+    rate = np.array([[7.1e-05, 0.0007], [0.00313, -0.004358], [0.004607, -0.007292], [0.006186, -0.011727]])
+    A4 = np.array([[-0.124821, -0.080877, 0.11009, -0.041178], [0.080877, -0.124524, 0.0079, 0.034599], [-0.11009, -0.0079, -0.053235, 0.012596], [0.041178, -0.034599, -0.012596, -0.011761]])
+    l = np.array([[-2.510511, 2.634305, 0.217423, -2.167642]])
+    kappa, dkappa = np.array([[0.173777, 0.173777, 0.000196, 0.000363]]), np.array([[-0.029653, -0.003326, -3.1e-05, -3.5e-05]])
+    clock = TimeScale(SC.max_rate, LIMIT)
+    clock.lam, clock.lam_rate = 9.0, 10.0
+    for _ in range(6):
+        step_scales([clock], SC.dt, rate[None], A4[None], l, kappa, dkappa, np.array([1.0]))
+        assert 0.0 <= clock.lam <= SIGMA_MAX / max(1.0, SPEED_FLOOR)
+
+
+def test_the_clock_slows_before_a_target_runs_into_a_turn():
+    """The same change on a straight path, once with a turn (at the curvature whose constant formation puts
+    the inner target on the bound) on the driven path ahead of the targets: the goal holds for the path
+    ahead, so lam falls while the targets are still on the straight."""
+    from fleet_env.formation.clock import GOAL_AHEAD
+
+    def run(ahead_kappa):
+        sfr, clock = fm.Reconfiguration(A, TRIANGLE, LINE, tol=SC.sfr_tolerance, speed=0.0), TimeScale(SC.max_rate, LIMIT)
+        lam = []
+        for step in range(200):
+            U = sfr.unscaled_rate[None]
+            ahead = np.full((1, 2, len(GOAL_AHEAD)), ahead_kappa if step >= 100 else 0.0)
+            step_scales([clock], SC.dt, U, A[None], sfr.formation[None, :, 1], np.zeros((1, 2)), np.zeros((1, 2)), np.array([1.0]), ahead)
+            sfr.set_speed(clock.sigma, clock.rate)
+            lam.append(clock.lam)
+            sfr.step(SC.dt)
+        return np.array(lam)
+
+    straight = run(0.0)
+    kappa = 1.0 / (1.0 / LIMIT + 1.0)
+    warned = run(kappa)
+    np.testing.assert_array_equal(warned[:100], straight[:100])
+    assert warned[150:].max() < 0.5 * straight[150:].min()

@@ -15,11 +15,14 @@ bounds eq. (22) for a constant formation only):
 * the goal is the smallest of: the time scale that keeps every rate within ``RATE_FRACTION`` of the
   scenario's ``max_rate`` (at most ``SIGMA_MAX``, which lets eq. (7)'s slow tail run faster), per metre at
   the leader's speed (at least ``SPEED_FLOOR``); the largest lam whose targets turn at most
-  ``GOAL_SHARE`` of the bound with lam constant;
+  ``GOAL_SHARE`` of the bound with lam constant, where they are and ``GOAL_AHEAD`` further along their
+  way (on the path the leader has driven): the clock slows before a target runs into a turn, not in it;
 * each step lam' is then projected onto the interval that keeps every target's curvature within the bound
   (the curvature is affine in lam': the rest of the bound is for changing lam);
-* hard bounds: every rate within ``max_rate`` (the design bound) and every target moving forward at
-  least ``FORWARD`` times the leader's along-path speed, 1 + lam h_i' >= FORWARD.
+* hard bounds: lam <= SIGMA_MAX / max(v_L, SPEED_FLOOR), the goal's own ceiling (in eq. (7)'s tail the
+  rates are tiny, and the lam' that holds a curvature there is huge); every rate within ``max_rate`` (the
+  design bound); every target moving forward at least ``FORWARD`` times the leader's along-path speed,
+  1 + lam h_i' >= FORWARD.
 
 While the leader turns at its limit the inner target already uses the bound: the reconfiguration then
 pauses (lam falls to 0) and goes on after the turn.
@@ -38,6 +41,7 @@ RATE_FRACTION = 0.5  # the goal keeps formation rates within this share of the s
 SPEED_FLOOR = 0.3  # [m/s] a time goal becomes a goal per metre at the leader's speed, at least this
 GOAL_SHARE = 0.8  # the goal turns the targets at most this share of the curvature bound
 FORWARD = 0.25  # every target slides along the path at least this share of the leader's speed
+GOAL_AHEAD = (1.0, 2.0, 3.0, 4.0, 5.0)  # [m] the goal holds for the path this far along each target's way
 _GRID = np.geomspace(1e-3, 30.0, 96)  # [s/m] the lam values the goal is chosen from
 
 
@@ -86,10 +90,11 @@ class TimeScale:
         return self.sigma, self.rate
 
 
-def step_scales(scales, dt: float, rate, A, l, kappa, dkappa, v_leader) -> None:
+def step_scales(scales, dt: float, rate, A, l, kappa, dkappa, v_leader, kappa_ahead=None) -> None:
     """Advance each TimeScale of ``scales`` by ``dt`` [s] at once: their SFRs' unscaled rates f_tau (k, N, 2),
     matrices A (k, N, N), lateral offsets l (k, N), the leader path's curvature and its change per metre
-    at the targets (k, N), and the leaders' speeds (k,) (the module docstring)."""
+    at the targets (k, N), the leaders' speeds (k,) and the path's curvature at ``GOAL_AHEAD`` along each
+    target's way (k, N, len(GOAL_AHEAD)), or None (a straight path ahead) (the module docstring)."""
     rate = np.asarray(rate, dtype=float)
     rate2 = np.matmul(np.asarray(A, dtype=float), rate)  # f_tau_tau = A f_tau
     l, kappa, dkappa = (np.asarray(a, dtype=float) for a in (l, kappa, dkappa))
@@ -103,13 +108,22 @@ def step_scales(scales, dt: float, rate, A, l, kappa, dkappa, v_leader) -> None:
     still = fastest == 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
         time_goal = np.where(still, SIGMA_MAX, np.minimum(SIGMA_MAX, RATE_FRACTION * max_rate / fastest))
-        goal = np.minimum(time_goal / np.maximum(V, SPEED_FLOOR), _curvature_goal(rate, rate2, l, kappa, dkappa, limit))
+        if kappa_ahead is None:
+            along = _curvature_goal(rate, rate2, l, kappa, dkappa, limit)
+        else:  # each target once more per point ahead (the goal holds for all of them), with the path constant
+            m = kappa_ahead.shape[-1] + 1
+            tile = lambda a: np.concatenate([a] * m, axis=1)  # noqa: E731
+            ks = np.concatenate([kappa] + [kappa_ahead[..., j] for j in range(m - 1)], axis=1)
+            dks = np.concatenate([dkappa] + [np.zeros_like(kappa)] * (m - 1), axis=1)
+            along = _curvature_goal(tile(rate), tile(rate2), tile(l), ks, dks, limit)
+        goal = np.minimum(time_goal / np.maximum(V, SPEED_FLOOR), along)
         w = SPATIAL_BANDWIDTH
         lam_s = lam_s + (w * w * (goal - lam) - 2.0 * w * lam_s) * ds
         for _ in range(2):  # the interval at the lam it leads to (twice: lam moves with lam')
             lam_s = _project(lam + lam_s * ds, lam_s, rate, rate2, l, kappa, dkappa, limit)
         lam = lam + lam_s * ds
         hard = np.where(still | (V == 0.0), math.inf, max_rate / (fastest * V))  # the design bound itself
+        hard = np.minimum(hard, SIGMA_MAX / np.maximum(V, SPEED_FLOOR))  # the goal's own ceiling
         back = -rate[..., 0].min(axis=1)
         hard = np.where(back > 0.0, np.minimum(hard, (1.0 - FORWARD) / back), hard)
     over, under = lam > hard, lam < 0.0

@@ -153,17 +153,21 @@ def batch_targets(store: Trajectories, copies, v_leader, formation, formation_ra
     return targets, _preview_positions(store, sel, Ft, s_ahead, queried)
 
 
-def path_slopes(store: Trajectories, copies, h, sloped) -> tuple[np.ndarray, np.ndarray]:
+def path_slopes(store: Trajectories, copies, h, sloped, ahead=()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The leader path's curvature at each target's arc length s_head + h (k, N) of the records ``copies``
     and its change per metre over the ``_SLOPE_STEP`` metres just ahead (where ``sloped``, else 0): the
-    same numbers :func:`batch_targets` uses for beta'."""
+    same numbers :func:`batch_targets` uses for beta'; and the curvature ``ahead`` [m] (A,) further on
+    along the path each target will run on (k, N, A), no further than the leader's head (the path known)."""
     s = store.s_head[copies][:, None] + h
-    ahead = np.minimum(_SLOPE_STEP, -h)
-    sloped = sloped & (ahead > 1e-6)
-    _, kappa_all = store.query(np.concatenate([s, np.where(sloped, s + ahead, s)], axis=1), copies)
+    step = np.minimum(_SLOPE_STEP, -h)
+    sloped = sloped & (step > 1e-6)
     n = h.shape[1]
+    reach = np.minimum(np.asarray(ahead, dtype=float)[None, None, :], np.maximum(-h, 0.0)[..., None])  # (k, N, A)
+    at = np.concatenate([s, np.where(sloped, s + step, s), (s[..., None] + reach).reshape(len(s), -1)], axis=1)
+    _, kappa_all = store.query(at, copies)
     kappa = kappa_all[:, :n]
-    return kappa, np.where(sloped, (kappa_all[:, n:] - kappa) / np.where(sloped, ahead, 1.0), 0.0)
+    slope = np.where(sloped, (kappa_all[:, n : 2 * n] - kappa) / np.where(sloped, step, 1.0), 0.0)
+    return kappa, slope, kappa_all[:, 2 * n :].reshape(reach.shape)
 
 
 def batch_preview(store: Trajectories, copies, v_leader, formation, formation_rate, goal, times) -> np.ndarray:

@@ -10,7 +10,8 @@ Run (from the repository root; rewrites ``tests/reference/outputs.npz``):
     python tests/reference/record.py
 
 Recorded at commit 744f5e5 (before issue 12's engine), and again for env v3 (issue 21: the leader's clock and
-limits, the observation's broadcast age, the expert's target estimator); ``tests/test_reference.py`` compares to 1e-9.
+limits, the observation's broadcast age, the expert's target estimator; then the clock's look-ahead and ceiling);
+``tests/test_reference.py`` compares to 1e-9.
 """
 
 from __future__ import annotations
