@@ -1,25 +1,28 @@
 """Environment speed beside its peers, in one run, through public APIs only. Prints figures; asserts nothing.
 
-* fleet_env ``parallel_env("paper")`` (2 followers) against MPE2 ``simple_spread_v4`` (``_v3`` before MPE2 1.2) with N = 3, one env,
-  random actions;
-* ``fleet_env.vector_env`` on ``random`` with 3 followers at 32 and 256 copies against VMAS ``navigation``
-  with 3 agents at 32 and 256 envs on the CPU with one torch thread, random actions;
-* the expert (oracle) on one env and on 256 copies (the batched expert);
-* ``--groups random1``: one env on ``random`` with 3 followers (no tape: its leader runs live), random actions.
+Protocol: each system is stepped as its users run it at its best, under uniform random actions every step
+(drawn ahead in blocks, the same for every system), first ``--warmup`` seconds untimed, then ``--seconds``
+timed per figure, split into ``--repeats`` windows that the systems of a comparison take in turn (so they
+see the same load on a shared machine; each figure is the median window, with the slowest and fastest):
 
-Each figure is the median over ``--repeats`` windows (with the slowest and the fastest): timings on a shared
-machine vary from run to run, and noise only ever adds time. fleet_env and its peer take turns window by
-window, so both see the same load. Resets are included (auto-reset in the vector
-envs). Each system first runs ``--warmup`` seconds untimed: the figures are a long run's steady state (a
-single env on a fixed layout such as ``paper`` records its leader on its first episodes, :mod:`fleet_env.tape`,
-and replays it after). MPE2 and VMAS come with the ``bench`` extra, in a venv of their own (``make bench`` makes ``.venv-bench``: MPE2's
-``pygame-ce`` overwrites ``pygame``); a peer that is not
-installed is reported as missing.
+* single env: fleet_env ``parallel_env`` on ``paper`` (2 followers) and on ``random`` with 3 and with 6
+  followers, with their default episode ends (a contact ends the episode) and a reset when an episode
+  ends: the resets (on ``random`` a layout drawn and certified each time) are part of the cost; beside
+  them ``paper`` with contacts held (``end_on_collision=False``: episodes run to their horizon). The peer:
+  MPE2 ``simple_spread_v4`` (``_v3`` before MPE2 1.2), N = 3, continuous actions, ``max_cycles`` 100,000
+  (a long episode: no reset in the timed windows).
+* vector: ``fleet_env.vector_env`` on ``random`` with 3 followers at 1, 32, 256 and 1,024 copies (default
+  episode ends, auto-reset), plus contacts held at 256; the peer: VMAS ``navigation`` with 3 agents at the
+  same env counts, CPU, one torch thread, no ``max_steps`` (VMAS's default: an env resets only when its
+  scenario says it is done, with ``reset_at``, as its users do).
+* the expert (oracle): one env on ``paper``, and 256 copies of ``random`` N = 3 (the batched expert:
+  env-steps/s with it, and the time of one ``act`` call for the batch).
 
-Run: python benchmarks/env_speed.py [--seconds S] [--repeats R] [--warmup S] [--groups single,vector32,...]
+MPE2 and VMAS come with the ``bench`` extra, in a venv of their own (``make bench`` makes ``.venv-bench``:
+MPE2's ``pygame-ce`` overwrites ``pygame``); a peer that is not installed is reported as missing.
 
-``--groups fleet,expert`` times only the single env (random actions, the expert), which also runs on a
-checkout from before the batched engine: ``PYTHONPATH=DIR python benchmarks/env_speed.py --groups fleet,expert``.
+Run: python benchmarks/env_speed.py [--seconds S] [--repeats R] [--warmup S] [--groups single,vector256,...]
+(``--groups fleet,expert`` times the single env alone, with random actions and with the expert.)
 """
 
 from __future__ import annotations
@@ -73,16 +76,19 @@ def fleet_single(policy: str | None, scenario: str = "paper", **options):
     return step, len(env.possible_agents)
 
 
-def fleet_vector(copies: int, policy: str | None):
-    venv = fleet_env.vector_env(copies, "random", scenario_options={"n_followers": 3})
+def fleet_vector(copies: int, policy: str | None, **options):
+    venv = fleet_env.vector_env(copies, "random", scenario_options={"n_followers": 3}, **options)
     pol = None if policy is None else make_policy(policy, venv)
     rng = np.random.default_rng(0)
-    state = {}
+    state = {"k": 0, "block": rng.uniform(-1, 1, (64, copies, 3, 2))}
     state["obs"], state["infos"] = venv.reset(seed=0)
 
     def step():
         if pol is None:
-            actions = rng.uniform(-1, 1, (copies, 3, 2))
+            if state["k"] == len(state["block"]):
+                state["block"], state["k"] = rng.uniform(-1, 1, (64, copies, 3, 2)), 0
+            actions = state["block"][state["k"]]
+            state["k"] += 1
         else:
             actions = pol.act(state["obs"], state["infos"])
             if "_final_obs" in state["infos"]:
@@ -92,13 +98,22 @@ def fleet_vector(copies: int, policy: str | None):
     return step, copies * 3
 
 
+def expert_act(copies: int):
+    """The batched expert's act() on a fixed observation of ``copies`` copies (agents 0: timed per call)."""
+    venv = fleet_env.vector_env(copies, "random", scenario_options={"n_followers": 3})
+    pol = make_policy("expert", venv)
+    obs, infos = venv.reset(seed=0)
+    pol.reset(seed=list(range(copies)))
+    return (lambda: pol.act(obs, infos)), 0
+
+
 def mpe2_single():
     try:  # MPE2 1.2 renamed simple_spread_v3 to simple_spread_v4
         from mpe2 import simple_spread_v4 as simple_spread
     except ImportError:
         from mpe2 import simple_spread_v3 as simple_spread
 
-    env = simple_spread.parallel_env(N=3, max_cycles=25, continuous_actions=True)
+    env = simple_spread.parallel_env(N=3, max_cycles=100_000, continuous_actions=True)
     env.reset(seed=0)
     low, high = env.action_space(env.possible_agents[0]).low, env.action_space(env.possible_agents[0]).high
     rng = np.random.default_rng(0)
@@ -120,12 +135,16 @@ def vmas_vector(n_envs: int):
     import vmas
 
     torch.set_num_threads(1)
-    env = vmas.make_env("navigation", num_envs=n_envs, device="cpu", continuous_actions=True, n_agents=3, seed=0, max_steps=200)
+    env = vmas.make_env("navigation", num_envs=n_envs, device="cpu", continuous_actions=True, n_agents=3, seed=0)
     env.reset()
     gen = torch.Generator().manual_seed(0)
+    state = {"k": 64}
 
     def step():
-        actions = [torch.rand((n_envs, 2), generator=gen) * 2 - 1 for _ in range(3)]
+        if state["k"] == 64:
+            state["block"], state["k"] = torch.rand((64, 3, n_envs, 2), generator=gen) * 2 - 1, 0
+        actions = list(state["block"][state["k"]])
+        state["k"] += 1
         _, _, dones, _ = env.step(actions)
         if dones.any():
             for i in torch.nonzero(dones).flatten().tolist():
@@ -136,10 +155,11 @@ def vmas_vector(n_envs: int):
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seconds", type=float, default=6.0, help="seconds per measurement, split into --repeats windows")
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--warmup", type=float, default=10.0, help="seconds each system runs before it is timed")
-    ap.add_argument("--groups", default="single,vector32,vector256,expert,expert256", help="which comparisons to run (comma-separated)")
+    ap.add_argument("--seconds", type=float, default=4.0, help="seconds per figure, split into --repeats windows")
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--warmup", type=float, default=5.0, help="seconds each system runs before it is timed")
+    ap.add_argument("--groups", default="single,vector1,vector32,vector256,vector1024,expert,expert256",
+                    help="which comparisons to run (comma-separated)")
     args = ap.parse_args()
     try:
         import torch
@@ -150,18 +170,23 @@ def main() -> None:
 
     print(f"machine: {platform.machine()}, {platform.system()}, python {platform.python_version()}, numpy {np.__version__}, torch {torch_version}")
     print(f"{'system':58s} {'env-steps/s':>12} {'agent-steps/s':>14}   (slowest, fastest window: agent-steps/s)")
+    held = {"termination": {"end_on_collision": False}}
     groups = {  # each group measured together, windows taking turns
         "single": [("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None)),
+                   ("fleet_env parallel_env paper, contacts held", lambda: fleet_single(None, **held)),
+                   ("fleet_env parallel_env random N=3, random", lambda: fleet_single(None, "random", scenario_options={"n_followers": 3})),
+                   ("fleet_env parallel_env random N=6, random", lambda: fleet_single(None, "random", scenario_options={"n_followers": 6})),
                    ("MPE2 simple_spread N=3, 1 env, random", mpe2_single)],
-        "vector32": [("fleet_env vector_env random N=3, 32 copies, random", lambda: fleet_vector(32, None)),
-                     ("VMAS navigation 3 agents, 32 envs, CPU, 1 thread", lambda: vmas_vector(32))],
-        "vector256": [("fleet_env vector_env random N=3, 256 copies, random", lambda: fleet_vector(256, None)),
-                      ("VMAS navigation 3 agents, 256 envs, CPU, 1 thread", lambda: vmas_vector(256))],
         "expert": [("fleet_env parallel_env paper, expert (oracle)", lambda: fleet_single("expert"))],
-        "fleet": [("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None))],  # (no peer)
-        "random1": [("fleet_env parallel_env random (3 followers), random", lambda: fleet_single(None, "random", scenario_options={"n_followers": 3}))],
-        "expert256": [("fleet_env vector_env random N=3, 256 copies, expert", lambda: fleet_vector(256, "expert"))],
+        "fleet": [("fleet_env parallel_env paper (2 followers), random", lambda: fleet_single(None))],  # (no peer: runs on older checkouts)
+        "expert256": [("fleet_env vector_env random N=3, 256 copies, expert", lambda: fleet_vector(256, "expert")),
+                      ("  the batched expert's act() alone, 256 copies", lambda: expert_act(256))],
     }
+    for n in (1, 32, 256, 1024):
+        groups[f"vector{n}"] = [(f"fleet_env vector_env random N=3, {n} copies, random", lambda n=n: fleet_vector(n, None))]
+        if n == 256:
+            groups[f"vector{n}"].append((f"fleet_env vector_env random N=3, {n} copies, contacts held", lambda n=n: fleet_vector(n, None, **held)))
+        groups[f"vector{n}"].append((f"VMAS navigation 3 agents, {n} envs, CPU, 1 thread", lambda n=n: vmas_vector(n)))
     unknown = [name for name in args.groups.split(",") if name not in groups]
     if unknown:  # (before anything runs)
         raise SystemExit(f"unknown group(s) {unknown}; groups are {list(groups)}")
@@ -179,6 +204,9 @@ def main() -> None:
                 step()
             made.append((label, step, agents))
         for (label, _, agents), (median, slowest, fastest) in zip(made, windows([m[1] for m in made], args.seconds, args.repeats)):
+            if agents == 0:  # a call timed on its own
+                print(f"{label:58s} {1e3 / median:9.2f} ms a call ({1e3 / fastest:.2f}, {1e3 / slowest:.2f})")
+                continue
             copies = agents // 3 if "vector" in label or "VMAS" in label else 1
             print(f"{label:58s} {median * copies:12.0f} {median * agents:14.0f}   ({slowest * agents:.0f}, {fastest * agents:.0f})")
 
