@@ -163,19 +163,25 @@ def _bound_lidar(cfg, worlds, n):
 
 
 def test_many_copies_at_once_equal_each_copy_alone():
-    """A Lidar bound to more copies than it casts together (several chunks, one partial), every copy with
-    its own scene and vehicles: all copies at once, and a scattered subset, give each copy's own scan."""
-    from fleet_env import sensors as sm
-
+    """A Lidar bound to many copies, every copy with its own scene and vehicles: all copies at once, and a
+    scattered subset, give each copy's own scan; after a copy is given a smaller scene, what its old scene
+    had beyond the new one's is never seen (each copy casts against its own count of the padded rows)."""
     rng = np.random.default_rng(3)
-    K, n = 2 * sm._CHUNK + 5, 3
+    K, n = 70, 3
     worlds = [_random_world(rng, n_vehicles=n) for _ in range(K)]
     cfg = LidarConfig(n_beams=12, max_range=12.0)
     lidar, z, u = _bound_lidar(cfg, worlds, n)
     alone = np.stack([Lidar(cfg).scan(w.pose, P, w.geometry, sensors=range(1, n)) for w in worlds])
     np.testing.assert_allclose(lidar.measure(z, u, None, None), alone, rtol=0, atol=1e-12)
-    some = np.array([K - 1, 0, sm._CHUNK, 7])
+    some = np.array([K - 1, 0, 64, 7])
     np.testing.assert_allclose(lidar.measure(z[some], u[some], some, None), alone[some], rtol=0, atol=1e-12)
+    big = max(range(K), key=lambda c: len(worlds[c].geometry.segments) + len(worlds[c].geometry.circles))
+    empty = World(Scene(), P)
+    empty.reset(worlds[big].pose)
+    lidar.set_scene(big, empty.geometry)
+    got = lidar.measure(z[[big]], u[[big]], np.array([big]), None)[0]
+    np.testing.assert_allclose(got, Lidar(cfg).scan(empty.pose, P, empty.geometry, sensors=range(1, n)), rtol=0, atol=1e-12)
+    assert not np.array_equal(got, alone[big])  # (the old scene was in sight)
 
 
 def test_a_single_circle_in_many_copies_is_seen():
@@ -195,72 +201,3 @@ def test_a_single_circle_in_many_copies_is_seen():
     for c, w in enumerate(worlds):
         np.testing.assert_allclose(got[c], Lidar(cfg).scan(w.pose, P, w.geometry, sensors=range(1, n)), rtol=0, atol=1e-12)
     assert (got < cfg.max_range).any()
-
-
-def test_neighbour_lists_of_scene_segments_give_the_unculled_ranges(monkeypatch):
-    """Scenes with more segments and circles than the lidar casts against unculled, more copies than one
-    chunk: the per-copy neighbour lists, kept while the sensors move less than their skin and made again
-    after, give the ranges of casting against every segment and circle at every step of a long drive
-    through the scenes, also for subsets of copies, after a copy gets a new scene, and after a scene
-    with more segments than any before grows every copy's padding, and while the copies with nothing
-    on their lists are cast apart from the others."""
-    from fleet_env import sensors as sm
-
-    rng = np.random.default_rng(5)
-    K, n = sm._CHUNK + 3, 3
-
-    def scene(boxes=20):
-        obstacles = [Box((float(x), float(y)), (1.5, 1.0), float(rng.uniform(0, 3))) for x, y in rng.uniform([-5, -12], [80, 12], (boxes, 2))]
-        return World(Scene(obstacles=tuple(obstacles + [Circle((float(x), float(y)), 0.8) for x, y in rng.uniform([-5, -12], [80, 12], (8, 2))])), P)
-
-    worlds = [scene() for _ in range(K)]
-    assert len(worlds[0].geometry.segments) > sm._CULL_FROM and len(worlds[0].geometry.circles) > sm._CULL_CIRCLES_FROM
-
-    def bound():
-        lidar = Lidar(LidarConfig(n_beams=16, max_range=10.0))
-        lidar.bind(K, P, n, range(1, n))
-        for c, w in enumerate(worlds):
-            lidar.set_scene(c, w.geometry)
-        return lidar
-
-    culled = bound()
-    groups = []  # per cast_groups call: (a subset of copies?, kinds of group: True = something on the lists)
-    spied = sm._Bound.cast_groups
-
-    def spy(self, ids, cull):
-        out = spied(self, ids, cull)
-        assert all(0 < len(ids[g]) <= sm._CHUNK for g in out) and sorted(np.concatenate([ids[g] for g in out]).tolist()) == sorted(ids.tolist())
-        groups.append((len(ids) < K, [bool((self.near_count[ids[g]] + self.near_circle_count[ids[g]] > 0).any()) for g in out]))
-        for g in out:  # a group holds only idle copies or only busy ones
-            busy = self.near_count[ids[g]] + self.near_circle_count[ids[g]] > 0
-            assert busy.all() or not busy.any()
-        return out
-
-    monkeypatch.setattr(sm._Bound, "cast_groups", spy)
-    z = np.array([[-20.0 + 2j * (c % 7), -23.0 + (2 * (c % 7) + 3) * 1j, -23.0 + (2 * (c % 7) - 3) * 1j] for c in range(K)])
-    u = np.ones((K, n), dtype=complex)
-    made = 0
-    some = np.array([K - 1, 2, sm._CHUNK, 0])
-    for step in range(120):
-        z = z + 0.35 * u  # ahead through the boxes, turning a little (the lidar alone: no physics)
-        u = u * np.exp(1j * rng.uniform(-0.05, 0.05, u.shape))
-        if step == 40:
-            worlds[1] = scene()  # a copy reset onto a new scene
-            culled.set_scene(1, worlds[1].geometry)
-        if step == 80:
-            worlds[2] = scene(boxes=30)  # more segments than any scene before: every copy's padding grows
-            culled.set_scene(2, worlds[2].geometry)
-        before = culled._bound.near_at.copy()
-        rows = some if step % 5 == 0 else None
-        got = culled.measure(z, u, None, None) if rows is None else culled.measure(z[rows], u[rows], rows, None)
-        made += int((culled._bound.near_at != before).any(axis=1).sum())
-        with monkeypatch.context() as m:
-            m.setattr(sm, "_CULL_FROM", 10**9)
-            m.setattr(sm, "_CULL_CIRCLES_FROM", 10**9)
-            m.setattr(sm._Bound, "cast_groups", spied)
-            full = bound().measure(z, u, None, None)
-        np.testing.assert_array_equal(got, full if rows is None else full[rows])
-    assert (got < 10.0).any()
-    assert 3 * K < made < 120 * K // 2  # the lists were made again as the sensors moved, and kept in between
-    mixed = [subset for subset, kinds in groups if len(set(kinds)) == 2]  # idle copies cast apart from busy ones
-    assert len(groups) == 120 and 10 < len(mixed) < 110 and any(mixed) and not all(mixed)
