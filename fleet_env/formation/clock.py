@@ -35,6 +35,8 @@ import math
 
 import numpy as np
 
+from fleet_env._jit import kernel
+
 SPATIAL_BANDWIDTH = 1.0  # [1/m] of the clock's filter in arc length (95 % of a change in 4.7 m)
 SIGMA_MAX = 10.0  # the SFR's clock runs at most this much faster than eq. (7)'s (its slow tail)
 RATE_FRACTION = 0.5  # the goal keeps formation rates within this share of the scenario's max_rate
@@ -54,18 +56,33 @@ def target_curvature(lam, lam_s, rate, rate2, l, kappa, dkappa):
     metre at each target. With u = (1 + lam h_tau)(1 - l kappa), w = lam l_tau (the target's velocity
     along and across the path per metre of the leader's travel), p = 1 + lam h_tau:
     kappa_T = (u w_s - w u_s + p kappa (u^2 + w^2)) / (u^2 + w^2)^(3/2); with lam = 0 this is eq. (3)-(4)'s
-    kappa / (1 - l kappa). It does not depend on the leader's speed, and it is affine in lam_s."""
-    return _curvature(lam, lam_s, rate[..., 0], rate[..., 1], rate2[..., 0], rate2[..., 1], l, kappa, dkappa)
+    kappa / (1 - l kappa). It does not depend on the leader's speed, and it is affine in lam_s. Arrays
+    broadcast together; the kernel :func:`_curvature` computes each element."""
+    rate, rate2 = np.asarray(rate, dtype=float), np.asarray(rate2, dtype=float)
+    args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (lam, lam_s, rate[..., 0], rate[..., 1], rate2[..., 0], rate2[..., 1], l, kappa, dkappa)))
+    out = np.empty(args[0].shape)
+    _curvature_all(*(np.ascontiguousarray(a).reshape(-1) for a in args), out.reshape(-1))
+    return out
 
 
+@kernel
 def _curvature(lam, lam_s, H1, L1, H2, L2, l, kappa, dkappa):
+    """:func:`target_curvature` of one target (eq. (22) with eq. (2)-(4), (7)): h_tau, l_tau = ``H1``,
+    ``L1``; h_tau_tau, l_tau_tau = ``H2``, ``L2``."""
     p = 1.0 + lam * H1
     g = 1.0 - l * kappa
     u, w = p * g, lam * L1
     u_s = (lam_s * H1 + lam * lam * H2) * g - p * (lam * L1 * kappa + l * dkappa * p)
     w_s = lam_s * L1 + lam * lam * L2
     n2 = u * u + w * w
-    return (u * w_s - w * u_s + p * kappa * n2) / (n2 * np.sqrt(n2))
+    return (u * w_s - w * u_s + p * kappa * n2) / (n2 * math.sqrt(n2))
+
+
+@kernel
+def _curvature_all(lam, lam_s, H1, L1, H2, L2, l, kappa, dkappa, out):
+    """:func:`_curvature` of every element of the flat arrays into ``out``."""
+    for i in range(len(out)):
+        out[i] = _curvature(lam[i], lam_s[i], H1[i], L1[i], H2[i], L2[i], l[i], kappa[i], dkappa[i])
 
 
 class TimeScale:
@@ -136,13 +153,30 @@ def step_scales(scales, dt: float, rate, A, l, kappa, dkappa, v_leader, kappa_ah
 
 def _curvature_goal(rate, rate2, l, kappa, dkappa, limit) -> np.ndarray:
     """The largest lam of ``_GRID`` (k,) up to which every target turns at most GOAL_SHARE of ``limit``
-    with lam constant (0 where even the first does not)."""
-    grid = _GRID[None, None, :]
-    H1, L1, H2, L2 = (a[..., None] for a in (rate[..., 0], rate[..., 1], rate2[..., 0], rate2[..., 1]))
-    curv = _curvature(grid, 0.0, H1, L1, H2, L2, l[..., None], kappa[..., None], dkappa[..., None])
-    ok = (np.abs(curv) <= GOAL_SHARE * limit[:, None, None]) & (1.0 + grid * H1 >= 2.0 * FORWARD)
-    run = np.cumprod(ok.all(axis=1), axis=1).sum(axis=1)  # how many grid values from the first are fine
+    with lam constant (0 where even the first does not): the kernel :func:`_goal_run`."""
+    rate, rate2 = np.asarray(rate, dtype=float), np.asarray(rate2, dtype=float)
+    k = len(rate)
+    arrays = (rate[..., 0], rate[..., 1], rate2[..., 0], rate2[..., 1], l, kappa, dkappa)
+    run = np.empty(k, dtype=np.int64)
+    _goal_run(_GRID, *(np.ascontiguousarray(np.broadcast_to(a, rate.shape[:-1]), dtype=float) for a in arrays), np.asarray(limit, dtype=float), run)
     return np.where(run > 0, _GRID[np.maximum(run - 1, 0)], 0.0)
+
+
+@kernel
+def _goal_run(grid, H1, L1, H2, L2, l, kappa, dkappa, limit, run):
+    """How many lam of ``grid`` (ascending), from the first, keep every target of copy r (rows (k, N)) within
+    GOAL_SHARE of ``limit[r]`` with lam constant (eq. (22), :func:`_curvature`) and sliding forward at
+    least 2 FORWARD (1 + lam h_tau): ``run[r]``."""
+    for r in range(H1.shape[0]):
+        n = len(grid)
+        for i in range(H1.shape[1]):
+            for g in range(n):
+                lam = grid[g]
+                bent = _curvature(lam, 0.0, H1[r, i], L1[r, i], H2[r, i], L2[r, i], l[r, i], kappa[r, i], dkappa[r, i])
+                if not (abs(bent) <= GOAL_SHARE * limit[r] and 1.0 + lam * H1[r, i] >= 2.0 * FORWARD):
+                    n = g
+                    break
+        run[r] = n
 
 
 def _project(lam, lam_s, rate, rate2, l, kappa, dkappa, limit) -> np.ndarray:
