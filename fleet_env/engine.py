@@ -35,6 +35,7 @@ from fleet_env import vehicle as vm
 from fleet_env.conditions import Channel
 from fleet_env.control.ellipses import frames_batch, scene_ellipses
 from fleet_env.leader import Leader, Leaders
+from fleet_env.neighbours import neighbours
 from fleet_env.scenarios import make_spec
 from fleet_env.seeds import check_seed
 from fleet_env.sensors import Lidar
@@ -387,41 +388,10 @@ class Engine:
 
     def _neighbours(self, z, u, v, gamma):
         """(dx, dy, dvx, dvy) of each follower's k nearest other vehicles (leader included; nearest first,
-        ties by index) in its frame, footprint centre to centre, and the nearest one's distance."""
+        ties by index) in its frame, footprint centre to centre, and the nearest one's distance
+        (:func:`fleet_env.neighbours.neighbours`)."""
         p, oc = self.params, self.config.observation
-        k, V = z.shape
-        n_near = min(oc.k_nearest, V - 1)
-        off = p.center_offset
-        both = np.empty((k, 2, V), dtype=complex)
-        both[:, 0] = z + off * u  # footprint centres
-        # footprint-centre velocities: v along the heading plus omega x offset (omega = v kappa, eq. (1))
-        both[:, 1] = u * (v + 1j * (v * vm.curvature(gamma, p.wheelbase) * off))
-        rel = both[:, None, :, :] - both[:, :, 1:, None].transpose(0, 2, 1, 3)  # (k, N, 2, V): vehicle m from follower i
-        dist = np.abs(rel[:, :, 0]) + self._self_mask(V)  # inf on itself
-        order = np.argsort(dist, axis=-1, kind="stable")[..., :n_near]
-        kk, ii = self._grid(k, V - 1)
-        picked = rel.transpose(0, 1, 3, 2)[kk, ii, order] * u[:, 1:, None, None].conjugate()  # (k, N, n_near, 2)
-        out = picked.view(float).reshape(k, V - 1, 4 * n_near)
-        if oc.k_nearest > n_near:
-            out = np.concatenate([out, np.broadcast_to(self._missing(oc.k_nearest - n_near), (k, V - 1, 4 * (oc.k_nearest - n_near)))], axis=-1)
-        return out, dist.min(axis=-1)
-
-    def _self_mask(self, V: int) -> np.ndarray:
-        mask = getattr(self, "_mask", None)
-        if mask is None or mask.shape[1] != V:
-            mask = self._mask = np.zeros((V - 1, V))
-            mask[np.arange(V - 1), np.arange(1, V)] = np.inf
-        return mask
-
-    def _grid(self, k: int, n: int):
-        key = (k, n)
-        if getattr(self, "_grid_key", None) != key:
-            self._grid_key, self._grid_val = key, (np.arange(k)[:, None, None], np.arange(n)[None, :, None])
-        return self._grid_val
-
-    def _missing(self, m: int) -> np.ndarray:
-        D = self.config.observation.max_vehicle_distance
-        return np.tile([D, 0.0, 0.0, 0.0], m)
+        return neighbours(z, u, v, gamma, p.center_offset, p.wheelbase, oc.k_nearest, oc.max_vehicle_distance)
 
     def _observe(self, view: terms.View) -> np.ndarray:
         obs = terms.observe(view, np.empty(view.speed.shape + self.obs_low.shape, dtype=np.float32))

@@ -1,5 +1,6 @@
 """The compiled kernels (fleet_env._jit): with NUMBA_DISABLE_JIT=1 the same code runs as plain Python (the
-debugging path) and gives the same episode."""
+debugging path) and gives the same episode; the neighbours kernel by hand (the lidar's and the clock's are
+checked in test_lidar.py and test_clock.py against pymunk and finite differences)."""
 
 import os
 import subprocess
@@ -41,3 +42,35 @@ def test_the_plain_python_path_gives_the_compiled_episode(tmp_path):
     block = runs["compiled"].shape[1] // 3
     seen = np.concatenate([runs["compiled"][:, f * block :][:, lidar] for f in range(3)], axis=1)
     assert seen.min() < seen.max()  # (the beams hit something: the kernel's path was taken)
+
+
+def test_neighbours_by_hand():
+    """Leader at the origin heading +x at 1 m/s, straight; follower 1 at (0, -4) heading +y (pi/2), still;
+    follower 2 at (-4, 0) heading +x at 1 m/s, steering so that tan(gamma) / l_b = 0.5: every footprint
+    centre 1 m ahead of its rear axle. Seen from follower 1 (its frame: x along +y world), the leader's
+    centre (1, 0) - (0, -3) = (1, 3) world is (3, -1); follower 2's (-3, 0) - (0, -3) = (-3, 3) world is
+    (3, 3); nearest first: leader (sqrt 10), then follower 2 (sqrt 18), then the missing rows. Follower 2's
+    centre velocity: (1, 0.5 * 1 * 1) world (v along x, omega x offset along +y)."""
+    import math
+
+    from fleet_env.neighbours import neighbours
+
+    wheelbase, off = 2.0, 1.0
+    z = np.array([[0.0 + 0j, 0.0 - 4j, -4.0 + 0j]])
+    u = np.exp(1j * np.array([[0.0, math.pi / 2, 0.0]]))
+    v = np.array([[1.0, 0.0, 1.0]])
+    gamma = np.array([[0.0, 0.0, math.atan(0.5 * wheelbase)]])
+    out, nearest = neighbours(z, u, v, gamma, off, wheelbase, k=3, missing=30.0)
+    rows = out[0, 0].reshape(3, 4)
+    np.testing.assert_allclose(rows[0], [3.0, -1.0, 0.0, -1.0], atol=1e-12)  # the leader: velocity (1, 0) world -> (0, -1)
+    np.testing.assert_allclose(rows[1], [3.0, 3.0, 0.5, -1.0], atol=1e-12)  # follower 2: (1, 0.5) world -> (0.5, -1)
+    np.testing.assert_array_equal(rows[2], [30.0, 0.0, 0.0, 0.0])
+    assert abs(nearest[0, 0] - math.sqrt(10.0)) < 1e-12
+    # from follower 2 (frame = world): the leader's centre (1, 0) - (-3, 0) = (4, 0), follower 1's (0, -3) - (-3, 0) = (3, -3)
+    rows2 = out[0, 1].reshape(3, 4)
+    np.testing.assert_allclose(rows2[0, :2], [4.0, 0.0], atol=1e-12)  # 4 < sqrt 18
+    np.testing.assert_allclose(rows2[1, :2], [3.0, -3.0], atol=1e-12)
+    # a tie: two vehicles at the same distance come lower index first
+    z_tie = np.array([[0.0 + 5j, 0.0 + 0j, 0.0 - 5j]])
+    out_tie, _ = neighbours(z_tie, np.ones((1, 3), dtype=complex), np.zeros((1, 3)), np.zeros((1, 3)), off, wheelbase, k=2, missing=30.0)
+    np.testing.assert_allclose(out_tie[0, 0].reshape(2, 4)[:, 1], [5.0, -5.0], atol=1e-12)  # the leader (index 0) first
