@@ -111,89 +111,82 @@ def step_scales(scales, dt: float, rate, A, l, kappa, dkappa, v_leader, kappa_ah
     """Advance each TimeScale of ``scales`` by ``dt`` [s] at once: their SFRs' unscaled rates f_tau (k, N, 2),
     matrices A (k, N, N), lateral offsets l (k, N), the leader path's curvature and its change per metre
     at the targets (k, N), the leaders' speeds (k,) and the path's curvature at ``GOAL_AHEAD`` along each
-    target's way (k, N, len(GOAL_AHEAD)), or None (a straight path ahead) (the module docstring)."""
+    target's way (k, N, len(GOAL_AHEAD)), or None (a straight path ahead): the kernel :func:`_advance`."""
     rate = np.asarray(rate, dtype=float)
     rate2 = np.matmul(np.asarray(A, dtype=float), rate)  # f_tau_tau = A f_tau
-    l, kappa, dkappa = (np.asarray(a, dtype=float) for a in (l, kappa, dkappa))
-    lam = np.array([s.lam for s in scales])
-    lam_s = np.array([s.lam_rate for s in scales])
-    max_rate = np.array([s.max_rate for s in scales])
-    limit = np.array([s.kappa_limit for s in scales])
-    V = np.maximum(np.asarray(v_leader, dtype=float), 0.0)
-    ds = V * dt
-    fastest = np.abs(rate).max(axis=(1, 2))
-    still = fastest == 0.0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        time_goal = np.where(still, SIGMA_MAX, np.minimum(SIGMA_MAX, RATE_FRACTION * max_rate / fastest))
-        if kappa_ahead is None:
-            along = _curvature_goal(rate, rate2, l, kappa, dkappa, limit)
-        else:  # each target once more per point ahead (the goal holds for all of them), with the path constant
-            m = kappa_ahead.shape[-1] + 1
-            tile = lambda a: np.concatenate([a] * m, axis=1)  # noqa: E731
-            ks = np.concatenate([kappa] + [kappa_ahead[..., j] for j in range(m - 1)], axis=1)
-            dks = np.concatenate([dkappa] + [np.zeros_like(kappa)] * (m - 1), axis=1)
-            along = _curvature_goal(tile(rate), tile(rate2), tile(l), ks, dks, limit)
-        goal = np.minimum(time_goal / np.maximum(V, SPEED_FLOOR), along)
-        w = SPATIAL_BANDWIDTH
-        lam_s = lam_s + (w * w * (goal - lam) - 2.0 * w * lam_s) * ds
-        for _ in range(2):  # the interval at the lam it leads to (twice: lam moves with lam')
-            lam_s = _project(lam + lam_s * ds, lam_s, rate, rate2, l, kappa, dkappa, limit)
-        lam = lam + lam_s * ds
-        hard = np.where(still | (V == 0.0), math.inf, max_rate / (fastest * V))  # the design bound itself
-        hard = np.minimum(hard, SIGMA_MAX / np.maximum(V, SPEED_FLOOR))  # the goal's own ceiling
-        back = -rate[..., 0].min(axis=1)
-        hard = np.where(back > 0.0, np.minimum(hard, (1.0 - FORWARD) / back), hard)
-    over, under = lam > hard, lam < 0.0
-    lam, lam_s = np.where(over, hard, lam), np.where(over, np.minimum(lam_s, 0.0), lam_s)
-    lam, lam_s = np.where(under, 0.0, lam), np.where(under, np.maximum(lam_s, 0.0), lam_s)
-    sigma, sigma_rate = lam * V, lam_s * V * V
-    for s, a, b, sg, r in zip(scales, lam.tolist(), lam_s.tolist(), sigma.tolist(), sigma_rate.tolist()):
-        s.lam, s.lam_rate, s.sigma, s.rate = a, b, sg, r
-
-
-def _curvature_goal(rate, rate2, l, kappa, dkappa, limit) -> np.ndarray:
-    """The largest lam of ``_GRID`` (k,) up to which every target turns at most GOAL_SHARE of ``limit``
-    with lam constant (0 where even the first does not): the kernel :func:`_goal_run`."""
-    rate, rate2 = np.asarray(rate, dtype=float), np.asarray(rate2, dtype=float)
-    k = len(rate)
-    arrays = (rate[..., 0], rate[..., 1], rate2[..., 0], rate2[..., 1], l, kappa, dkappa)
-    run = np.empty(k, dtype=np.int64)
-    _goal_run(_GRID, *(np.ascontiguousarray(np.broadcast_to(a, rate.shape[:-1]), dtype=float) for a in arrays), np.asarray(limit, dtype=float), run)
-    return np.where(run > 0, _GRID[np.maximum(run - 1, 0)], 0.0)
+    k, n = rate.shape[:2]
+    H1, L1, H2, L2 = (np.ascontiguousarray(a) for a in (rate[..., 0], rate[..., 1], rate2[..., 0], rate2[..., 1]))
+    l, kappa, dkappa = (np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), (k, n))) for a in (l, kappa, dkappa))
+    ahead = np.zeros((k, n, 0)) if kappa_ahead is None else np.ascontiguousarray(kappa_ahead, dtype=float)
+    state = np.array([[sc.lam, sc.lam_rate, sc.max_rate, sc.kappa_limit] for sc in scales]).reshape(k, 4)
+    V = np.maximum(np.broadcast_to(np.asarray(v_leader, dtype=float), (k,)), 0.0)
+    out = np.empty((k, 2))
+    _advance(state, V, float(dt), H1, L1, H2, L2, l, kappa, dkappa, ahead, _GRID, out)
+    for sc, (a, b), v in zip(scales, out.tolist(), V.tolist()):
+        sc.lam, sc.lam_rate, sc.sigma, sc.rate = a, b, a * v, b * v * v
 
 
 @kernel
-def _goal_run(grid, H1, L1, H2, L2, l, kappa, dkappa, limit, run):
-    """How many lam of ``grid`` (ascending), from the first, keep every target of copy r (rows (k, N)) within
-    GOAL_SHARE of ``limit[r]`` with lam constant (eq. (22), :func:`_curvature`) and sliding forward at
-    least 2 FORWARD (1 + lam h_tau): ``run[r]``."""
-    for r in range(H1.shape[0]):
+def _advance(state, V, dt, H1, L1, H2, L2, l, kappa, dkappa, ahead, grid, out):
+    """One step of ``dt`` of each clock r (the module docstring): ``state[r]`` = (lam, lam', max_rate, the
+    curvature bound), its leader at speed ``V[r]`` >= 0, its targets' rates and path (k, N) and the path's
+    curvature ahead (k, N, A); the new (lam, lam') into ``out[r]``."""
+    w = SPATIAL_BANDWIDTH
+    for r in range(len(V)):
+        lam, lam_s, max_rate, limit = state[r, 0], state[r, 1], state[r, 2], state[r, 3]
+        v = V[r]
+        ds = v * dt
+        fastest, back = 0.0, -math.inf
+        for i in range(H1.shape[1]):
+            fastest = max(fastest, abs(H1[r, i]), abs(L1[r, i]))
+            back = max(back, -H1[r, i])
+        still = fastest == 0.0
+        time_goal = SIGMA_MAX if still else min(SIGMA_MAX, RATE_FRACTION * max_rate / fastest)
+        # the goal's curvature part: the run of grid values every target keeps, where it is and ahead
         n = len(grid)
         for i in range(H1.shape[1]):
-            for g in range(n):
-                lam = grid[g]
-                bent = _curvature(lam, 0.0, H1[r, i], L1[r, i], H2[r, i], L2[r, i], l[r, i], kappa[r, i], dkappa[r, i])
-                if not (abs(bent) <= GOAL_SHARE * limit[r] and 1.0 + lam * H1[r, i] >= 2.0 * FORWARD):
-                    n = g
-                    break
-        run[r] = n
+            for j in range(ahead.shape[2] + 1):
+                k_i = kappa[r, i] if j == 0 else ahead[r, i, j - 1]
+                dk_i = dkappa[r, i] if j == 0 else 0.0
+                for g in range(n):
+                    bent = _curvature(grid[g], 0.0, H1[r, i], L1[r, i], H2[r, i], L2[r, i], l[r, i], k_i, dk_i)
+                    if not (abs(bent) <= GOAL_SHARE * limit and 1.0 + grid[g] * H1[r, i] >= 2.0 * FORWARD):
+                        n = g
+                        break
+        along = grid[n - 1] if n > 0 else 0.0
+        goal = min(time_goal / max(v, SPEED_FLOOR), along)
+        lam_s = lam_s + (w * w * (goal - lam) - 2.0 * w * lam_s) * ds
+        for _ in range(2):  # the interval at the lam it leads to (twice: lam moves with lam')
+            lam_s = _projected(r, lam + lam_s * ds, lam_s, H1, L1, H2, L2, l, kappa, dkappa, limit)
+        lam = lam + lam_s * ds
+        hard = math.inf if still or v == 0.0 else max_rate / (fastest * v)  # the design bound itself
+        hard = min(hard, SIGMA_MAX / max(v, SPEED_FLOOR))  # the goal's own ceiling
+        if back > 0.0:
+            hard = min(hard, (1.0 - FORWARD) / back)
+        over, under = lam > hard, lam < 0.0
+        if over:
+            lam, lam_s = hard, min(lam_s, 0.0)
+        if under:
+            lam, lam_s = 0.0, max(lam_s, 0.0)
+        out[r, 0], out[r, 1] = lam, lam_s
 
 
-def _project(lam, lam_s, rate, rate2, l, kappa, dkappa, limit) -> np.ndarray:
-    """lam' (k,) moved into the interval where every target's curvature at ``lam`` (k,) is within
-    ``limit``; where no lam' serves every target, the middle of the intervals' gap (the least worst)."""
-    L1 = rate[..., 1]
-    at = lam[:, None]
-    base = target_curvature(at, 0.0, rate, rate2, l, kappa, dkappa)  # (k, N)
-    slope = target_curvature(at, 1.0, rate, rate2, l, kappa, dkappa) - base  # (affine in lam')
-    lim = limit[:, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a, b = (-lim - base) / slope, (lim - base) / slope
-    active = (slope != 0.0) & np.isfinite(a) & np.isfinite(b) & (L1 != 0.0)
-    lo = np.where(active, np.minimum(a, b), -math.inf).max(axis=1)
-    hi = np.where(active, np.maximum(a, b), math.inf).min(axis=1)
-    fits = lo <= hi
-    return np.where(fits, np.minimum(np.maximum(lam_s, lo), hi), 0.5 * (lo + hi))
+@kernel
+def _projected(r, lam, lam_s, H1, L1, H2, L2, l, kappa, dkappa, limit):
+    """lam' of clock r moved into the interval where each of its targets' curvature at ``lam`` is within
+    ``limit``; where no lam' serves every target, the middle of the intervals' gap (the least worst). Each
+    curvature is affine in lam' (eq. (22), :func:`_curvature`), base + slope lam'; a target whose lateral
+    rate is 0, or whose slope is 0 or not finite, sets no interval."""
+    lo, hi = -math.inf, math.inf
+    for i in range(H1.shape[1]):
+        base = _curvature(lam, 0.0, H1[r, i], L1[r, i], H2[r, i], L2[r, i], l[r, i], kappa[r, i], dkappa[r, i])
+        slope = _curvature(lam, 1.0, H1[r, i], L1[r, i], H2[r, i], L2[r, i], l[r, i], kappa[r, i], dkappa[r, i]) - base
+        if slope == 0.0 or L1[r, i] == 0.0:
+            continue
+        a, b = (-limit - base) / slope, (limit - base) / slope
+        if math.isfinite(a) and math.isfinite(b):
+            lo, hi = max(lo, min(a, b)), min(hi, max(a, b))
+    return min(max(lam_s, lo), hi) if lo <= hi else 0.5 * (lo + hi)
 
 
 def schedule(A, F_from, F_to, tol: float, max_rate: float, dt: float, v_leader: float, kappa_limit: float) -> tuple[float, float]:
