@@ -299,7 +299,7 @@ class Engine:
         if tape is not None and self._pristine:
             if self.hit[0, 0]:
                 self._pristine = False  # a leader in a contact is not recorded
-            elif tape.n == j - 1:
+            elif tape.n == j - 1 and not tape.complete:
                 tape.record(j, self._leader_state(pose, v, gamma), (command[0][0], command[1][0]), self.leaders, self)
 
     def sync_leader(self, through: int | None = None) -> None:

@@ -13,7 +13,9 @@ later episode whose leader state matches the tape exactly reads those rows inste
   steps, then the recorded steps after it again) and runs live to the episode's end. The rebuild checks each
   recomputed command against the tape.
 * Only steps of episodes that matched the tape from their start and whose leader has not been in a contact
-  are recorded; the tape grows as episodes get further along the route.
+  are recorded; the tape grows as episodes get further along the route, up to the step where the leader
+  is done (at its route's end): an episode that goes on after that (``max_steps`` beyond the route) runs
+  its leader live from there, so a long episode's memory stays flat.
 * What only the live objects hold (the SFR, the events, the trajectory record, the avoidance memory) is
   rebuilt on demand: the :class:`fleet_env.leader.Leader` view of the copy asks for it before it reads them.
 
@@ -55,6 +57,7 @@ class LeaderTape:
         self._last: list = []  # the last recorded step's values, (owner, field, value) for every field
         self._rows: list[list] = []  # the same, only those that changed since the step before
         self._saved: list = []  # deep copies of the live Leaders after steps 0, EVERY, 2 EVERY, ...
+        self.complete = False  # the last row's leader is done (at its route's end): nothing more is recorded
 
     def record(self, j: int, state: np.ndarray, command, leaders, engine) -> None:
         """Step ``j``'s row (j = n + 1), read from copy 0 of the live ``leaders`` and ``engine``."""
@@ -75,6 +78,7 @@ class LeaderTape:
         if j % EVERY == 0:
             self._saved.append(copy.deepcopy(leaders, _shared(leaders)))
         self.n = j
+        self.complete = bool(leaders.done[0])
 
     def restore(self, leaders, through: int) -> int:
         """Make ``leaders`` (in place, its trajectory record too) the saved live leader of the latest saved

@@ -93,10 +93,10 @@ def test_every_leader_array_others_read_is_on_the_tape():
     taped.reset(seed=0)
     live.reset(seed=0)
     changed, first = set(), None
-    while taped.agents:  # the second plays it
-        taped.step(still)
-        live.step(still)
-        if taped.engine.step_count[0] % 50 == 0:
+    while taped.agents:  # the second plays it (then, past the route's end, runs its leader live)
+        got, want = taped.step(still)[0], live.step(still)[0]
+        assert all(np.array_equal(got[k], want[k]) for k in want)
+        if taped.engine.step_count[0] % 50 == 0 and taped.engine.step_count[0] <= taped.engine.tape.n:  # (the recorded part)
             assert taped.engine._stale  # (playing: the live leader is behind)
             a, b = vars(taped.engine.leaders), vars(live.engine.leaders)
             arrays = {k for k, v in a.items() if isinstance(v, np.ndarray)}
@@ -106,6 +106,7 @@ def test_every_leader_array_others_read_is_on_the_tape():
             first = first or {k: a[k].copy() for k in LEADER_FIELDS}
             changed |= {k for k in LEADER_FIELDS if not np.array_equal(a[k], first[k])}
     assert taped.engine.step_count[0] == taped.max_steps
+    assert taped.engine.tape.complete and taped.engine.tape.n < taped.max_steps  # (recorded up to the route's end)
     assert {"waypoint", "segment", "progress", "F", "reconfiguring"} <= changed  # (the check had something to see)
 
 
