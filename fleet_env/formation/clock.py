@@ -142,19 +142,7 @@ def _advance(state, V, dt, H1, L1, H2, L2, l, kappa, dkappa, ahead, grid, out):
             back = max(back, -H1[r, i])
         still = fastest == 0.0
         time_goal = SIGMA_MAX if still else min(SIGMA_MAX, RATE_FRACTION * max_rate / fastest)
-        # the goal's curvature part: the run of grid values every target keeps, where it is and ahead
-        n = len(grid)
-        for i in range(H1.shape[1]):
-            for j in range(ahead.shape[2] + 1):
-                k_i = kappa[r, i] if j == 0 else ahead[r, i, j - 1]
-                dk_i = dkappa[r, i] if j == 0 else 0.0
-                for g in range(n):
-                    bent = _curvature(grid[g], 0.0, H1[r, i], L1[r, i], H2[r, i], L2[r, i], l[r, i], k_i, dk_i)
-                    if not (abs(bent) <= GOAL_SHARE * limit and 1.0 + grid[g] * H1[r, i] >= 2.0 * FORWARD):
-                        n = g
-                        break
-        along = grid[n - 1] if n > 0 else 0.0
-        goal = min(time_goal / max(v, SPEED_FLOOR), along)
+        goal = min(time_goal / max(v, SPEED_FLOOR), _curvature_goal(r, grid, H1, L1, H2, L2, l, kappa, dkappa, ahead, limit))
         lam_s = lam_s + (w * w * (goal - lam) - 2.0 * w * lam_s) * ds
         for _ in range(2):  # the interval at the lam it leads to (twice: lam moves with lam')
             lam_s = _projected(r, lam + lam_s * ds, lam_s, H1, L1, H2, L2, l, kappa, dkappa, limit)
@@ -169,6 +157,25 @@ def _advance(state, V, dt, H1, L1, H2, L2, l, kappa, dkappa, ahead, grid, out):
         if under:
             lam, lam_s = 0.0, max(lam_s, 0.0)
         out[r, 0], out[r, 1] = lam, lam_s
+
+
+@kernel
+def _curvature_goal(r, grid, H1, L1, H2, L2, l, kappa, dkappa, ahead, limit):
+    """The goal's curvature part for clock r: the largest lam of ``grid`` (ascending) up to which every
+    target, where it is and at each point ahead (``ahead`` (k, N, A), the path constant there), turns at
+    most GOAL_SHARE of ``limit`` with lam constant (eq. (22), :func:`_curvature`) and slides forward at
+    least 2 FORWARD (1 + lam h_tau); 0 where even the first does not."""
+    n = len(grid)
+    for i in range(H1.shape[1]):
+        for j in range(ahead.shape[2] + 1):
+            k_i = kappa[r, i] if j == 0 else ahead[r, i, j - 1]
+            dk_i = dkappa[r, i] if j == 0 else 0.0
+            for g in range(n):
+                bent = _curvature(grid[g], 0.0, H1[r, i], L1[r, i], H2[r, i], L2[r, i], l[r, i], k_i, dk_i)
+                if not (abs(bent) <= GOAL_SHARE * limit and 1.0 + grid[g] * H1[r, i] >= 2.0 * FORWARD):
+                    n = g
+                    break
+    return grid[n - 1] if n > 0 else 0.0
 
 
 @kernel
