@@ -23,6 +23,7 @@ import numpy as np
 
 from fleet_env._validate import check_declared, declared, documented, section
 from fleet_env._validate import positive as _positive
+from fleet_env._jit import kernel
 
 #: Sample time of the paper's experiment, Sec. VI-A.
 T_S = 0.1  # [s]
@@ -124,13 +125,30 @@ def arc_pose(x, y, theta, kappa, ds):
     length ``ds * sinc(kappa ds / 2)`` and direction ``theta + kappa ds / 2``; this form is exact for every
     ``kappa`` (straight line at ``kappa = 0``, circle of radius ``1 / kappa`` otherwise) with no division
     by the curvature. ``ds`` may be negative (travel backwards along the same arc). All arguments
-    broadcast; returns ``(x, y, theta)`` with theta wrapped to [-pi, pi).
+    broadcast; returns ``(x, y, theta)`` with theta wrapped to [-pi, pi) (scalars for scalar arguments).
+    The kernel :func:`arc` computes each element.
     """
-    half = np.multiply(kappa, ds) * 0.5
-    safe = np.where(half == 0.0, 1e-300, half)  # sin(h) / h with h = 1e-300 at 0: exactly 1 (np.sinc's trick)
-    chord = ds * (np.sin(safe) / safe)
+    args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, theta, kappa, ds)))
+    out = np.empty((3,) + args[0].shape)
+    _arc_all(*(np.ascontiguousarray(a).reshape(-1) for a in args), out.reshape(3, -1))
+    return (out[0], out[1], out[2]) if out.ndim > 1 else (out[0][()], out[1][()], out[2][()])
+
+
+@kernel
+def arc(x, y, theta, kappa, ds):
+    """:func:`arc_pose` of one pose (eq. (1) along an exact arc): (x', y', theta')."""
+    half = kappa * ds * 0.5
+    safe = 1e-300 if half == 0.0 else half  # sin(h) / h with h = 1e-300 at 0: exactly 1
+    chord = ds * (math.sin(safe) / safe)
     heading = theta + half
-    return x + chord * np.cos(heading), y + chord * np.sin(heading), wrap_angle(heading + half)
+    return x + chord * math.cos(heading), y + chord * math.sin(heading), (heading + half + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@kernel
+def _arc_all(x, y, theta, kappa, ds, out):
+    """:func:`arc` of every element of the flat arrays into ``out`` (3, n)."""
+    for i in range(len(x)):
+        out[0, i], out[1, i], out[2, i] = arc(x[i], y[i], theta[i], kappa[i], ds[i])
 
 
 def curvature(gamma, wheelbase: float):

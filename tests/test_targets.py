@@ -207,12 +207,12 @@ def test_records_extended_together_equal_each_record_alone():
 
 
 def test_queries_over_many_copies_find_what_each_copy_finds():
-    """Enough copies for the batched search: every copy's poses and curvatures at arc lengths along
-    and behind its record, exactly what a query of that copy alone gives (its own search)."""
+    """Many copies: every copy's poses and curvatures at arc lengths along and behind its record (at
+    its head, exactly at a segment's start), exactly what a query of that copy alone gives."""
     from fleet_env.formation.trajectory import Trajectories
 
     rng = np.random.default_rng(8)
-    K = Trajectories._BATCH_FROM + 9
+    K = 25
     store = Trajectories(K, capacity=8)
     for c in range(K):
         store.reset(c, rng.uniform(-5, 5, 3), prefill=5.0, keep=float(rng.uniform(3.0, 30.0)))
@@ -232,7 +232,7 @@ def test_queries_over_many_copies_find_what_each_copy_finds():
         store.query(nan)
     import pickle
 
-    again = pickle.loads(pickle.dumps(store))  # the starts stay the search keys' view
+    again = pickle.loads(pickle.dumps(store))  # (the record survives pickling)
     again.extend(np.full(K, 0.05), np.full(K, 0.3))
     store.extend(np.full(K, 0.05), np.full(K, 0.3))
     for a, b in zip(again.query(s), store.query(s)):

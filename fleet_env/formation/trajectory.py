@@ -23,7 +23,8 @@ import math
 
 import numpy as np
 
-from fleet_env.vehicle import arc_pose
+from fleet_env._jit import kernel
+from fleet_env.vehicle import arc, arc_pose
 
 
 class Trajectories:
@@ -31,7 +32,7 @@ class Trajectories:
 
     def __init__(self, n_copies: int, capacity: int = 64):
         K, L = int(n_copies), int(capacity)
-        self._keys(np.full((K, L), np.inf))  # segment starts s0; inf past the last row
+        self.s0 = np.full((K, L), np.inf)  # segment starts; inf past the last row
         self.rows = np.zeros((K, L, 4))  # x, y, theta, kappa at each start
         self.lo = np.zeros(K, dtype=int)
         self.hi = np.zeros(K, dtype=int)
@@ -100,7 +101,7 @@ class Trajectories:
         """Copy ``c``'s rows moved to the front (or every copy's arrays doubled); its new ``hi``."""
         lo, hi = int(self.lo[c]), int(self.hi[c])
         if lo == 0:  # full of live rows: double the capacity of every copy
-            self._keys(np.concatenate([self.s0, np.full_like(self.s0, np.inf)], axis=1))
+            self.s0 = np.concatenate([self.s0, np.full_like(self.s0, np.inf)], axis=1)
             self.rows = np.concatenate([self.rows, np.zeros_like(self.rows)], axis=1)
             return hi
         n = hi - lo
@@ -109,64 +110,20 @@ class Trajectories:
         self.lo[c], self.hi[c] = 0, n
         return n
 
-    def _keys(self, s0: np.ndarray) -> None:
-        """Store the segment starts ``s0`` (K, L) as the imaginary parts of complex keys (copy index + i s0),
-        ``self.s0`` a view of them: :meth:`_search` searches all copies' rows at once in that order."""
-        K, L = s0.shape
-        self._key = np.empty((K, L), dtype=complex)
-        self._key.real, self._key.imag = np.arange(K)[:, None], s0
-        self.s0 = self._key.imag
-
-    def __getstate__(self):
-        state = self.__dict__.copy()
-        del state["s0"]  # (a view of the keys: made again on unpickling)
-        return state
-
-    def __setstate__(self, state):
-        if "_key" not in state:  # (pickled before the keys held the starts)
-            state = dict(state)
-            s0 = state.pop("s0")
-            self.__dict__.update(state)
-            self._keys(s0)
-            return
-        self.__dict__.update(state)
-        self.s0 = self._key.imag
-
     # --------------------------------------------------------------- queries
     def query(self, s, copies=None) -> tuple[np.ndarray, np.ndarray]:
         """Poses (k, Q, 3) and curvatures (k, Q) at arc lengths ``s`` (k, Q), each <= its copy's s_head,
         in the copies ``copies`` (index array; None: all)."""
         s = np.asarray(s, dtype=float)
         ids = np.arange(len(self.s0)) if copies is None else np.asarray(copies)
-        s_head, lo, hi = self.s_head[ids], self.lo[ids], self.hi[ids]
+        s_head = self.s_head[ids]
         bad = ~(s <= s_head[:, None] + 1e-9)  # ahead of the head, or NaN
         if bad.any():
             c, q = np.argwhere(bad)[0]
             raise ValueError(f"arc length {float(s[c, q])} lies ahead of the leader or is not a number (copy {int(ids[c])}, s_head = {float(s_head[c])})")
-        L = self.s0.shape[1]
-        flat = self._search(ids, hi, s) + (ids * L - 1)[:, None]
-        first = (ids * L + lo)[:, None]
-        behind = flat < first  # behind the oldest kept point: straight along its heading
-        flat = np.maximum(flat, first)
-        row = self.rows.reshape(-1, 4)[flat]  # (k, Q, 4): x, y, theta, kappa at the segment's start
-        kappa = np.where(behind, 0.0, row[..., 3])
-        out = np.empty(s.shape + (3,))
-        out[..., 0], out[..., 1], out[..., 2] = arc_pose(row[..., 0], row[..., 1], row[..., 2], kappa, s - self.s0.reshape(-1)[flat])
+        out, kappa = np.empty(s.shape + (3,)), np.empty(s.shape)
+        _query(self.s0, self.rows, self.lo, self.hi, ids.astype(np.int64), np.ascontiguousarray(s), out, kappa)
         return out, kappa
-
-    _BATCH_FROM = 16  # copies from which one search over all of them beats a search per copy
-
-    def _search(self, ids: np.ndarray, hi: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """For each query s[j, q]: how many of copy ids[j]'s segment starts (its first hi[j] rows, sorted)
-        are <= it (``searchsorted(..., side="right")``), (k, Q)."""
-        if len(ids) < self._BATCH_FROM:
-            return np.stack([np.searchsorted(self.s0[c, :n], s[j], side="right") for j, (c, n) in enumerate(zip(ids.tolist(), hi.tolist()))]) if len(ids) else np.zeros(s.shape, dtype=int)
-        # one search over every copy's rows at once, ordered by (copy, segment start) as complex numbers
-        # (numpy orders them by the real part, then the imaginary): the rows past hi hold inf, never <= s
-        L = self.s0.shape[1]
-        q = np.empty(s.shape, dtype=complex)
-        q.real, q.imag = ids[:, None], s
-        return np.searchsorted(self._key.reshape(-1), q.reshape(-1), side="right").reshape(s.shape) - (ids * L)[:, None]
 
     def segments(self, c: int) -> np.ndarray:
         """Copy ``c``'s stored segments (M, 5): columns s, x, y, theta, kappa (a copy)."""
@@ -235,3 +192,30 @@ class TrajectoryBuffer:
     def pose_at(self, h) -> tuple[np.ndarray, np.ndarray]:
         """Poses and curvatures at ``s_head + h`` for curvilinear offsets ``h`` <= 0 (eq. (2))."""
         return self.query(self.s_head + np.asarray(h, dtype=float))
+
+
+@kernel
+def _query(s0, rows, lo, hi, ids, s, out, kappa):
+    """:meth:`Trajectories.query` into ``out`` (k, Q, 3) and ``kappa`` (k, Q): for the arc length
+    ``s[j, q]`` of copy ``ids[j]``, the last of its segments (rows ``lo .. hi - 1``, starts ``s0``
+    ascending) starting at or before it, and the pose :func:`fleet_env.vehicle.arc` along that segment's
+    arc; behind the oldest kept segment, straight on (curvature 0) from its start."""
+    for j in range(s.shape[0]):
+        c = ids[j]
+        first, n = lo[c], hi[c]
+        for q in range(s.shape[1]):
+            a, b = 0, n  # the number of starts <= s (a binary search: numpy's searchsorted side="right")
+            while a < b:
+                m = (a + b) // 2
+                if s0[c, m] <= s[j, q]:
+                    a = m + 1
+                else:
+                    b = m
+            row = a - 1
+            behind = row < first
+            if behind:
+                row = first
+            k = 0.0 if behind else rows[c, row, 3]
+            x, y, th = arc(rows[c, row, 0], rows[c, row, 1], rows[c, row, 2], k, s[j, q] - s0[c, row])
+            out[j, q, 0], out[j, q, 1], out[j, q, 2] = x, y, th
+            kappa[j, q] = k
