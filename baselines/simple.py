@@ -1,14 +1,14 @@
 """Simple follower policies with the ExpertPolicy interface (``reset(seed=None)``, ``act(obs, infos=None)``).
 
 All read only the observation (``env.observation_layout``) and answer in the normalised action space
-(:func:`fleet_env.actions.to_actions`): {agent: action} for the single env's dicts, an array (num_envs, N, 2)
+(``env.action_map``, :mod:`fleet_env.actions`): {agent: action} for the single env's dicts, an array (num_envs, N, 2)
 for a vector env's observations.
 
 * :class:`PurePursuit`: steers on the arc through the virtual target (curvature 2 e_y / d^2), speed
   v_T + k_v e_x.
 * :class:`Proportional`: heading toward the target proportional to the bearing, speed proportional to the
   distance ahead.
-* :class:`ZeroAction`: the normalised action (0, 0): half speed, straight.
+* :class:`ZeroAction`: the normalised action (0, 0): holds the command (half speed, straight, in "absolute" mode).
 * :class:`RandomAction`: uniform in [-1, 1]^2 from its own generator, seeded by ``reset(seed)``.
 """
 
@@ -17,7 +17,6 @@ from __future__ import annotations
 import numpy as np
 
 from fleet_env import unwrap
-from fleet_env.actions import to_actions
 
 
 class _ObsPolicy:
@@ -39,8 +38,8 @@ class _ObsPolicy:
         col = lambda name: obs[:, self.layout[name]][:, 0]  # noqa: E731
         return agents, col
 
-    def _actions(self, agents, v, gamma):
-        actions = to_actions(v, gamma, self.params)
+    def _actions(self, agents, col, v, gamma):
+        actions = self.env.action_map.actions(v, gamma, col("speed"), col("steering"))
         return actions if agents is None else {a: actions[i] for i, a in enumerate(agents)}
 
 
@@ -56,7 +55,7 @@ class PurePursuit(_ObsPolicy):
         e_x, e_y, v_T = col("e_x"), col("e_y"), col("target_speed")
         d2 = np.maximum(e_x**2 + e_y**2, 1e-6)
         gamma = np.arctan(self.params.wheelbase * 2.0 * e_y / d2)
-        return self._actions(agents, v_T + self.k_v * e_x, gamma)
+        return self._actions(agents, col, v_T + self.k_v * e_x, gamma)
 
 
 class Proportional(_ObsPolicy):
@@ -69,11 +68,11 @@ class Proportional(_ObsPolicy):
     def act(self, observations, infos=None) -> dict:
         agents, col = self._fields(observations)
         e_x, e_y = col("e_x"), col("e_y")
-        return self._actions(agents, self.k_d * e_x, self.k_h * np.arctan2(e_y, np.abs(e_x) + 1e-9))
+        return self._actions(agents, col, self.k_d * e_x, self.k_h * np.arctan2(e_y, np.abs(e_x) + 1e-9))
 
 
 class ZeroAction(_ObsPolicy):
-    """The normalised zero action for every agent (half speed, straight ahead)."""
+    """The normalised zero action for every agent: the command held (half speed straight ahead in "absolute" mode)."""
 
     def act(self, observations, infos=None):
         if not isinstance(observations, dict):
@@ -102,3 +101,28 @@ class RandomAction(_ObsPolicy):
                 return np.stack([g.uniform(-1.0, 1.0, shape[1:-1] + (2,)) for g in self.rngs]).astype(np.float32)
             return self.rng.uniform(-1.0, 1.0, shape[:-1] + (2,)).astype(np.float32)
         return {a: self.rng.uniform(-1.0, 1.0, 2).astype(np.float32) for a in observations}
+
+
+class Offset:
+    """Another policy that follows a point ``offset`` metres to the left of its target (its observed target
+    and previewed path shifted in its own frame): a follower with a known, steady tracking error of about
+    ``offset`` (the reward's ranking is measured with it, ``benchmarks/reward_ranking.py``)."""
+
+    def __init__(self, policy, offset: float):
+        self.policy, self.offset = policy, float(offset)
+        layout = unwrap(policy.env).observation_layout
+        path = layout["target_path"]
+        self._columns = [layout["e_y"].start] + list(range(path.start + 1, path.stop, 2))
+
+    def reset(self, seed=None, **kwargs) -> None:
+        self.policy.reset(seed, **kwargs)
+
+    def _shifted(self, obs):
+        out = np.array(obs, dtype=np.float32)
+        out[..., self._columns] += self.offset
+        return out
+
+    def act(self, observations, infos=None):
+        if isinstance(observations, dict):
+            return self.policy.act({a: self._shifted(o) for a, o in observations.items()}, infos)
+        return self.policy.act(self._shifted(observations), infos)

@@ -21,7 +21,6 @@ import numpy as np
 
 import fleet_env
 from baselines.expert import ExpertPolicy
-from fleet_env.actions import to_commands
 
 CONDITIONS = {
     "ideal": {},
@@ -44,7 +43,7 @@ def episode(scenario: str, seed: int, conditions: dict) -> tuple[int, int, float
     commands, errors = [], []
     while env.agents:
         actions = expert.act(obs, infos)
-        v, _ = to_commands(np.stack([actions[a] for a in agents]), env.params)
+        v, _ = env.action_map.commands(np.stack([actions[a] for a in agents]), env.engine.v[0, 1:], env.engine.gamma[0, 1:])
         if infos[agents[0]]["leader_done"]:
             break
         commands.append(v)

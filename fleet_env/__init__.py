@@ -4,7 +4,7 @@
 * ``fleet_env.env(...)``: the same as an AEC env;
 * ``fleet_env.vector_env(num_envs, scenario="paper", **overrides)``: many copies stepped together on arrays
   (:mod:`fleet_env.vector`);
-* ``gymnasium.make("fleet_env/Follower-v3")``: single-agent view (follower_0 learns, the others are the expert).
+* ``gymnasium.make("fleet_env/Follower-v4")``: single-agent view (follower_0 learns, the others are the expert).
 
 Modules: :mod:`fleet_env.vehicle` (kinematics, eq. (1)), :mod:`fleet_env.world` (pymunk world),
 :mod:`fleet_env.sensors` (lidar), :mod:`fleet_env.formation` (targets, SFR, leader limits),
@@ -66,7 +66,7 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'fleet_env' has no attribute {name!r}")
 
 
-#: Follower-v3's ``max_episode_steps``: the horizon of its default scenario, ``paper`` (1,400 steps), so Gymnasium's
+#: Follower-v4's ``max_episode_steps``: the horizon of its default scenario, ``paper`` (1,400 steps), so Gymnasium's
 #: TimeLimit applies; for a scenario with longer episodes give ``gymnasium.make(..., max_episode_steps=N)``.
 FOLLOWER_HORIZON = 1400
 
@@ -74,8 +74,8 @@ FOLLOWER_HORIZON = 1400
 def _register() -> None:
     import gymnasium
 
-    if "fleet_env/Follower-v3" not in gymnasium.registry:
-        gymnasium.register(id="fleet_env/Follower-v3", entry_point="fleet_env.gym_env:FollowerEnv",
+    if "fleet_env/Follower-v4" not in gymnasium.registry:
+        gymnasium.register(id="fleet_env/Follower-v4", entry_point="fleet_env.gym_env:FollowerEnv",
                            vector_entry_point="fleet_env.gym_vector:FollowerVectorEnv", max_episode_steps=FOLLOWER_HORIZON)
 
 

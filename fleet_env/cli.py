@@ -172,6 +172,9 @@ def _train(args) -> int:
         if args.algo == "rllib":
             from training.rllib import train_rllib
 
+            if args.action_mode is not None:
+                raise UsageError("--action-mode is not passed to RLlib's env yet: train rllib uses the default (rate)")
+
             config = train_rllib(args.scenario, args.iterations, args.out, args.env_runners, args.address, args.seed,
                                  args.train_batch, args.max_steps, overwrite=args.overwrite, runner_resources=dict(args.runner_resource or []))
         elif args.algo == "ppo":
@@ -181,13 +184,13 @@ def _train(args) -> int:
                                args.eval_every, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs,
                                learning_rate=args.lr, ent_coef=args.ent_coef, init_std=args.init_std, critic_warmup=args.critic_warmup,
                                warmup_lr=args.warmup_lr, bc_steps=args.bc_steps, bc_lr=args.bc_lr, overwrite=args.overwrite,
-                               resume=args.resume, **({} if args.max_steps is None else {"max_steps": args.max_steps}))
+                               resume=args.resume, **_env_options(args))
         else:
             from training.bc import train_bc
 
             config = train_bc(args.scenario, args.episodes, args.out, args.epochs, args.dagger, args.dagger_episodes,
                               seed=args.seed, batch_size=args.batch_size, learning_rate=args.lr, workers=args.workers,
-                              max_steps=args.max_steps, dataset=args.dataset, overwrite=args.overwrite)
+                              dataset=args.dataset, overwrite=args.overwrite, **_env_options(args))
             config.pop("losses", None)
     except UsageError as exc:
         print(f"fleet-env train {args.algo}: {exc}", file=sys.stderr)
@@ -269,12 +272,21 @@ def _show(frame, window, fps):
     return window
 
 
+def _env_options(args) -> dict:
+    """The env keyword arguments of ``train``'s options (only those given: a resumed run keeps its own)."""
+    out = {} if args.max_steps is None else {"max_steps": args.max_steps}
+    if getattr(args, "action_mode", None) is not None:
+        out["action"] = {"mode": args.action_mode}
+    return out
+
+
 def _train_options(parser, out: str) -> None:
     """The options every ``train`` algorithm has."""
     parser.add_argument("--scenario", default="standard", help="scenario or mixture: NAME, NAME:N (random with N followers), "
                         "comma-separated parts (paper,random:2,random:4,random:6,corridor,slalom,curves) or a suite name (standard)")
     parser.add_argument("--threads", type=_positive(int), default=None, help="torch threads (default: torch's own choice)")
     parser.add_argument("--max-steps", type=_positive(int), default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
+    parser.add_argument("--action-mode", choices=["rate", "absolute"], default=None, help="the env's action mapping (fleet_env.actions; default rate)")
     parser.add_argument("--out", default=out, help="run folder: new, empty or an earlier run of this command")
     parser.add_argument("--overwrite", action="store_true", help="write into a non-empty --out that holds no earlier run of this "
                         "command (nothing in it is deleted; files of the run's names are replaced)")

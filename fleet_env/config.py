@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from fleet_env._validate import Bound, check_declared, declared, documented, section
+from fleet_env.actions import ActionConfig
 from fleet_env.conditions import ConditionsConfig
 from fleet_env.control.limit_cycle import LimitCycleConfig
 from fleet_env.control.lyapunov import LyapunovGains
@@ -69,23 +70,40 @@ def env_config(scenario, overrides: dict, caller: str = "parallel_env") -> "EnvC
 @documented
 @dataclass(frozen=True)
 class RewardConfig:
-    """Per-follower reward (env v1), each term reported in ``infos[agent]["reward_<term>"]``.
+    """Per-follower reward (env v4), each term reported in ``infos[agent]["reward_<term>"]``.
 
-    With the proximity p = 1 - min(d, tracking_clip) / tracking_clip in [0, 1] (d: distance to the target)::
+    With d the distance to the target, the proximity p = 1 - min(d, tracking_clip) / tracking_clip in
+    [0, 1], and (dv_w, dgamma_w) the most the actuators change a command in one step
+    (:func:`fleet_env.actions.window`)::
 
         tracking   = w_tracking * p
+        precision  = w_precision * exp(-d / precision_scale)
         heading    = w_heading * p * (1 + cos e_theta) / 2
-        smoothness = w_smoothness * p * (1 - min(1, (dv / v_max)^2 + (dgamma / gamma_max)^2))
+        smoothness = w_smoothness * p * (1 - ((dv / dv_w)^2 + (dgamma / dgamma_w)^2) / 2)
         collision  = -collision_penalty on a step with a contact of this follower, else 0
 
-    Every step without a contact earns >= 0 (at most w_tracking + w_heading + w_smoothness = 1.3 with the
-    defaults), so ending an episode early never pays; a collision step earns < 0 whenever
-    collision_penalty > w_tracking + w_heading + w_smoothness. The weights are unitless reward per step;
-    ``tracking_clip`` is d_c [m], the distance at which the proximity reaches 0.
+    Why two tracking terms: a reward has to rank followers by how well they follow at every distance. The
+    linear term's slope is w_tracking / tracking_clip = 0.1 per metre out to 10 m, so a follower 5 m off
+    still has a gradient back, but 0.3 m and 0.03 m differ by only 0.027 a step (the v3 reward, with this
+    term alone at 5 m, gave the expert 1.294 a step and a PPO policy at 14x its error 1.207: PPO settled
+    where the gradient vanished). The precision term's slope is w_precision / precision_scale = 6.7 per
+    metre at d = 0 and falls off by e every 0.15 m: 0.82 at 0.03 m, 0.14 at 0.3 m, 0.001 at 1 m, so a step
+    at 0.03 m earns ~0.7 more than one at 0.3 m. Together the reward is strictly decreasing in d out to
+    tracking_clip, steep where a good follower lives and sloped where a lost one is.
+    (``benchmarks/reward_ranking.py`` prints the per-step reward of the expert, of followers at 10x and 100x
+    its error and of random actions.) Smoothness is measured against the actuator window, where the
+    v3 reward's (dv / v_max)^2 + (dgamma / gamma_max)^2 could not exceed 0.05 under the limits.
+
+    Every step without a contact earns >= 0 (at most w_tracking + w_precision + w_heading + w_smoothness =
+    2.3 with the defaults), so ending an episode early never pays; a collision step earns < 0 whenever
+    collision_penalty > that sum (10 > 2.3). The weights are unitless reward per step; ``tracking_clip`` and
+    ``precision_scale`` are distances [m].
     """
 
     w_tracking: float = declared(1.0, float, 0.0, 100.0)
-    tracking_clip: float = declared(5.0, float, 1e-3, 1e3, unit="m")
+    tracking_clip: float = declared(10.0, float, 1e-3, 1e3, unit="m")
+    w_precision: float = declared(1.0, float, 0.0, 100.0)
+    precision_scale: float = declared(0.15, float, 1e-3, 1e3, unit="m")
     w_heading: float = declared(0.2, float, 0.0, 100.0)
     w_smoothness: float = declared(0.1, float, 0.0, 100.0)
     collision_penalty: float = declared(10.0, float, 0.0, 1e4)
@@ -177,6 +195,7 @@ class EnvConfig:
     scenario: Any = "paper"
     scenario_options: dict = field(default_factory=dict)
     max_steps: int | None = declared(None, int, 1, 10**9, optional=True, unit="steps")
+    action: ActionConfig = section(ActionConfig)
     reward: RewardConfig = section(RewardConfig)
     observation: ObservationConfig = section(ObservationConfig)
     termination: TerminationConfig = section(TerminationConfig)

@@ -106,6 +106,7 @@ class Engine:
         self._ell_centre, self._ell_shape = np.zeros((K, cap), dtype=complex), np.zeros((K, cap, 3))
         self._bound_params = None
         self.dt = vm.T_S
+        self.action_map = act.ActionMap(self.params, self.dt, config.action.mode)  # (rebuilt by _bind for another model)
         self.trajectories = fm.Trajectories(K)  # the leaders' recorded paths, one row per copy
         self.leaders = Leaders(K, config.control.gains, config.control.limit_cycle, store=self.trajectories)
         self._space_kind = SharedSpace
@@ -181,6 +182,8 @@ class Engine:
             raise ValueError(f"copy {c}'s scenario has another vehicle model or time step than the others'; "
                              "the copies of one engine must share both")
         self.params = params
+        if self.action_map.params != params or self.action_map.dt != self.dt:
+            self.action_map = act.ActionMap(params, self.dt, self.config.action.mode)  # (:mod:`fleet_env.actions`)
 
     def _set_obstacles(self, c: int, ellipses: np.ndarray) -> None:
         M = len(ellipses)
@@ -224,7 +227,7 @@ class Engine:
     def _simulate(self, actions: np.ndarray) -> None:
         K, V = self.n_copies, self.n_followers + 1
         p, dt = self.params, self.dt
-        v_f, g_f = act.to_commands(actions, p)
+        v_f, g_f = self.action_map.commands(actions, self.v[:, 1:], self.gamma[:, 1:])
         v_cmd, g_cmd = np.empty((K, V)), np.empty((K, V))
         v_cmd[:, 1:], g_cmd[:, 1:] = v_f, g_f
         v_cmd[:, 0], g_cmd[:, 0] = leader_cmd = self._leader_command()
@@ -326,7 +329,6 @@ class Engine:
 
     def _view(self, idx) -> terms.View:
         """The named arrays of the copies ``idx`` (None: all; :class:`fleet_env.terms.View`)."""
-        p = self.params
         sel = slice(None) if idx is None else idx
         pose, v, gamma = self.pose[sel], self.v[sel], self.gamma[sel]
         th = pose[..., 2]
@@ -351,9 +353,10 @@ class Engine:
             seen_heading_error = seen_pose[..., 2] - me[..., 2]
         path_rel = (path[..., 0] + 1j * path[..., 1] - origin[..., None]) * frame[..., None]
         first = self.first[sel][:, None]
-        dv = (v[:, 1:] - self.prev_v[sel, 1:]) / p.v_max
-        dg = (gamma[:, 1:] - self.prev_gamma[sel, 1:]) / p.gamma_max
-        jerk = np.where(first, 0.0, np.minimum(1.0, dv * dv + dg * dg))
+        am = self.action_map
+        dv = (v[:, 1:] - self.prev_v[sel, 1:]) * (1.0 / am.dv)
+        dg = (gamma[:, 1:] - self.prev_gamma[sel, 1:]) * (1.0 / am.dgamma)
+        jerk = np.where(first, 0.0, np.minimum(1.0, 0.5 * (dv * dv + dg * dg)))
         neighbours, nearest = self._neighbours(z, u, v, gamma)
         self._nearest = nearest
         reconf = self.leaders.reconfiguring[sel].astype(float)

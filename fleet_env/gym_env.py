@@ -1,4 +1,4 @@
-"""``fleet_env/Follower-v3``: the single-agent view of the fleet.
+"""``fleet_env/Follower-v4``: the single-agent view of the fleet.
 
 ``follower_0`` is the learner; every other follower is driven by ``others`` (a policy with ``reset(seed)``
 and ``act(observations, infos)`` over the parallel env; default: the expert controller of

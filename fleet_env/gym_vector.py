@@ -1,10 +1,10 @@
-"""``gymnasium.make_vec("fleet_env/Follower-v3", num_envs=K)``: K copies of the single-follower view stepped
+"""``gymnasium.make_vec("fleet_env/Follower-v4", num_envs=K)``: K copies of the single-follower view stepped
 together in the batched engine (:func:`fleet_env.vector_env`), as a real :class:`gymnasium.vector.VectorEnv`.
 
 Copy k's ``follower_0`` learns; the other followers are driven by ``others`` (a policy acting on the vector
 env's arrays, ``others(vector_env)`` if it is a class; default: the expert of
 :mod:`fleet_env.control.expert`, oracle perception), as in :class:`fleet_env.gym_env.FollowerEnv`, whose
-copy k equals Follower-v3 reset with ``seed + k``. Spaces are ``batch_space`` of follower_0's.
+copy k equals Follower-v4 reset with ``seed + k``. Spaces are ``batch_space`` of follower_0's.
 
 Auto-reset is Gymnasium's default, next-step mode (``metadata["autoreset_mode"] = AutoresetMode.NEXT_STEP``,
 which Gymnasium's observation wrappers such as ``NormalizeObservation`` require): the step a copy's
@@ -12,8 +12,8 @@ episode ends returns its last observation, reward and infos with ``terminated`` 
 next step that copy's action is ignored and it returns the new episode's first observation with reward 0
 and neither flag. (Inside, the engine steps every copy at once: an ended copy takes one discarded step,
 its generator's draws undone, before it is reset from its generator, so copy k still plays the episodes
-Follower-v3 plays after ``reset(seed=seed + k)``.) ``max_episode_steps`` (``make_vec`` passes the spec's, as
-``make`` wraps Follower-v3 in Gymnasium's TimeLimit) truncates a copy's episode after that many steps, as
+Follower-v4 plays after ``reset(seed=seed + k)``.) ``max_episode_steps`` (``make_vec`` passes the spec's, as
+``make`` wraps Follower-v4 in Gymnasium's TimeLimit) truncates a copy's episode after that many steps, as
 TimeLimit does. Infos are the learner's: a numeric array per key with
 the copy axis first (``expert_action`` included: the expert's action for the observation returned with it).
 """
@@ -49,7 +49,7 @@ class FollowerVectorEnv(VectorEnv):
         self.labeler = self.others if isinstance(self.others, ExpertPolicy) else ExpertPolicy(self.venv)
         self._next = None  # the others' actions (K, N, 2) for the observations last returned
         self._ended = np.zeros(self.num_envs, dtype=bool)  # copies whose episode ended on the last step
-        # Gymnasium's TimeLimit, as make() puts around Follower-v3: a copy is truncated after this many steps
+        # Gymnasium's TimeLimit, as make() puts around Follower-v4: a copy is truncated after this many steps
         if max_episode_steps is not None and (isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer))
                                               or max_episode_steps < 1):
             raise ValueError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")

@@ -9,22 +9,26 @@ T_s = 0.1 s) and should track its virtual target (eq. (2)-(4)) without touching 
 
 ## Action space
 
-``Box(-1, 1, (2,), float32)`` per agent, mapped linearly by :mod:`fleet_env.actions` (finite values
-outside [-1, 1] are clipped; strings, bools, complex or non-finite values raise ValueError naming the agent):
+``Box(-1, 1, (2,), float32)`` per agent, mapped by :mod:`fleet_env.actions` (finite values outside [-1, 1]
+are clipped; strings, bools, complex or non-finite values raise ValueError naming the agent). By default
+(``action.mode="rate"``) an action is the change of the command within what the actuators allow in one step
+(``VehicleParams.actuator``, default 3 m/s^2 and 1 rad/s: 0.3 m/s and 0.1 rad per step), from the command
+the vehicle applied last step (the observation's ``speed`` and ``steering``):
 
 | index | meaning | maps to |
 |---|---|---|
-| 0 | speed | v = (a0 + 1) / 2 * v_max, in [0, v_max] (forward only) |
-| 1 | steering | gamma = a1 * gamma_max |
+| 0 | speed change | v = clip(v_prev + 0.3 a0, 0, v_max) (forward only) |
+| 1 | steering change | gamma = clip(gamma_prev + 0.1 a1, -gamma_max, gamma_max) |
 
-The world then applies every vehicle's actuator limits (``VehicleParams.actuator``, default 3 m/s^2 and
-1 rad/s: at most 0.3 m/s and 0.1 rad of change per step from what it applied last step), whatever drives
-it; ``infos[agent]["command"]`` is what was applied.
+so every action in the box is reachable and a = 0 holds the command. ``action.mode="absolute"`` (env v0-v3)
+maps a0 -> v = (a0 + 1) / 2 * v_max and a1 -> gamma = a1 * gamma_max, then the actuator limits cut the change
+to the same window. ``env.action_map`` is the mapping (its ``actions(v, gamma, v_prev, gamma_prev)`` is the
+inverse, for controllers); ``infos[agent]["command"]`` is what was applied.
 
 ## Observation space
 
 float32 Box with finite bounds; ``env.observation_layout`` maps each name to its slice (defaults: 16 lidar
-beams, 2 neighbours, 4 preview times; the table, the layout and the space all come from
+beams, 6 neighbours, 4 preview times; the table, the layout and the space all come from
 :data:`fleet_env.terms.OBSERVATION`). Vehicle-frame quantities are in the follower's frame (x forward, y
 left), positions of vehicles are footprint centres.
 
@@ -36,19 +40,22 @@ Missing neighbours (fewer than k other vehicles) read (max_vehicle_distance, 0, 
 
 Per follower, the sum of the terms of :data:`fleet_env.terms.REWARD`, each weighted by the
 ``RewardConfig`` weight of the same name (:func:`fleet_env.terms.reward_weights`) and reported in
-``infos[agent]["reward_<term>"]``. Every step
-without a contact earns >= 0, so no policy gains by ending an episode early; the shaping terms live inside
-the proximity p = 1 - min(d, tracking_clip) / tracking_clip (d: distance to the target), so a follower far
-from its target earns nothing from them:
+``infos[agent]["reward_<term>"]``. Every step without a contact earns >= 0, so no policy gains by ending an
+episode early. With d the distance to the target and the proximity p = 1 - min(d, tracking_clip) /
+tracking_clip, tracking is a wide linear term (a gradient out to 10 m) plus a sharp one (6.7 per metre at
+d = 0: a step at 0.03 m earns ~0.7 more than one at 0.3 m); heading and smoothness live inside p
+(:class:`fleet_env.config.RewardConfig` has the derivation):
 
 | term | value | range (defaults) |
 |---|---|---|
 | tracking | w_tracking * p | [0, 1] |
+| precision | w_precision * exp(-d / precision_scale) | (0, 1] |
 | heading | w_heading * p * (1 + cos e_theta) / 2 | [0, 0.2] |
-| smoothness | w_smoothness * p * (1 - min(1, (dv / v_max)^2 + (dgamma / gamma_max)^2)) | [0, 0.1] |
+| smoothness | w_smoothness * p * (1 - ((dv / 0.3 m/s)^2 + (dgamma / 0.1 rad)^2) / 2) (the change of the applied command against the actuator window) | [0, 0.1] |
 | collision | -collision_penalty on a step with any contact of this follower | {-10, 0} |
 
-Defaults: w_tracking 1, tracking_clip 5 m, w_heading 0.2, w_smoothness 0.1, collision_penalty 10.
+Defaults: w_tracking 1, tracking_clip 10 m, w_precision 1, precision_scale 0.15 m, w_heading 0.2,
+w_smoothness 0.1, collision_penalty 10.
 
 ## Episode end
 
@@ -84,7 +91,7 @@ Rewards, infos and metrics always use the true targets and poses.
 | nearest_vehicle_distance | to the nearest other vehicle [m, centre to centre] |
 | collision | bool: a contact of this follower this step |
 | command (2,) | (v, gamma) applied |
-| reward_tracking, reward_heading, reward_smoothness, reward_collision | the weighted reward terms |
+| reward_tracking, reward_precision, reward_heading, reward_smoothness, reward_collision | the weighted reward terms |
 | broadcast_age | steps since the target broadcast this follower holds was sent (0 on the ideal link) |
 | obstacle_ellipses (M, 5) | privileged: the obstacles' enclosing ellipses (cx, cy, A, B, Omega) in the follower's frame (true shapes: a policy that uses them is not sensor-only); M is the most obstacles the scenario can hold, rows past ``n_obstacles`` are zeros |
 | n_obstacles | how many of those rows are obstacles |
@@ -94,12 +101,17 @@ Rewards, infos and metrics always use the true targets and poses.
 
 ``fleet_env.parallel_env(scenario="paper", render_mode=None, **overrides)``: ``overrides`` are
 :class:`fleet_env.config.EnvConfig` fields (``scenario_options``, ``max_steps`` (alias ``max_cycles``, as
-PettingZoo names it), ``reward``, ``observation``, ``termination``, ``control``, ``conditions``,
+PettingZoo names it), ``action``, ``reward``, ``observation``, ``termination``, ``control``, ``conditions``,
 ``render``) merged recursively; an unknown keyword raises TypeError, an unknown key inside a section
 ValueError, each listing the valid ones.
 
 ## Version history
 
+* v4 (issue 23): actions are the change of the command within the actuator window by default
+  (``action.mode="rate"``; "absolute" keeps v3's mapping); the reward gains the sharp ``precision`` term,
+  ``tracking_clip`` goes from 5 m to 10 m and smoothness is measured against the actuator window. The
+  dynamics and observations are v3's (the expert drives as before, to float32 rounding), but actions and
+  rewards change meaning, so v3 models do not carry over.
 * v3 (issue 21): the observation gains ``broadcast_age`` (its last value: how long ago the broadcast the
   target terms come from was sent, so a follower can predict its target over a late or lost packet; the
   expert does, :mod:`fleet_env.control.estimator`); the leader's limits of eq. (29)-(30) are computed for
@@ -219,6 +231,7 @@ class FleetParallelEnv(ParallelEnv):
     target_pose = property(lambda self: self.engine.target_pose[0], doc="The followers' virtual targets (N, 3) now.")
     params = property(lambda self: self.engine.params, doc="The vehicle model (the scenario's after reset).")
     dt = property(lambda self: self.engine.dt, doc="The step [s].")
+    action_map = property(lambda self: self.engine.action_map, doc="The mapping of actions to commands (:mod:`fleet_env.actions`).")
     lidar = property(lambda self: self.engine.lidar, doc="The followers' lidar model.")
 
     # ------------------------------------------------------------------ episode

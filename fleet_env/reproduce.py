@@ -25,7 +25,6 @@ from pathlib import Path
 import numpy as np
 
 from fleet_env._files import write_atomic
-from fleet_env.actions import to_commands
 from fleet_env import formation as fm
 
 FIG9_FROM = np.array([[-2.0, -1.0], [-2.0, 1.0]])
@@ -65,7 +64,7 @@ def run_paper(max_steps: int | None = None, seed: int = 0) -> dict:
             if not rows["pose"]:
                 record(infos, False)
             actions = self.policy.act(obs, infos)
-            rows["command"].append(np.stack(to_commands(np.stack([actions[a] for a in env.agents]), env.params), axis=-1))
+            rows["command"].append(np.stack(env.action_map.commands(np.stack([actions[a] for a in env.agents]), env.engine.v[0, 1:], env.engine.gamma[0, 1:]), axis=-1))
             return actions
 
     run_episode(env, _Recording(), seed, lambda actions, out: record(out[4], any_contact(env)))
@@ -111,7 +110,7 @@ def claims(series: dict) -> list[dict]:
     change = _command_change(series)  # the largest per-step change of the expert's commands / the actuator's
     v_L, r_L = _leader_motion(series)
     leader_lim = fm.leader_limits(list(sc.formations.values()), p.v_max, p.r_c_min)  # the paper's eq. (29)-(30)
-    # (name, the paper's statement, measured, unit, bound, sense: the claim holds when measured <= / >= / == bound)
+    # (name, the paper's statement, measured, unit, bound, sense: the claim holds when measured <= / < / >= / == bound)
     out = [
         ("no_collision", "no collision among the vehicles (the leader included) or with the obstacle",
          int(np.sum(series["collision"])), "steps with a contact", 0, "=="),
@@ -129,9 +128,10 @@ def claims(series: dict) -> list[dict]:
          "m (mean tracking error while a shape is held, after settling; inf: a shape never reached)", 0.25, "<="),
         ("converges_while_reconfiguring", "the followers keep converging to their targets during the reconfigurations",
          reconf_err, "m (largest tracking error while the SFR runs, after the first 10 s)", 0.5, "<="),
-        ("commands_smooth", f"smooth commands: per-step changes of the expert's own v and gamma (before the world's actuator "
-         f"limits) within those limits ({lim.max_accel} m/s^2, {lim.max_steer_rate} rad/s), after the first command from rest",
-         change, "(largest per-step change / the limit's per-step change, worst of v and gamma)", 1.0, "<="),
+        ("commands_smooth", f"smooth commands: per-step changes of the expert's own v and gamma inside the actuator "
+         f"limits ({lim.max_accel} m/s^2, {lim.max_steer_rate} rad/s), never at their edge (the rate action clips there), "
+         "after the first command from rest",
+         change, "(largest per-step change / the limit's per-step change, worst of v and gamma)", 1.0, "<"),
         ("leader_within_eq29_30", f"the leader's motion within its limits: speed <= v_L_max = {leader_lim.v_max:.3f} m/s (eq. (29), "
          f"corrected) and turning radius >= r_cL_min = {leader_lim.r_c_min:.2f} m (eq. (30)), measured from its recorded poses",
          max(v_L / leader_lim.v_max, leader_lim.r_c_min / r_L), "(largest of speed / v_L_max and r_cL_min / radius)", 1.0, "<="),
@@ -141,12 +141,13 @@ def claims(series: dict) -> list[dict]:
 
 def claim(name: str, text: str, measured, unit: str, bound, sense: str) -> dict:
     """One claim's record: the statement, the measured figure, its bound, pass or fail, and the margin:
-    the relative slack (bound - measured) / bound for "<=", (measured - bound) / bound for ">=" (negative:
+    the relative slack (bound - measured) / bound for "<=" and "<", (measured - bound) / bound for ">=" (negative:
     the claim fails by that much; None for a count that must equal its bound)."""
-    ok = {"<=": measured <= bound + 1e-9 * abs(bound), ">=": measured >= bound - 1e-9 * abs(bound), "==": measured == bound}[sense]
+    ok = {"<=": measured <= bound + 1e-9 * abs(bound), "<": measured < bound - 1e-9 * abs(bound),
+          ">=": measured >= bound - 1e-9 * abs(bound), "==": measured == bound}[sense]
     margin = None
     if sense != "==" and bound != 0 and math.isfinite(measured):
-        margin = float((bound - measured) / abs(bound) if sense == "<=" else (measured - bound) / abs(bound))
+        margin = float((bound - measured) / abs(bound) if sense in ("<=", "<") else (measured - bound) / abs(bound))
     return {"claim": name, "paper": text, "measured": measured, "bound": bound, "sense": sense, "unit": unit,
             "margin": margin, "pass": bool(ok)}
 

@@ -60,6 +60,10 @@ SUITES = {
         ],
         ["ideal"],
     ),
+    "counts": (
+        [Cell(f"random N={n}", "random", {"n_followers": n}) for n in (1, 3, 5)],
+        list(CONDITIONS),
+    ),
     "tiny": ([Cell("paper", "paper", max_steps=60), Cell("random N=2", "random", {"n_followers": 2}, max_steps=60)], ["ideal"]),
 }
 

@@ -42,7 +42,7 @@ class View:
     broadcast_age: np.ndarray  # (k, N) how long ago the broadcast the follower holds was sent [s]
     true_distance: np.ndarray  # (k, N) |target - follower|
     true_cos_heading_error: np.ndarray  # (k, N) cos(theta_T - theta)
-    jerk: np.ndarray  # (k, N) min(1, (dv / v_max)^2 + (dgamma / gamma_max)^2) of the follower's commands
+    jerk: np.ndarray  # (k, N) ((dv / dv_w)^2 + (dgamma / dgamma_w)^2) / 2 in [0, 1]: the command's change in one step against the actuator window (:func:`fleet_env.actions.window`)
     collided: np.ndarray  # (k, N) bool: a contact of this follower this step
 
 
@@ -162,27 +162,35 @@ def observation_table(oc) -> str:
 
 
 # ---------------------------------------------------------------------- rewards
-#: Reward terms (unweighted; the weight of each is ``reward_weights(rc)[name]``). Every step without a
-#: contact earns >= 0; the shaping terms live inside the proximity p = 1 - min(d, tracking_clip) /
-#: tracking_clip, so a follower far from its target earns nothing from them.
+#: Reward terms (unweighted; the weight of each is ``reward_weights(rc)[name]``), each a function of the view
+#: and the config. Every step without a contact earns >= 0. Tracking is two terms (the derivation is in
+#: :class:`fleet_env.config.RewardConfig`): the proximity p = 1 - min(d, tracking_clip) / tracking_clip,
+#: sloped out to tracking_clip, and the precision exp(-d / precision_scale), steep near d = 0; heading and
+#: smoothness are shaped inside p, so a follower far from its target earns nothing from them.
 REWARD: dict[str, tuple[str, Callable]] = {
-    "tracking": ("p", lambda w, p: p),
-    "heading": ("p (1 + cos e_theta) / 2", lambda w, p: p * 0.5 * (1.0 + w.true_cos_heading_error)),
-    "smoothness": ("p (1 - min(1, (dv / v_max)^2 + (dgamma / gamma_max)^2))", lambda w, p: p * (1.0 - w.jerk)),
-    "collision": ("-1 on a step with any contact of this follower", lambda w, p: -w.collided.astype(float)),
+    "tracking": ("p", lambda w, rc: proximity(w, rc)),
+    "precision": ("exp(-d / precision_scale)", lambda w, rc: np.exp(w.true_distance * (-1.0 / rc.precision_scale))),
+    "heading": ("p (1 + cos e_theta) / 2", lambda w, rc: proximity(w, rc) * 0.5 * (1.0 + w.true_cos_heading_error)),
+    "smoothness": ("p (1 - ((dv / dv_w)^2 + (dgamma / dgamma_w)^2) / 2)", lambda w, rc: proximity(w, rc) * (1.0 - w.jerk)),
+    "collision": ("-1 on a step with any contact of this follower", lambda w, rc: -w.collided.astype(float)),
 }
+
+
+def proximity(view: View, rc) -> np.ndarray:
+    """p = 1 - min(d, tracking_clip) / tracking_clip (k, N): 1 on the target, 0 from tracking_clip on."""
+    return 1.0 - np.minimum(view.true_distance, rc.tracking_clip) * (1.0 / rc.tracking_clip)
 
 
 @functools.lru_cache(maxsize=16)  # (a frozen config: read every step)
 def reward_weights(rc) -> Mapping[str, float]:
     """The weights of :data:`REWARD`'s terms, by the same names (read-only)."""
-    return MappingProxyType({"tracking": rc.w_tracking, "heading": rc.w_heading, "smoothness": rc.w_smoothness, "collision": rc.collision_penalty})
+    return MappingProxyType({"tracking": rc.w_tracking, "precision": rc.w_precision, "heading": rc.w_heading,
+                             "smoothness": rc.w_smoothness, "collision": rc.collision_penalty})
 
 
 def rewards(view: View, rc) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """The reward (k, N) and its weighted terms by name."""
-    near = 1.0 - np.minimum(view.true_distance, rc.tracking_clip) / rc.tracking_clip
     weights = reward_weights(rc)
-    terms = {name: weights[name] * fn(view, near) for name, (_, fn) in REWARD.items()}
+    terms = {name: weights[name] * fn(view, rc) for name, (_, fn) in REWARD.items()}
     total = sum(terms.values())
     return total, terms

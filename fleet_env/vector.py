@@ -71,6 +71,7 @@ class FleetVectorEnv:
 
     params = property(lambda self: self.engine.params, doc="The vehicle model (the scenario's after reset).")
     dt = property(lambda self: self.engine.dt, doc="The step [s].")
+    action_map = property(lambda self: self.engine.action_map, doc="The mapping of actions to commands (:mod:`fleet_env.actions`).")
 
     def _name(self, c: int, i: int) -> str:
         return f"copy {c}, {self.possible_agents[i]}"
@@ -171,6 +172,7 @@ class CopyView:
     max_steps = property(lambda self: int(self.engine.copies[self._c].max_steps))
     params = property(lambda self: self.engine.params)
     dt = property(lambda self: self.engine.dt)
+    action_map = property(lambda self: self.engine.action_map)
     agents = property(lambda self: [] if self._venv.done[self._c] else list(self._venv.possible_agents))
 
 

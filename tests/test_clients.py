@@ -61,7 +61,7 @@ def test_every_follower_info_has_the_same_keys_the_last_included():
     """Minari's DataCollector(record_infos=True) stacks infos as one pytree: every step's keys must match."""
     import gymnasium
 
-    env = gymnasium.make("fleet_env/Follower-v3", max_steps=5)
+    env = gymnasium.make("fleet_env/Follower-v4", max_steps=5)
     _, info = env.reset(seed=0)
     keys = [set(info)]
     done = False

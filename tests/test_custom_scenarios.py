@@ -68,7 +68,7 @@ def test_built_scenarios_in_the_aec_gymnasium_and_benchmark_apis():
     aec = fleet_env.env(sc)
     aec.reset(seed=0)
     assert aec.agents == ["follower_0", "follower_1"]
-    g = gymnasium.make("fleet_env/Follower-v3", scenario=sc)
+    g = gymnasium.make("fleet_env/Follower-v4", scenario=sc)
     obs, _ = g.reset(seed=0)
     assert obs.shape == g.observation_space.shape
     bm.SUITES["custom-test"] = ([bm.Cell("posts", sc, max_steps=50)], ["ideal"])

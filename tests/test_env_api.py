@@ -117,24 +117,45 @@ def test_layout_covers_the_observation():
     assert np.all(np.isfinite(env.observation_space("follower_0").low))
 
 
-def test_action_mapping_and_infos():
+def test_rate_actions_change_the_command_within_the_actuator_window_and_infos():
     env = fleet_env.parallel_env("paper")
     env.reset(seed=0)
     act = {"follower_0": np.array([1.0, -1.0]), "follower_1": np.array([-1.0, 0.5])}
     p = env.params
-    _, rewards, _, _, infos = env.step(act)  # from rest, within the actuator's rates
+    _, rewards, _, _, infos = env.step(act)  # from rest: a full window of 0.3 m/s and 0.1 rad, half of it
     np.testing.assert_allclose(infos["follower_0"]["command"], [0.3, -0.1])
-    np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.1])
+    np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.05])
     for _ in range(9):
         _, rewards, _, _, infos = env.step(act)
-    np.testing.assert_allclose(infos["follower_0"]["command"], [p.v_max, -p.gamma_max])
-    np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.5 * p.gamma_max])
+    np.testing.assert_allclose(infos["follower_0"]["command"], [p.v_max, -p.gamma_max])  # (3 m/s and 1 rad: clipped)
+    np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.5])
+    _, rewards, _, _, infos = env.step({"follower_0": np.zeros(2), "follower_1": np.zeros(2)})  # a = 0 holds the command
+    np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.5])
     info = infos["follower_0"]
     for key in ("target_pose", "target_velocity", "tracking_error", "nearest_vehicle_distance", "collision", "obstacle_ellipses"):
         assert key in info
-    assert rewards["follower_0"] == pytest.approx(sum(info[f"reward_{k}"] for k in ("tracking", "heading", "smoothness", "collision")))
+    assert rewards["follower_0"] == pytest.approx(sum(info[f"reward_{k}"] for k in ("tracking", "precision", "heading", "smoothness", "collision")))
     assert info["obstacle_ellipses"].shape == (1, 5) and info["n_obstacles"] == 1
     assert all(not isinstance(v, dict) for v in info.values())  # one level: numbers and arrays
+
+
+def test_absolute_actions_are_the_command_itself_then_the_actuator_limits():
+    env = fleet_env.parallel_env("paper", action={"mode": "absolute"})
+    env.reset(seed=0)
+    act = {"follower_0": np.array([1.0, -1.0]), "follower_1": np.array([-1.0, 0.5])}
+    p = env.params
+    _, _, _, _, infos = env.step(act)  # from rest, within the actuator's rates
+    np.testing.assert_allclose(infos["follower_0"]["command"], [0.3, -0.1])
+    np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.1])
+    for _ in range(9):
+        _, _, _, _, infos = env.step(act)
+    np.testing.assert_allclose(infos["follower_0"]["command"], [p.v_max, -p.gamma_max])
+    np.testing.assert_allclose(infos["follower_1"]["command"], [0.0, 0.5 * p.gamma_max])
+
+
+def test_action_mode_is_validated_at_construction():
+    with pytest.raises(ValueError, match="action.mode"):
+        fleet_env.parallel_env("paper", action={"mode": "velocity"})
 
 
 def test_privileged_ellipses_are_the_scene_ellipses_in_each_followers_frame():
@@ -233,7 +254,7 @@ def test_rewards_are_never_negative_without_a_contact():
                     assert r < 0, (seed, a, infos[a])
                 else:
                     free += 1
-                    assert 0.0 <= r <= 1.3 + 1e-12, (seed, a, infos[a])
+                    assert 0.0 <= r <= 2.3 + 1e-12, (seed, a, infos[a])
     assert free > 1000 and contact > 10  # both kinds of step were seen
 
 
@@ -403,32 +424,38 @@ def test_formation_infeasible_for_the_vehicle_limits_is_a_clear_error():
 
 
 def test_reward_terms_follow_their_formulas():
-    """Each term from the infos it is defined by: the proximity p from tracking_error, heading from the
-    observed cos e_theta, smoothness from this and the previous step's applied commands."""
-    env = fleet_env.parallel_env("paper", reward={"w_smoothness": 0.7, "w_heading": 0.3, "tracking_clip": 0.5})
+    """Each term from the infos it is defined by: the proximity p from tracking_error, the precision
+    exp(-d / precision_scale), heading from the observed cos e_theta, smoothness from this and the previous
+    step's applied commands against the actuator window (0.3 m/s, 0.1 rad)."""
+    env = fleet_env.parallel_env("paper", reward={"w_smoothness": 0.7, "w_heading": 0.3, "tracking_clip": 3.0,
+                                                  "w_precision": 0.6, "precision_scale": 0.4})
     obs, infos = env.reset(seed=2)
-    rc, p = env.config.reward, env.params
+    rc = env.config.reward
     cos_i = env.observation_layout["cos_e_theta"]
     rng = np.random.default_rng(3)
     prev = {a: np.zeros(2) for a in env.agents}  # the vehicles start at rest
-    seen_near = False
+    seen_near = seen_jerk = False
     for _ in range(30):
         obs, rewards, _, _, infos = env.step(_random_actions(env, rng))
         for a in env.possible_agents:
             info = infos[a]
-            terms = {k: info[f"reward_{k}"] for k in ("tracking", "heading", "smoothness", "collision")}
-            near = 1.0 - min(info["tracking_error"], rc.tracking_clip) / rc.tracking_clip
+            terms = {k: info[f"reward_{k}"] for k in ("tracking", "precision", "heading", "smoothness", "collision")}
+            d = info["tracking_error"]
+            near = 1.0 - min(d, rc.tracking_clip) / rc.tracking_clip
             seen_near |= near > 0.1
             assert terms["tracking"] == pytest.approx(rc.w_tracking * near)
+            assert terms["precision"] == pytest.approx(0.6 * np.exp(-d / 0.4))
             assert terms["heading"] == pytest.approx(rc.w_heading * near * (1.0 + float(obs[a][cos_i][0])) / 2, abs=1e-6)
-            dv, dg = (info["command"] - prev[a]) / [p.v_max, p.gamma_max]
-            assert terms["smoothness"] == pytest.approx(rc.w_smoothness * near * (1.0 - min(1.0, dv * dv + dg * dg)))
+            dv, dg = (info["command"] - prev[a]) / [0.3, 0.1]
+            jerk = (dv * dv + dg * dg) / 2
+            seen_jerk |= 0.2 < jerk < 0.9
+            assert terms["smoothness"] == pytest.approx(rc.w_smoothness * near * (1.0 - jerk))
             assert terms["collision"] == (-rc.collision_penalty if info["collision"] else 0.0)
             assert rewards[a] == pytest.approx(sum(terms.values()))
             prev[a] = info["command"].copy()
         if not env.agents:
             break
-    assert seen_near  # the shaped terms were not all zero
+    assert seen_near and seen_jerk  # the shaped terms were not all zero, nor the jerk all 0 or 1
 
 
 def test_tracking_clip_must_be_positive():

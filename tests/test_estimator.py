@@ -8,7 +8,6 @@ import pytest
 
 import fleet_env
 from baselines.expert import ExpertPolicy
-from fleet_env.actions import to_commands
 from fleet_env.conditions import ConditionsConfig
 from fleet_env.control.estimator import TargetEstimator, along_track_gain, arc, kalman_gain
 from fleet_env.control.expert import yield_factor
@@ -89,7 +88,7 @@ def test_a_lossy_or_noisy_link_barely_moves_the_experts_speed_commands(condition
         commands = []
         while env.agents and not infos["follower_0"]["leader_done"]:
             actions = expert.act(obs, infos)
-            commands.append(to_commands(np.stack([actions[a] for a in env.possible_agents]), env.params)[0])
+            commands.append(env.action_map.commands(np.stack([actions[a] for a in env.possible_agents]), env.engine.v[0, 1:], env.engine.gamma[0, 1:])[0])
             obs, _, _, _, infos = env.step(actions)
         return int(np.sum(np.abs(np.diff(np.asarray(commands), axis=0)) > 0.05))
 

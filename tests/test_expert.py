@@ -47,15 +47,14 @@ def test_paper_expert_is_collision_free_and_keeps_its_distance(paper_oracle):
 
 
 def test_paper_expert_commands_are_smooth(paper_oracle):
-    """The expert's own commands (its actions, before the world's actuator limits act on them) change by at
-    most 0.1 rad of steering and 0.3 m/s of speed per 0.1 s step, after the first command from rest
-    (0.5 m/s for the paper's 1 m start gap; the world ramps it)."""
+    """The expert's own commands (its rate actions, before they are clipped to the actuator window) stay
+    inside the window: its steering never asks for more than 0.1 rad of change per 0.1 s step, its speed
+    for more than 0.3 m/s only while ramping up from rest (the paper's 1 m start gap asks for 0.5 m/s)."""
     env, rec, actions = paper_oracle
-    p = env.params
-    cmd = actions.reshape(-1, env.n_followers, 2)
-    v, gamma = (cmd[..., 0] + 1.0) / 2.0 * p.v_max, cmd[..., 1] * p.gamma_max
-    assert np.abs(np.diff(gamma, axis=0)).max() <= 0.1
-    assert np.abs(np.diff(v, axis=0)).max() <= 0.3
+    a = actions.reshape(-1, env.n_followers, 2)
+    assert np.abs(a[..., 1]).max() < 0.999
+    saturated = np.flatnonzero((np.abs(a[..., 0]) >= 0.999).any(axis=1))
+    assert saturated.max(initial=0) < 10  # the first second only
 
 
 def test_paper_expert_tracking_after_settling(paper_oracle):

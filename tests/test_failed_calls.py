@@ -48,7 +48,7 @@ def test_a_bad_batch_in_the_vector_env_changes_nothing():
 
 
 def test_the_follower_env_refuses_a_bad_action_and_goes_on():
-    env = gymnasium.make("fleet_env/Follower-v3")
+    env = gymnasium.make("fleet_env/Follower-v4")
     env.reset(seed=0)
     par = env.unwrapped.par
     before = _snapshot(par)

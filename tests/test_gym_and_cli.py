@@ -1,4 +1,4 @@
-"""Gymnasium registration (Follower-v3), metrics, the demo CLI and rendering."""
+"""Gymnasium registration (Follower-v4), metrics, the demo CLI and rendering."""
 
 import json
 import os
@@ -13,8 +13,8 @@ from fleet_env.metrics import EpisodeRecorder, format_table
 
 
 def test_follower_v1_is_registered_on_import():
-    assert "fleet_env/Follower-v3" in gymnasium.registry
-    env = gymnasium.make("fleet_env/Follower-v3")
+    assert "fleet_env/Follower-v4" in gymnasium.registry
+    env = gymnasium.make("fleet_env/Follower-v4")
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     assert "tracking_error" in info
@@ -26,17 +26,17 @@ def test_follower_v1_is_registered_on_import():
 def test_gymnasium_env_checker():
     from gymnasium.utils.env_checker import check_env
 
-    check_env(gymnasium.make("fleet_env/Follower-v3").unwrapped, skip_render_check=True)
+    check_env(gymnasium.make("fleet_env/Follower-v4").unwrapped, skip_render_check=True)
 
 
 def test_sb3_env_checker():
     sb3 = pytest.importorskip("stable_baselines3.common.env_checker")
-    sb3.check_env(gymnasium.make("fleet_env/Follower-v3").unwrapped, warn=True)
+    sb3.check_env(gymnasium.make("fleet_env/Follower-v4").unwrapped, warn=True)
 
 
 def test_follower_v1_is_seeded_and_truncates():
     def roll(seed):
-        env = gymnasium.make("fleet_env/Follower-v3", scenario="random", scenario_options={"n_followers": 3}, max_steps=40)
+        env = gymnasium.make("fleet_env/Follower-v4", scenario="random", scenario_options={"n_followers": 3}, max_steps=40)
         obs, _ = env.reset(seed=seed)
         out = [obs]
         rng = np.random.default_rng(0)
@@ -123,7 +123,7 @@ def test_follower_env_gives_the_experts_action_and_says_when_it_ended():
 
     from fleet_env.control.expert import ExpertPolicy
 
-    env = gym.make("fleet_env/Follower-v3", max_steps=5)
+    env = gym.make("fleet_env/Follower-v4", max_steps=5)
     obs, info = env.reset(seed=0)
     twin = fleet_env.parallel_env("paper", max_steps=5)
     expert = ExpertPolicy(twin)

@@ -1,6 +1,6 @@
-"""gymnasium.make_vec("fleet_env/Follower-v3", vectorization_mode="vector_entry_point"): a real Gymnasium
+"""gymnasium.make_vec("fleet_env/Follower-v4", vectorization_mode="vector_entry_point"): a real Gymnasium
 VectorEnv on the batched engine, next-step auto-reset, Gymnasium's vector wrappers on it, and copy k
-playing exactly what Follower-v3 plays from seed + k, across episode ends."""
+playing exactly what Follower-v4 plays from seed + k, across episode ends."""
 
 import gymnasium
 import numpy as np
@@ -13,12 +13,12 @@ import fleet_env
 
 
 def _make(num_envs, **kwargs):
-    return gymnasium.make_vec("fleet_env/Follower-v3", num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
+    return gymnasium.make_vec("fleet_env/Follower-v4", num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
 
 
 def test_make_vec_gives_a_batched_gymnasium_vector_env():
     env = _make(4, max_steps=20)
-    single = gymnasium.make("fleet_env/Follower-v3")
+    single = gymnasium.make("fleet_env/Follower-v4")
     assert isinstance(env, VectorEnv) and env.num_envs == 4
     assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
     assert env.observation_space == batch_space(single.observation_space, 4)
@@ -53,7 +53,7 @@ def test_copy_k_plays_what_follower_v2_plays_from_seed_plus_k(scenario, kwargs):
         obs, rewards, terminations, truncations, infos = venv.step(actions[t])
         got.append((obs, rewards, terminations | truncations))
     for k in range(K):
-        env = gymnasium.make("fleet_env/Follower-v3", scenario=scenario, max_steps=30, **kwargs)
+        env = gymnasium.make("fleet_env/Follower-v4", scenario=scenario, max_steps=30, **kwargs)
         o, _ = env.reset(seed=10 + k)
         mine, t, done = [(o, 0.0, False)], 0, False
         while t < steps:
@@ -73,13 +73,13 @@ def test_copy_k_plays_what_follower_v2_plays_from_seed_plus_k(scenario, kwargs):
 
 
 def test_the_spec_carries_the_horizon_and_time_limit_applies_alike():
-    """Follower-v3's spec has max_episode_steps (paper's horizon): make() wraps it in Gymnasium's TimeLimit,
+    """Follower-v4's spec has max_episode_steps (paper's horizon): make() wraps it in Gymnasium's TimeLimit,
     and make_vec truncates its copies the same way."""
     paper = fleet_env.parallel_env("paper")
     paper.reset(seed=0)
-    assert gymnasium.spec("fleet_env/Follower-v3").max_episode_steps == fleet_env.FOLLOWER_HORIZON == paper.max_steps
+    assert gymnasium.spec("fleet_env/Follower-v4").max_episode_steps == fleet_env.FOLLOWER_HORIZON == paper.max_steps
     kwargs = {"scenario": "random", "scenario_options": {"n_followers": 2}, "max_episode_steps": 12}
-    env = gymnasium.make("fleet_env/Follower-v3", **kwargs)
+    env = gymnasium.make("fleet_env/Follower-v4", **kwargs)
     env.reset(seed=4)
     assert env.unwrapped.par.max_steps > 12 and [env.step(np.zeros(2, np.float32))[3] for _ in range(12)] == [False] * 11 + [True]
     venv = _make(2, **kwargs)

@@ -261,7 +261,7 @@ def test_crafted_statistics_are_refused_by_the_converter(tmp_path, monkeypatch, 
 
 @pytest.mark.parametrize("edit, message", [
     (lambda m: m["normalizer"].update(mean=[0.0]), "normalizer.mean must list 58 numbers"),
-    (lambda m: m["env"].update(name="another_env"), "not fleet_v3"),
+    (lambda m: m["env"].update(name="another_env"), "not fleet_v4"),
     (lambda m: m["architecture"].update(net_arch={"pi": [6000, 6000], "vf": [64]}), "net_arch must be"),
     (lambda m: m["env"]["observation_layout"].update(lidar=[0, 3]), "observation_layout must cover"),
 ])

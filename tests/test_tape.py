@@ -44,7 +44,7 @@ def _equal(a, b) -> None:
 
 @pytest.mark.parametrize("peek_every", [0, 37])
 def test_a_taped_leader_gives_exactly_the_live_run_with_contacts_that_hold_it(peek_every):
-    kw = dict(termination={"end_on_collision": False}, max_steps=160)
+    kw = dict(termination={"end_on_collision": False}, max_steps=160, action={"mode": "absolute"})  # (random commands: contacts)
     taped, live = fleet_env.parallel_env("paper", **kw), fleet_env.parallel_env("paper", **kw)
     live.engine.tape = None
     a, left = _run(taped, 3, 8, peek_every)

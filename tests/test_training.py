@@ -1,4 +1,4 @@
-"""Training: BC fits the expert, a short run beats an untrained policy, save/load round trip, Follower-v3
+"""Training: BC fits the expert, a short run beats an untrained policy, save/load round trip, Follower-v4
 with plain SB3 PPO, trained models in the benchmark."""
 
 import gymnasium
@@ -19,7 +19,7 @@ from training.common import POLICY_KWARGS, LearnedPolicy, make_vec_env, save_run
 def bc_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bc")
     # one DAgger round: from plain BC the follower drifts off after an overshoot it never saw the expert correct
-    config = train_bc("paper,random:2", episodes=2, epochs=25, out=out, max_steps=600, seed=0, progress=False, dagger=1, dagger_episodes=2)
+    config = train_bc("paper,random:2", episodes=2, epochs=60, out=out, max_steps=600, seed=0, progress=False, dagger=1, dagger_episodes=2)
     return out, config
 
 
@@ -43,22 +43,28 @@ def test_bc_records_a_fixed_layout_once_and_fits_the_expert_actions(bc_run):
     assert first.sum() == 3 * 600 * 2 and config["samples"] == len(data["obs"]) > first.sum()
     assert data["obs"].shape[1] == fleet_env.parallel_env("paper").observation_space("follower_0").shape[0]
     assert data["actions"].shape == (len(data["obs"]), 2) and np.abs(data["actions"]).max() <= 1.0
-    assert config["loss_last"] < config["loss_first"] / 10  # an order of magnitude
+    assert config["loss_last"] < config["loss_first"] / 5  # (rate actions: the first epoch already fits their mean, ~0)
 
 
 def test_bc_action_error_on_unseen_expert_data_is_small(bc_run):
-    """On a whole expert episode of a layout the run never saw (turns, obstacles), the learned action's RMS
-    error is below 0.6 of the expert action's own spread, for speed and steering alike: a constant
-    predictor scores 1.0 at best, an untrained network worse."""
+    """On a whole expert episode of a layout the run never saw (turns, obstacles), the commands the learned
+    actions give (from the same states) have an RMS error below 0.6 of the expert's commands' own spread,
+    for speed and steering alike: a constant command scores 1.0 at best, an untrained network worse. (In
+    command space: a rate action is mostly ~0, its few large values are the ramps.)"""
     from training.bc import _episodes
 
     out, _ = bc_run
     held_out = _episodes((0, {"scenario": "random", "scenario_options": {"n_followers": 2}}, [777], None, 0))
     policy = LearnedPolicy(None, out)
     pred = policy.act(held_out["obs"][None])[0]
-    rms = np.sqrt(np.mean((pred - held_out["actions"]) ** 2, axis=0))
-    spread = held_out["actions"].std(axis=0)
-    assert spread.min() > 0.1  # the episode does exercise both actions
+    env = fleet_env.parallel_env("random", scenario_options={"n_followers": 2})
+    own = env.observation_layout
+    prev = [held_out["obs"][:, own[name]][:, 0].astype(float) for name in ("speed", "steering")]
+    want = np.stack(env.action_map.commands(held_out["actions"], *prev), axis=-1)
+    got = np.stack(env.action_map.commands(pred, *prev), axis=-1)
+    rms = np.sqrt(np.mean((got - want) ** 2, axis=0))
+    spread = want.std(axis=0)
+    assert spread.min() > 0.05  # the episode does exercise both commands (0.47 m/s, 0.08 rad)
     assert np.all(rms < 0.6 * spread), (rms, spread)
 
 
@@ -142,7 +148,7 @@ def test_a_critic_warmup_leaves_the_actor_unchanged(bc_run, tmp_path):
 
 
 def test_follower_v1_trains_with_plain_sb3_ppo():
-    env = gymnasium.make("fleet_env/Follower-v3", max_steps=50)
+    env = gymnasium.make("fleet_env/Follower-v4", max_steps=50)
     model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(128)
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
@@ -206,6 +212,25 @@ def test_a_learned_policy_names_an_observation_size_it_was_not_trained_for(bc_ru
     with pytest.raises(ValueError, match="the env gives 74"):
         LearnedPolicy(None, out).act(obs)
     assert set(LearnedPolicy(fleet_env.parallel_env("paper"), out).act(fleet_env.parallel_env("paper").reset(seed=0)[0])) == {"follower_0", "follower_1"}
+
+
+def test_a_learned_policy_drives_alike_under_either_action_mode(bc_run):
+    """A model acts in the action mode it was trained in (model.json's env.action_mode); on an env with the
+    other mode its actions are converted through the env's mapping, so the applied commands are the same."""
+    out, _ = bc_run
+    assert LearnedPolicy(None, out).meta["env"]["action_mode"] == "rate"
+    runs = {}
+    for mode in ("rate", "absolute"):
+        env = fleet_env.parallel_env("paper", max_steps=120, action={"mode": mode})
+        policy = make_policy(f"bc:{out}", env)
+        obs, infos = env.reset(seed=0)
+        commands = []
+        while env.agents:
+            obs, _, _, _, infos = env.step(policy.act(obs, infos))
+            commands.append([infos[a]["command"] for a in env.possible_agents])
+        runs[mode] = np.asarray(commands)
+    assert runs["rate"].shape == runs["absolute"].shape == (120, 2, 2) and np.abs(runs["rate"]).max() > 0.1
+    np.testing.assert_allclose(runs["absolute"], runs["rate"], atol=1e-4)  # (float32 actions)
 
 
 def test_the_best_evaluated_checkpoint_is_selected(tmp_path):

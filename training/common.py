@@ -10,6 +10,7 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
 from fleet_env._files import write_atomic
+from fleet_env.actions import ActionMap
 from fleet_env.seeds import EVAL_SEEDS
 from training.model_files import env_info, floored_std, load_model, save_model, scale
 from training.vec_env import FleetVecEnv
@@ -90,6 +91,10 @@ class LearnedPolicy:
         have = _observation_size(env)
         if have is not None and have != self._size:
             raise ValueError(self._mismatch(have))
+        self._env = _fleet_env(env)  # (its action mapping: a model acts in its own, converted to the env's)
+        self._mode = self.meta["env"]["action_mode"]
+        layout = self.meta["env"].get("observation_layout", {})
+        self._own = {name: layout[name][0] for name in ("speed", "steering") if name in layout}
 
     def reset(self, seed: int | None = None) -> None:
         pass
@@ -112,10 +117,36 @@ class LearnedPolicy:
     def _predict(self, obs: np.ndarray) -> np.ndarray:
         if obs.shape[-1] != self._size:
             raise ValueError(self._mismatch(obs.shape[-1]))
+        raw = obs
         if self.normalizer is not None:
             obs = self.normalizer(obs).astype(np.float32)
         actions, _ = self.policy.predict(obs, deterministic=True)
-        return np.clip(actions, -1.0, 1.0).astype(np.float32)
+        return self._converted(np.clip(actions, -1.0, 1.0).astype(np.float32), raw)
+
+    def _converted(self, actions: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """``actions`` of the model's action mode as the env's: the same commands (:mod:`fleet_env.actions`;
+        both modes give the same applied command), from the observation's own speed and steering."""
+        target = None if self._env is None else self._env.action_map
+        if target is None or target.mode == self._mode:
+            return actions
+        if len(self._own) != 2:
+            raise ValueError(f"the model at {self._path} acts in action.mode {self._mode!r} and its observation layout "
+                             f"names no speed and steering: it cannot act in an env whose mode is {target.mode!r}")
+        v_prev, g_prev = obs[:, self._own["speed"]].astype(float), obs[:, self._own["steering"]].astype(float)
+        v, gamma = ActionMap(target.params, target.dt, self._mode).commands(actions, v_prev, g_prev)
+        return target.actions(v, gamma, v_prev, g_prev)
+
+
+def _fleet_env(env):
+    """The fleet_env env inside ``env`` (a wrapper of one, or a FleetVecEnv), or None (no env, another env)."""
+    import fleet_env
+
+    if env is None:
+        return None
+    try:
+        return fleet_env.unwrap(env)
+    except ValueError:
+        return env if hasattr(env, "action_map") else None  # (a FleetVecEnv has one)
 
 
 def _observation_size(env) -> int | None:

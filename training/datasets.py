@@ -1,10 +1,10 @@
 """Expert demonstrations as Minari datasets (the ``minari`` extra): ``fleet-env record`` writes them and
 ``fleet-env train bc --dataset ID`` reads them.
 
-A dataset holds episodes of ``fleet_env/Follower-v3`` on one scenario: ``follower_0`` is driven by the
+A dataset holds episodes of ``fleet_env/Follower-v4`` on one scenario: ``follower_0`` is driven by the
 expert's own action for each observation (``info["expert_action"]``, oracle perception), the other
 followers by the expert too, so every (observation, action) pair is an expert label. Each episode's infos
-are stored too (Follower-v3's: the expert's action, the tracking error, the collision flag, the target,
+are stored too (Follower-v4's: the expert's action, the tracking error, the collision flag, the target,
 the reward terms, ...), one row per observation. Minari keeps datasets
 under ``MINARI_DATASETS_PATH`` (default ``~/.minari/datasets``).
 """
@@ -35,7 +35,7 @@ def record_minari(dataset_id: str, scenario: str = "paper", episodes: int = 10, 
     ``dataset_id``; returns it."""
     import gymnasium as gym
 
-    import fleet_env  # noqa: F401  (registers Follower-v3)
+    import fleet_env  # noqa: F401  (registers Follower-v4)
 
     if not (isinstance(dataset_id, str) and _DATASET_ID.fullmatch(dataset_id)):  # (Minari's own check comes after the episodes, with a traceback)
         raise UsageError(f"a dataset id is namespace/name-vN (e.g. fleet/paper-expert-v0), got {dataset_id!r}")
@@ -48,7 +48,7 @@ def record_minari(dataset_id: str, scenario: str = "paper", episodes: int = 10, 
     if max_steps:
         kwargs["max_steps"] = max_steps
     try:
-        env = gym.make("fleet_env/Follower-v3", scenario=scenario, **kwargs)
+        env = gym.make("fleet_env/Follower-v4", scenario=scenario, **kwargs)
     except (TypeError, ValueError) as exc:
         raise UsageError(str(exc)) from None
     buffers = []
@@ -70,13 +70,13 @@ def record_minari(dataset_id: str, scenario: str = "paper", episodes: int = 10, 
                                      rewards=R, terminations=T, truncations=TR, infos=_stacked(I)))
     try:
         return minari.create_dataset_from_buffers(dataset_id, buffers, env=env, eval_env=env.spec, algorithm_name="fleet_env expert (oracle)",
-                                                  author="fleet_env", description=f"expert demonstrations on {scenario}, Follower-v3")
+                                                  author="fleet_env", description=f"expert demonstrations on {scenario}, Follower-v4")
     except ValueError as exc:  # a bad or existing id
         raise UsageError(str(exc)) from None
 
 
 def _stacked(infos: list[dict]) -> dict:
-    """An episode's infos (one per observation, the same keys each: Follower-v3's) as {key: array}, the
+    """An episode's infos (one per observation, the same keys each: Follower-v4's) as {key: array}, the
     first axis the step, as Minari stores them."""
     return {k: np.asarray([info[k] for info in infos]) for k in infos[0]}
 

@@ -1,14 +1,20 @@
 """Scenario mixtures for training: several scenarios at once, each env copy drawing training seeds only.
 
-A mixture is written as a comma-separated list of parts, or as the name of a benchmark suite:
+A mixture is written as a comma- (or semicolon-) separated list of parts, or as the name of a benchmark suite
+or of a mixture of suites:
 
 * ``"paper"``: one scenario; ``"random:4"``: ``random`` with ``n_followers=4``;
 * ``"paper,random:2,random:4,random:6,corridor,slalom,curves"``: seven parts;
-* ``"standard"``: the scenarios of the benchmark's ``standard`` suite (the same seven parts); a suite cell's
-  label (``"random N=2"``) is accepted as a part too, so a run's recorded mixture parses back. A model
-  trained on it has seen every kind of layout the benchmark measures: the ``random`` ones on other seeds,
-  while the fixed layouts (``paper``, ``corridor``, ``slalom``, ``curves``) ignore the seed, so under the
-  ideal condition their benchmark episodes are episodes the model was trained on.
+* ``"standard"``: the scenarios of the benchmark's ``standard`` suite (the same seven parts), ideal link; a
+  suite cell's label (``"random N=2"``) is accepted as a part too, so a run's recorded mixture parses back;
+* ``"all"``: everything the benchmark measures, each suite cell under each of its suite's conditions
+  (``standard`` and ``counts`` x ideal, latency, packet loss, localisation noise; ``stress`` x ideal): 45
+  parts labelled ``"cell | condition"`` (``"random N=2 | latency 0.3 s"``; the ideal ones by the cell's
+  label alone).
+
+A model trained on a suite's scenarios has seen every kind of layout it measures: the ``random`` ones on
+other seeds, while the fixed layouts (``paper``, ``corridor``, ``slalom``, ``curves``) ignore the seed, so
+under the ideal condition their benchmark episodes are episodes the model was trained on.
 
 From Python a mixture can also be a list whose items are such strings or dicts of env keyword arguments
 (``{"scenario": "random", "scenario_options": {"n_followers": 5}}``), built Scenarios or spec objects with
@@ -27,7 +33,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from fleet_env.seeds import TRAIN_SEEDS
-from fleet_env.suites import SUITES
+from fleet_env.suites import CONDITIONS, SUITES
+
+#: named mixtures of several suites: every cell of each under each of its suite's conditions
+MIXTURES = {"all": ("standard", "counts", "stress")}
 
 
 @dataclass(frozen=True)
@@ -42,9 +51,32 @@ class Part:
         return self.kwargs["scenario"]
 
 
+def _cell_kwargs(cell, condition: str) -> dict:
+    kwargs = {"scenario": cell.scenario, "scenario_options": dict(cell.options)}
+    if CONDITIONS[condition]:
+        kwargs["conditions"] = dict(CONDITIONS[condition])
+    return kwargs
+
+
+def _cell_label(cell, condition: str) -> str:
+    return cell.label if condition == "ideal" else f"{cell.label} | {condition}"
+
+
 def _suite_labels() -> dict:
-    """Suite cell labels (``"random N=2"``) -> their env kwargs, so a run's recorded label parses back."""
-    return {c.label: {"scenario": c.scenario, "scenario_options": dict(c.options)} for cells, _ in SUITES.values() for c in cells}
+    """Suite cell labels (``"random N=2"``, ``"random N=2 | latency 0.3 s"``) -> their env kwargs, so a run's
+    recorded label parses back."""
+    return {_cell_label(c, cond): _cell_kwargs(c, cond) for cells, _ in SUITES.values() for c in cells for cond in CONDITIONS}
+
+
+def _mixture_parts(name: str) -> list[Part]:
+    """The parts of the named mixture :data:`MIXTURES` ``name``: each suite's cells x its conditions, once each."""
+    parts: dict[str, Part] = {}
+    for suite in MIXTURES[name]:
+        cells, conditions = SUITES[suite]
+        for cond in conditions:
+            for c in cells:
+                parts.setdefault(_cell_label(c, cond), Part(_cell_label(c, cond), _cell_kwargs(c, cond)))
+    return list(parts.values())
 
 
 def _parse_item(item) -> Part:
@@ -80,15 +112,17 @@ def parse(mixture, **common) -> list[Part]:
     ``reward``, ...) go to every part. Unknown scenarios and options fail here, naming the part."""
     from fleet_env.parallel import FleetParallelEnv
 
-    if isinstance(mixture, str) and mixture.strip() in SUITES:
+    if isinstance(mixture, str) and mixture.strip() in MIXTURES:
+        parts = _mixture_parts(mixture.strip())
+    elif isinstance(mixture, str) and mixture.strip() in SUITES:
         cells, _ = SUITES[mixture.strip()]
         # a cell's own max_steps (the tiny suite's) unless the caller gives one
         items = [{"scenario": c.scenario, "scenario_options": dict(c.options), **({"max_steps": c.max_steps} if c.max_steps and "max_steps" not in common else {})} for c in cells]
         labels = [c.label for c in cells]
         parts = [Part(lab, it) for lab, it in zip(labels, items)]
     else:
-        if isinstance(mixture, str):
-            items = mixture.split(",")
+        if isinstance(mixture, str):  # (a recorded label joins its parts with ";": a cell label may hold a comma)
+            items = mixture.split(";") if ";" in mixture else mixture.split(",")
         elif isinstance(mixture, (list, tuple)):
             items = list(mixture)
         else:  # one dict, Scenario or spec
@@ -119,4 +153,5 @@ def episode_seed(base: int, copy: int, n_copies: int, episode: int, seeds: range
 
 
 def label(parts: list[Part]) -> str:
-    return ",".join(p.label for p in parts)
+    """The mixture's parts as one string that :func:`parse` reads back (joined by "; ")."""
+    return "; ".join(p.label for p in parts)

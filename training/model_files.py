@@ -31,6 +31,7 @@ import numpy as np
 
 from fleet_env._files import signals_deferred, write_atomic
 from fleet_env._version import ENV_NAME
+from fleet_env.actions import MODES
 
 FORMAT = "fleet-env/policy-1"
 WEIGHTS, META = "policy.safetensors", "model.json"
@@ -126,18 +127,23 @@ def save_model(out: str | Path, policy, vec, algo: str, env_info: dict) -> Path:
     return out
 
 
-def env_info(venv_or_space, layout: dict | None = None) -> dict:
+def env_info(venv_or_space, layout: dict | None = None, action_mode: str | None = None) -> dict:
     """model.json's ``env`` entry: the env's name and package version and the observation it takes
-    (``venv_or_space``: an SB3 VecEnv or an observation Box; ``layout``: {term: slice})."""
+    and the action mapping (``venv_or_space``: an SB3 VecEnv or an observation Box; ``layout``: {term: slice};
+    ``action_mode``: :class:`fleet_env.actions.ActionConfig`'s ``mode``, read from the env where not given)."""
     from fleet_env._version import __version__
 
     space = getattr(venv_or_space, "observation_space", venv_or_space)
     info = {"name": ENV_NAME, "package_version": __version__, "observation_size": int(np.prod(space.shape)),
             "observation_low": _floats(space.low), "observation_high": _floats(space.high)}
+    inner = getattr(venv_or_space, "unwrapped", venv_or_space)
     if layout is None:
-        layout = getattr(getattr(venv_or_space, "unwrapped", venv_or_space), "observation_layout", None)
+        layout = getattr(inner, "observation_layout", None)
     if layout is not None:
         info["observation_layout"] = {k: [s.start, s.stop] for k, s in layout.items()}
+    mode = action_mode or getattr(getattr(inner, "action_map", None), "mode", None)
+    if mode is not None:
+        info["action_mode"] = mode  # (:mod:`fleet_env.actions`: a policy's actions mean nothing under the other mapping)
     return info
 
 
@@ -206,6 +212,8 @@ def _check_meta(meta_file: Path, env: dict, arch: dict, action: dict, norm: dict
     for key in ("observation_low", "observation_high"):
         if not (isinstance(env.get(key), list) and len(env[key]) == size):
             raise bad(f"env.{key} must list {size} numbers")
+    if env.get("action_mode") not in MODES:
+        raise bad(f"env.action_mode must be one of {list(MODES)} (the action mapping it was trained with), got {env.get('action_mode')!r}")
     layout = env.get("observation_layout", {})
     stops = sorted((v[0], v[1]) for v in layout.values()) if isinstance(layout, dict) and all(
         isinstance(v, list) and len(v) == 2 and all(isinstance(i, int) for i in v) for v in layout.values()) else None
@@ -323,7 +331,7 @@ def convert_legacy(path: str | Path, out: str | Path | None = None, algo: str | 
     policy = ActorCriticPolicy(space, env.action_space("follower_0"), lambda _progress: 0.0, net_arch=net_arch, activation_fn=torch.nn.Tanh)
     policy.load_state_dict(state, strict=True)
 
-    return save_model(out, policy, None if stats is None else _stats_of(stats, size), algo, env_info(space, env.observation_layout))
+    return save_model(out, policy, None if stats is None else _stats_of(stats, size), algo, env_info(space, env.observation_layout, env.action_map.mode))
 
 
 def _stats_of(record, size: int):

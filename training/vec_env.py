@@ -151,6 +151,10 @@ class FleetVecEnv(VecEnv):
         probe = probes[self.parts[0].label]
         self.agents = list(probe.possible_agents)  # the first part's (a single scenario: every copy's)
         self.observation_layout = probe.observation_layout  # {term: slice} (the same for every part)
+        modes = {probes[lab].action_map.mode for lab in probes}
+        if len(modes) > 1:
+            raise ValueError(f"the mixture's parts map actions differently ({sorted(modes)}); one policy needs one action.mode")
+        self.action_map = probe.action_map  # (:mod:`fleet_env.actions`; the same mode for every part)
         self.n_followers = counts[0]
         self.n_copies = n_copies
         self.env_kwargs = dict(env_kwargs, scenario=mixture.label(self.parts))

@@ -31,7 +31,6 @@ import numpy as np
 
 from fleet_env import unwrap
 from fleet_env import vehicle as vm
-from fleet_env.actions import to_actions
 from fleet_env.control.ellipses import inflate
 from fleet_env.control.estimator import TargetEstimator
 from fleet_env.control.limit_cycle import AvoidanceSelector, avoidance_command
@@ -146,7 +145,7 @@ class ExpertPolicy:
             v, gamma = np.array(v, dtype=float), np.array(gamma, dtype=float)
             v[avoid], gamma[avoid] = va, ga
         v = v * yield_factor(flat[:, self.layout["neighbours"]].astype(float).reshape(k * n, -1, 4))
-        return to_actions(v, gamma, self.params).reshape(k, n, 2)
+        return self.env.action_map.actions(v, gamma, sp, st).reshape(k, n, 2)
 
     def _inflated(self, ellipses: np.ndarray, margin: float) -> np.ndarray:
         """The oracle ellipses (k, n, M, 5) inflated by ``margin``. Inflation changes only the semi-axes,

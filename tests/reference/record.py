@@ -10,7 +10,8 @@ Run (from the repository root; rewrites ``tests/reference/outputs.npz``):
     python tests/reference/record.py
 
 Recorded at commit 744f5e5 (before issue 12's engine), and again for env v3 (issue 21: the leader's clock and
-limits, the observation's broadcast age, the expert's target estimator; then the clock's look-ahead and ceiling);
+limits, the observation's broadcast age, the expert's target estimator; then the clock's look-ahead and ceiling), and
+for env v4 (issue 23: rate actions, the reward's precision term);
 ``tests/test_reference.py`` compares to 1e-9.
 """
 
@@ -92,7 +93,9 @@ def main() -> None:
         for k, v in rec.items():
             arrays[f"{name}/{k}"] = v
         print(f"{name:28s} {len(rec['reward']):4d} steps")
-    np.savez_compressed(OUT, **arrays)
+    tmp = OUT.with_name(OUT.name + ".tmp.npz")  # (written whole, then renamed: an interrupted run keeps the old file)
+    np.savez_compressed(tmp, **arrays)
+    tmp.replace(OUT)
     print(f"wrote {OUT} ({OUT.stat().st_size / 1e6:.1f} MB)")
 
 
