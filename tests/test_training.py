@@ -276,6 +276,9 @@ def test_a_real_run_keeps_its_best_checkpoint_and_a_second_run_keeps_the_first_o
     step, run = config["selected_checkpoint"], tmp_path / "runs" / "1"
     ev = np.load(run / "evaluations.npz")
     assert step == int(ev["timesteps"][np.argmax(ev["results"].mean(axis=1))]) and len(ev["timesteps"]) == 4
+    # each evaluation episode's mean tracking error, contact and copy, beside its return (the learning curve's)
+    assert ev["tracking_error"].shape == ev["collided"].shape == ev["copy"].shape == ev["results"].shape
+    assert np.all((ev["tracking_error"] > 0) & (ev["tracking_error"] < 50)) and ev["collided"].dtype == bool
     ckpt = run / "checkpoints" / str(step)
     assert (tmp_path / "policy.safetensors").read_bytes() == (ckpt / "policy.safetensors").read_bytes()
     first = {p: p.read_bytes() for p in run.rglob("*") if p.is_file() and p.suffix != ".csv"}

@@ -1,6 +1,8 @@
-"""Learning curves of the committed runs: ``python -m training.plot [--models models] [--out docs/learning_curves.png]``.
+"""Learning curves of the committed runs: ``python -m training.plot [--models models] [--curves DIR ...] [--out docs/learning_curves.png]``.
 
-PPO runs: mean episode return per follower (from ``monitor.csv``, smoothed over 200 follower-episodes; the
+PPO runs whose evaluations record tracking errors (the models' own runs and the ``--curves`` run folders, such
+as a second training seed): the mean tracking error of the follower-episodes without a contact and the share
+of evaluation episodes without one, on evaluation seeds (one episode per mixture part), against transitions. PPO runs: mean episode return per follower (from ``monitor.csv``, smoothed over 200 follower-episodes; the
 mixture's scenarios have different lengths, so this mixes them) and the mean return of the evaluations
 (``evaluations.npz``: the same episodes on evaluation seeds every time; both in the run folder's latest
 ``runs/K``, or at its top for models saved before run folders) against transitions; BC:
@@ -24,9 +26,32 @@ def _logs(run: Path) -> Path:
     return runs[-1] if runs else run
 
 
+def _curve(axes, run: Path) -> None:
+    """A PPO run's evaluations with tracking errors (``evaluations.npz``'s ``tracking_error``, ``collided``
+    and ``copy``): the mean tracking error of the follower-episodes without a contact, and the share of
+    evaluation episodes (env copies) without a contact, against transitions."""
+    path = _logs(run) / "evaluations.npz"
+    if not path.exists():
+        return
+    ev = np.load(path)
+    if "tracking_error" not in ev.files:
+        return
+    cfg = _logs(run) / "config.json"
+    seed = json.loads(cfg.read_text()).get("seed", "?") if cfg.exists() else "?"
+    keep = ~np.isnan(ev["tracking_error"]).all(axis=1)  # (evaluations of a resumed run made before they were recorded)
+    x = ev["timesteps"][keep]
+    err, hit, copy = ev["tracking_error"][keep], ev["collided"][keep], ev["copy"][keep]
+    clean = [float(e[~h].mean()) if (~h).any() else np.nan for e, h in zip(err, hit)]
+    free = [1.0 - len(set(c[h].tolist())) / len(set(c.tolist())) for c, h in zip(copy, hit)]
+    label = f"{run.name} (seed {seed})"
+    axes[0].plot(x, clean, "o-", label=label)
+    axes[1].plot(x, free, "o-", label=label)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--models", default="models")
+    ap.add_argument("--curves", nargs="*", default=[], help="more PPO run folders whose evaluations to draw (a second seed)")
     ap.add_argument("--out", default="docs/learning_curves.png")
     args = ap.parse_args()
     import matplotlib
@@ -34,7 +59,9 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    fig, axes = plt.subplots(1, 4, figsize=(20, 4))
+    for run in sorted(Path(args.models).iterdir()) + [Path(c) for c in args.curves]:
+        _curve(axes[2:], run)
     for run in sorted(Path(args.models).iterdir()):
         logs = _logs(run)
         mon = logs / "monitor.csv"
@@ -65,6 +92,16 @@ def main() -> None:
     axes[1].set_ylabel("MSE to the expert's action")
     axes[1].set_title("Behaviour cloning (DAgger rounds follow)")
     axes[1].legend(fontsize=7)
+    axes[2].set_xlabel("transitions")
+    axes[2].set_ylabel("mean tracking error [m], contact-free follower-episodes")
+    axes[2].set_yscale("log")
+    axes[2].set_title("PPO: tracking error on evaluation seeds")
+    axes[2].legend(fontsize=7)
+    axes[3].set_xlabel("transitions")
+    axes[3].set_ylabel("collision-free share of the evaluation episodes")
+    axes[3].set_ylim(-0.05, 1.05)
+    axes[3].set_title("PPO: collision-free")
+    axes[3].legend(fontsize=7)
     fig.tight_layout()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)

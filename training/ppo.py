@@ -109,9 +109,15 @@ class Checkpoints(BaseCallback):
     def evaluate(self) -> None:
         sync_envs_normalization(self.training_env, self.eval_env)
         self.eval_env.seed(0)
+        follow = _EpisodeTracking(self.eval_env)
         rewards, lengths = evaluate_policy(self.model, self.eval_env, n_eval_episodes=self.episodes, deterministic=True,
-                                           return_episode_rewards=True, warn=False)
-        for key, value in (("timesteps", self.num_timesteps), ("results", rewards), ("ep_lengths", lengths)):
+                                           return_episode_rewards=True, warn=False, callback=follow)
+        earlier = len(self.history["timesteps"])
+        for key, value in (("timesteps", self.num_timesteps), ("results", rewards), ("ep_lengths", lengths),
+                           ("tracking_error", follow.error), ("collided", follow.collided), ("copy", follow.copy)):
+            if key not in self.history:  # (a run resumed from before these were recorded: NaN / -1 for its evaluations)
+                fill = np.nan if key == "tracking_error" else (False if key == "collided" else -1)
+                self.history[key] = [[fill] * len(value) for _ in range(earlier)]
             self.history[key].append(value)
         buf = io.BytesIO()
         np.savez(buf, **{k: np.asarray(v) for k, v in self.history.items()})
@@ -119,12 +125,35 @@ class Checkpoints(BaseCallback):
         self.logger.record("eval/mean_reward", float(np.mean(rewards)))
 
 
+class _EpisodeTracking:
+    """evaluate_policy's callback: each follower-episode's mean tracking error, whether it collided and its
+    env copy, in the order the episodes end (the order of evaluate_policy's returns)."""
+
+    def __init__(self, eval_env):
+        inner = eval_env.unwrapped
+        self.offsets = np.asarray(inner.offsets)
+        n = int(self.offsets[-1])
+        self._sum, self._steps, self._hit = np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool)
+        self.error, self.collided, self.copy = [], [], []
+
+    def __call__(self, local: dict, _globals: dict) -> None:
+        i, info = local["i"], local["info"]
+        self._sum[i] += info["tracking_error"]
+        self._steps[i] += 1
+        self._hit[i] |= bool(info["collision"])
+        if local["done"]:
+            self.error.append(self._sum[i] / self._steps[i])
+            self.collided.append(bool(self._hit[i]))
+            self.copy.append(int(np.searchsorted(self.offsets, i, side="right") - 1))
+            self._sum[i], self._steps[i], self._hit[i] = 0.0, 0.0, False
+
+
 def _evaluations(run: Path) -> dict:
     path = run / "evaluations.npz"
     if not path.exists():
         return {"timesteps": [], "results": [], "ep_lengths": []}
     with np.load(path) as ev:  # (allow_pickle is off: arrays only)
-        return {k: ev[k].tolist() for k in ("timesteps", "results", "ep_lengths")}
+        return {k: ev[k].tolist() for k in ev.files}
 
 
 def save_checkpoint(model, run: Path, info: dict) -> Path:
