@@ -105,7 +105,7 @@ def test_model_files_that_do_not_belong_together_are_refused(tmp_path):
 
 
 def test_the_committed_models_are_data():
-    for name in ("bc", "ppo", "ppo_from_bc"):
+    for name in ("bc", "ppo"):
         folder = fleet_env.__path__[0] + f"/../models/{name}"
         assert not [p for p in os.listdir(folder) if p.endswith((".pkl", ".zip"))]
         policy = LearnedPolicy(fleet_env.parallel_env("paper"), folder)

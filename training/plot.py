@@ -37,7 +37,7 @@ def _curve(axes, run: Path) -> None:
     if "tracking_error" not in ev.files:
         return
     cfg = _logs(run) / "config.json"
-    seed = json.loads(cfg.read_text()).get("seed", "?") if cfg.exists() else "?"
+    seed = json.loads(cfg.read_text()).get("args", {}).get("seed", "?") if cfg.exists() else "?"
     keep = ~np.isnan(ev["tracking_error"]).all(axis=1)  # (evaluations of a resumed run made before they were recorded)
     x = ev["timesteps"][keep]
     err, hit, copy = ev["tracking_error"][keep], ev["collided"][keep], ev["copy"][keep]
