@@ -172,8 +172,6 @@ def _train(args) -> int:
         if args.algo == "rllib":
             from training.rllib import train_rllib
 
-            if args.action_mode is not None:
-                raise UsageError("--action-mode is not passed to RLlib's env yet: train rllib uses the default (rate)")
 
             config = train_rllib(args.scenario, args.iterations, args.out, args.env_runners, args.address, args.seed,
                                  args.train_batch, args.max_steps, overwrite=args.overwrite, runner_resources=dict(args.runner_resource or []))
