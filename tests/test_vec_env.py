@@ -130,6 +130,39 @@ def test_a_mixture_of_scenarios_draws_distinct_training_seeds_only():
 
 
 
+def test_a_mixture_s_rows_are_each_copy_s_env_played_alone():
+    """Row r of the SB3 env is its copy's follower, as the single env reset with that copy's seed plays it
+    (observations, rewards, dones, light infos, and the terminal observation of an ended episode)."""
+    import fleet_env
+    from training.mixture import episode_seed, parse
+
+    env = FleetVecEnv(4, "random:2,random:3", max_steps=4)
+    parts = parse("random:2,random:3", max_steps=4)
+    env.seed(5)
+    obs = env.reset()
+    singles = []
+    for k in range(4):
+        single = fleet_env.parallel_env(**parts[k % 2].kwargs)
+        o, _ = single.reset(seed=episode_seed(5, k, 4, 0))
+        np.testing.assert_array_equal(obs[env.offsets[k] : env.offsets[k + 1]], np.stack(list(o.values())))
+        singles.append(single)
+    rng = np.random.default_rng(0)
+    for t in range(4):
+        actions = rng.uniform(-1, 1, (env.num_envs, 2)).astype(np.float32)
+        obs, rewards, dones, infos = env.step(actions)
+        for k, single in enumerate(singles):
+            rows = range(env.offsets[k], env.offsets[k + 1])
+            o, r, term, trunc, inf = single.step({a: actions[row] for a, row in zip(single.agents, rows)})
+            for a, row in zip(o, rows):
+                assert rewards[row] == np.float32(r[a]) and dones[row] == (t == 3)
+                assert infos[row]["tracking_error"] == inf[a]["tracking_error"] and infos[row]["collision"] == inf[a]["collision"]
+                if t == 3:
+                    np.testing.assert_array_equal(infos[row]["terminal_observation"], o[a])
+                    assert infos[row]["TimeLimit.truncated"] is True
+                else:
+                    np.testing.assert_array_equal(obs[row], o[a])
+
+
 def test_fewer_copies_than_parts_is_rejected():
     with pytest.raises(ValueError, match="n_copies = 3 is fewer than the mixture's 7 parts"):
         FleetVecEnv(3, "standard")

@@ -51,6 +51,8 @@ class _Copies:
             for j in members:
                 self.n_followers[j] = venv.n_followers
         self.offsets = np.concatenate([[0], np.cumsum(self.n_followers)]).astype(int)
+        # each group's rows (n_g, N_g): member m's followers are rows offsets[j] .. offsets[j + 1] - 1
+        self.group_rows = [self.offsets[np.asarray(members)][:, None] + np.arange(venv.n_followers) for venv, members in self.groups]
         self.ids, self.n_total, self.seeds = list(ids), n_total, seeds
         self.base = [0] * len(kwargs_per_copy)  # set by the first reset
         self.episode = [0] * len(kwargs_per_copy)
@@ -63,26 +65,26 @@ class _Copies:
 
     def _rows(self, out: np.ndarray, per_group: list[np.ndarray]) -> np.ndarray:
         """Scatter each group's (n_g, N_g, ...) arrays into rows in copy order."""
-        for (venv, members), arr in zip(self.groups, per_group):
-            for local, j in enumerate(members):
-                out[self.offsets[j] : self.offsets[j + 1]] = arr[local]
+        for rows, arr in zip(self.group_rows, per_group):
+            out[rows] = arr
         return out
 
-    def _light(self, infos: dict, local: int, i: int) -> dict:
-        return {"tracking_error": float(infos["tracking_error"][local, i]), "collision": bool(infos["collision"][local, i])}
+    @staticmethod
+    def _light(info_rows: list, rows: np.ndarray, infos: dict) -> None:
+        """The light infos of a group's rows (n_g, N_g) into ``info_rows``."""
+        for row, error, hit in zip(rows.ravel().tolist(), infos["tracking_error"].ravel().tolist(), infos["collision"].ravel().tolist()):
+            info_rows[row] = {"tracking_error": error, "collision": hit}
 
     def reset(self, bases: list | None) -> tuple[np.ndarray, list[dict]]:
         """Reset every copy: from ``bases`` (one per copy), or, when None, on each copy's next seed."""
         obs_g, info_rows = [], [None] * int(self.offsets[-1])
-        for venv, members in self.groups:
+        for (venv, members), rows in zip(self.groups, self.group_rows):
             if bases is not None:
                 for j in members:
                     self.base[j], self.episode[j] = int(bases[j]), 0
             obs, infos = venv.reset_copies(range(len(members)), [self._seed(j) for j in members])
             obs_g.append(obs)
-            for local, j in enumerate(members):
-                for i in range(venv.n_followers):
-                    info_rows[self.offsets[j] + i] = self._light(infos, local, i)
+            self._light(info_rows, rows, infos)
         return self._rows(np.empty((int(self.offsets[-1]),) + obs_g[0].shape[2:], dtype=np.float32), obs_g), info_rows
 
     def step(self, actions: np.ndarray):
@@ -90,26 +92,18 @@ class _Copies:
         obs = np.empty((n_rows,) + self.probe.single_observation_space.shape, dtype=np.float32)
         rewards, dones = np.empty(n_rows, dtype=np.float32), np.zeros(n_rows, dtype=bool)
         info_rows = [None] * n_rows
-        for venv, members in self.groups:
-            acts = np.stack([actions[self.offsets[j] : self.offsets[j + 1]] for j in members])
-            o, r, term, trunc, infos = venv.step(acts)
+        for (venv, members), rows in zip(self.groups, self.group_rows):
+            o, r, term, trunc, infos = venv.step(actions[rows])
+            rewards[rows], dones[rows] = r, venv.done[:, None]
+            self._light(info_rows, rows, infos)
             ended = np.flatnonzero(venv.done).tolist()
-            last = o.copy() if ended else o
-            for local, j in enumerate(members):
-                rows = slice(self.offsets[j], self.offsets[j + 1])
-                rewards[rows], dones[rows] = r[local], venv.done[local]
-                for i in range(venv.n_followers):
-                    info_rows[self.offsets[j] + i] = self._light(infos, local, i)
             if ended:
                 for local in ended:
-                    j = members[local]
-                    for i in range(venv.n_followers):
-                        row = info_rows[self.offsets[j] + i]
-                        row["terminal_observation"] = last[local, i]
-                        row["TimeLimit.truncated"] = bool(trunc[local, i] and not term[local, i])
+                    for i, row in enumerate(rows[local].tolist()):
+                        info_rows[row]["terminal_observation"] = o[local, i].copy()
+                        info_rows[row]["TimeLimit.truncated"] = bool(trunc[local, i] and not term[local, i])
                 o, _ = venv.reset_copies(ended, [self._seed(members[local]) for local in ended])
-            for local, j in enumerate(members):
-                obs[self.offsets[j] : self.offsets[j + 1]] = o[local]
+            obs[rows] = o
         return obs, rewards, dones, info_rows
 
 
