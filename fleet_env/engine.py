@@ -33,6 +33,7 @@ from fleet_env import formation as fm
 from fleet_env import terms
 from fleet_env import vehicle as vm
 from fleet_env.conditions import Channel
+from fleet_env.frames import in_frames
 from fleet_env.control.ellipses import frames_batch, scene_ellipses
 from fleet_env.leader import Leader, Leaders
 from fleet_env.neighbours import neighbours
@@ -335,23 +336,17 @@ class Engine:
         z = pose[..., 0] + 1j * pose[..., 1]  # rear axles (k, V)
         u = np.cos(th) + 1j * np.sin(th)  # headings
         readings = {s.name: s.measure(z, u, idx, self.rngs) for s in self.sensors}  # noise: copy by copy
-        zf, uf, thf = z[:, 1:], u[:, 1:], th[:, 1:]
-        tp = self.target_pose[sel]
-        true_frame = uf.conjugate()
-        self._frames = zf, true_frame
-        true_error = (tp[..., 0] + 1j * tp[..., 1] - zf) * true_frame
-        true_heading_error = tp[..., 2] - thf
+        zf = z[:, 1:]
+        tp, fpose = self.target_pose[sel], pose[:, 1:]
+        self._frames = zf, u[:, 1:].conjugate()
         cond = self.config.conditions
         if cond.ideal_link and cond.ideal_localisation:  # each follower sees its true pose and its target's
-            seen_v, seen_w, path = self.target_v[sel], self.target_omega[sel], self.preview[sel]
-            origin, frame, seen_error, seen_heading_error = zf, true_frame, true_error, true_heading_error
+            seen_v, seen_w = self.target_v[sel], self.target_omega[sel]
+            seen_error, seen_heading_error, path_rel, true_distance, true_cos = in_frames(fpose, tp, self.preview[sel])
         else:
             seen_pose, seen_v, seen_w, me, path = self._seen(sel, tp, pose)
-            origin = me[..., 0] + 1j * me[..., 1]
-            frame = np.cos(me[..., 2]) - 1j * np.sin(me[..., 2])
-            seen_error = (seen_pose[..., 0] + 1j * seen_pose[..., 1] - origin) * frame
-            seen_heading_error = seen_pose[..., 2] - me[..., 2]
-        path_rel = (path[..., 0] + 1j * path[..., 1] - origin[..., None]) * frame[..., None]
+            seen_error, seen_heading_error, path_rel, _, _ = in_frames(me, seen_pose, path)
+            _, _, _, true_distance, true_cos = in_frames(fpose, tp, path[:, :, :0])
         first = self.first[sel][:, None]
         am = self.action_map
         dv = (v[:, 1:] - self.prev_v[sel, 1:]) * (1.0 / am.dv)
@@ -365,7 +360,7 @@ class Engine:
             seen_error=seen_error, seen_heading_error=seen_heading_error, seen_speed=seen_v, seen_yaw_rate=seen_w,
             path=path_rel, speed=v[:, 1:], steering=gamma[:, 1:],
             sensors=readings, neighbours=neighbours, reconfiguring=reconf, broadcast_age=self._ages * self.dt,
-            true_distance=np.abs(true_error), true_cos_heading_error=np.cos(true_heading_error), jerk=jerk,
+            true_distance=true_distance, true_cos_heading_error=true_cos, jerk=jerk,
             collided=self.hit[sel, 1:],
         )
 
@@ -421,10 +416,7 @@ class Engine:
         pose = self.pose[sel]
         k, V = pose.shape[:2]
         zf, rot = self._frames  # (the view's: the followers' positions and exp(-i theta))
-        ellipses = frames_batch(self._ell_centre[sel], self._ell_shape[sel], zf, pose[:, 1:, 2], rot)
-        pad = np.arange(ellipses.shape[2]) >= self.n_obstacles[sel][:, None]
-        if pad.any():  # rows past a copy's obstacles: zeros
-            ellipses.transpose(0, 2, 1, 3)[pad] = 0.0  # (a mask over (copy, obstacle): faster than a broadcast where)
+        ellipses = frames_batch(self._ell_centre[sel], self._ell_shape[sel], zf, pose[:, 1:, 2], rot, self.n_obstacles[sel])  # (rows past a copy's obstacles: zeros)
         tv = np.empty((k, V - 1, 2))
         tv[..., 0], tv[..., 1] = self.target_v[sel], self.target_omega[sel]
         cmd = np.empty((k, V - 1, 2))

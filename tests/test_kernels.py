@@ -74,3 +74,33 @@ def test_neighbours_by_hand():
     z_tie = np.array([[0.0 + 5j, 0.0 + 0j, 0.0 - 5j]])
     out_tie, _ = neighbours(z_tie, np.ones((1, 3), dtype=complex), np.zeros((1, 3)), np.zeros((1, 3)), off, wheelbase, k=2, missing=30.0)
     np.testing.assert_allclose(out_tie[0, 0].reshape(2, 4)[:, 1], [5.0, -5.0], atol=1e-12)  # the leader (index 0) first
+
+
+def test_target_terms_in_the_follower_frame_by_hand():
+    """SPEC 5's e_x, e_y (the target in the follower's frame), the heading error, d, cos e_theta, and a
+    previewed point through the same map."""
+    from fleet_env.frames import in_frames
+
+    origin = np.array([[[1.0, 2.0, np.pi / 2]]])  # at (1, 2), heading +y
+    target = np.array([[[1.0, 4.0, np.pi]]])  # 2 m straight ahead, heading -x
+    path = np.array([[[[0.0, 2.0], [1.0, 2.0]]]])  # 1 m to the left of the follower, and the follower's own point
+    error, heading, rel, distance, cos_heading = in_frames(origin, target, path)
+    np.testing.assert_allclose([error[0, 0].real, error[0, 0].imag], [2.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose([heading[0, 0], distance[0, 0], cos_heading[0, 0]], [np.pi / 2, 2.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(rel[0, 0], [1j, 0.0], atol=1e-12)
+
+
+def test_ellipses_in_vehicle_frames_by_hand():
+    """The centre offset turned into the vehicle's frame, the orientation wrapped to [-pi/2, pi/2), and rows
+    past a world's obstacles zero."""
+    from fleet_env.control.ellipses import frames_batch
+
+    centres = np.array([[3.0 + 1.0j, 9.0 + 9.0j]])
+    shapes = np.array([[[2.0, 1.0, 0.3], [5.0, 5.0, 0.0]]])
+    z, theta = np.array([[1.0 + 1.0j]]), np.array([[np.pi / 2]])
+    out = frames_batch(centres, shapes, z, theta, count=np.array([1]))
+    np.testing.assert_allclose(out[0, 0, 0], [0.0, -2.0, 2.0, 1.0, 0.3 - np.pi / 2], atol=1e-12)
+    np.testing.assert_array_equal(out[0, 0, 1], 0.0)
+    full = frames_batch(centres, shapes, z, theta)
+    np.testing.assert_allclose(full[0, 0, 1, :2], [8.0, -8.0], atol=1e-12)
+    np.testing.assert_allclose(full[0, 0, 1, 4], -np.pi / 2, atol=1e-12)  # 0 - pi/2: the interval's closed end

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from fleet_env._jit import kernel
 from fleet_env.world import Box, Circle, Polygon, Scene
 
 _MIN_AXIS = 0.1  # [m] thinnest ellipse fitted to a scan
@@ -101,20 +102,40 @@ def to_frames(ellipses, poses) -> np.ndarray:
     return frames_batch((e[:, 0] + 1j * e[:, 1])[None], e[None, :, 2:5], (poses[:, 0] + 1j * poses[:, 1])[None], poses[None, :, 2])[0]
 
 
-def frames_batch(centres: np.ndarray, shapes: np.ndarray, z: np.ndarray, theta: np.ndarray, rot: np.ndarray | None = None) -> np.ndarray:
+def frames_batch(centres: np.ndarray, shapes: np.ndarray, z: np.ndarray, theta: np.ndarray, rot: np.ndarray | None = None,
+                 count: np.ndarray | None = None) -> np.ndarray:
     """Ellipses in vehicle frames for k worlds at once: centres (k, M) complex (x + iy), shapes (k, M, 3)
     rows (A, B, Omega), frames with origins ``z`` (k, N) complex and headings ``theta`` (k, N); returns
     (k, N, M, 5) rows (x, y, A, B, Omega) with Omega wrapped to [-pi/2, pi/2) (an ellipse is symmetric
-    under Omega + pi). The centre offset (c - z) exp(-i theta) gives both coordinates in one complex
-    multiply; ``rot`` (k, N): exp(-i theta) as cos(theta) - i sin(theta) where the caller has it."""
+    under Omega + pi). The centre offset is (c - z) exp(-i theta); ``rot`` (k, N): exp(-i theta) as
+    cos(theta) - i sin(theta) where the caller has it; ``count`` (k,): world c's rows from count[c] on are
+    zeros (default: none)."""
     if rot is None:
         rot = np.cos(theta) - 1j * np.sin(theta)
-    rel = (centres[:, None, :] - z[..., None]) * rot[..., None]  # (k, N, M)
-    out = np.empty(rel.shape + (5,))
-    out[..., 0], out[..., 1] = rel.real, rel.imag
-    out[..., 2:4] = shapes[:, None, :, 0:2]
-    out[..., 4] = (shapes[:, None, :, 2] - theta[..., None] + math.pi / 2) % math.pi - math.pi / 2
+    k, M = centres.shape
+    count = np.full(k, M, dtype=np.int64) if count is None else np.ascontiguousarray(count, dtype=np.int64)
+    out = np.empty(z.shape + (M, 5))
+    _frames(np.ascontiguousarray(centres, dtype=complex), np.ascontiguousarray(shapes, dtype=float), np.ascontiguousarray(z, dtype=complex),
+            np.ascontiguousarray(theta, dtype=float), np.ascontiguousarray(rot, dtype=complex), count, out)
     return out
+
+
+@kernel
+def _frames(centres, shapes, z, theta, rot, count, out):
+    """:func:`frames_batch` into ``out`` (k, N, M, 5)."""
+    k, N, M = out.shape[0], out.shape[1], out.shape[2]
+    for c in range(k):
+        for i in range(N):
+            zx, zy, rx, ry = z[c, i].real, z[c, i].imag, rot[c, i].real, rot[c, i].imag
+            for m in range(M):
+                if m >= count[c]:
+                    for j in range(5):
+                        out[c, i, m, j] = 0.0
+                    continue
+                dx, dy = centres[c, m].real - zx, centres[c, m].imag - zy
+                out[c, i, m, 0], out[c, i, m, 1] = dx * rx - dy * ry, dx * ry + dy * rx
+                out[c, i, m, 2], out[c, i, m, 3] = shapes[c, m, 0], shapes[c, m, 1]
+                out[c, i, m, 4] = (shapes[c, m, 2] - theta[c, i] + math.pi / 2) % math.pi - math.pi / 2
 
 
 def scan_points(ranges, bearings, max_range: float) -> tuple[np.ndarray, np.ndarray]:
