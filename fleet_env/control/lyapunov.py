@@ -31,6 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fleet_env._jit import kernel
 from fleet_env._validate import check_declared, declared, documented
 from fleet_env.vehicle import VehicleParams, clip_commands, wrap_angle
 
@@ -93,28 +94,43 @@ def errors_from_frame(e_x, e_y, e_theta) -> TrackingErrors:
 
 def curvature_command(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
     """c_c and v_b of the law (SPEC 5), each (N,), before clipping."""
-    g = gains
-    v_T, omega_T = np.asarray(v_T, dtype=float), np.asarray(omega_T, dtype=float)
-    e_th = np.minimum(np.maximum(err.e_theta, -g.e_theta_max), g.e_theta_max)
-    se, ce = np.sin(e_th), np.cos(e_th)
-    srt = np.sin(err.e_RT)
-    c_T = np.divide(omega_T, v_T, out=np.zeros(np.broadcast_shapes(v_T.shape, omega_T.shape)), where=v_T != 0.0)  # 0 for a static target
-    s = se * ce
-    c_c = (
-        c_T / ce
-        + g.K_theta * se / ce
-        + (g.K_d * err.e_y - g.K_l * err.d * srt * ce) / (g.K_o * ce)
-        + g.K_RT * srt**2 * s / (s * s + g.eps**2)
-    )
-    v_b = g.K_x * (g.K_d * err.e_x + g.K_l * err.d * srt * se + g.K_o * se * c_c)
+    c_c, v_b, _ = _law_arrays(err, v_T, omega_T, gains)
     return c_c, v_b
 
 
 def lyapunov_control(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains, params: VehicleParams):
     """Commands ``(v, gamma)`` of the law, clipped to v in [0, v_max], |gamma| <= gamma_max."""
-    c_c, v_b = curvature_command(err, v_T, omega_T, gains)
-    v = np.asarray(v_T, dtype=float) * np.cos(np.minimum(np.maximum(err.e_theta, -gains.e_theta_max), gains.e_theta_max)) + v_b
+    c_c, v_b, v = _law_arrays(err, v_T, omega_T, gains)
     return clip_commands(v, np.arctan(params.wheelbase * c_c), params)
+
+
+def _law_arrays(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
+    """(c_c, v_b, v = v_T cos(e_theta) + v_b) of the law (SPEC 5) for errors and target motion that
+    broadcast together, in :func:`_law`."""
+    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (err.e_x, err.e_y, err.e_theta, err.e_RT, err.d, v_T, omega_T)))
+    shape = arrays[0].shape
+    c_c, v_b, v = np.empty(shape), np.empty(shape), np.empty(shape)
+    g = gains
+    _law(*(np.ascontiguousarray(a).reshape(-1) for a in arrays), g.K_d, g.K_l, g.K_o, g.K_x, g.K_RT, g.K_theta, g.eps, g.e_theta_max,
+         c_c.reshape(-1), v_b.reshape(-1), v.reshape(-1))
+    return c_c, v_b, v
+
+
+@kernel
+def _law(e_x, e_y, e_theta, e_RT, d, v_T, omega_T, K_d, K_l, K_o, K_x, K_RT, K_theta, eps, e_theta_max, c_c, v_b, v):
+    """The law of SPEC 5 (the module docstring) for each vehicle j, into c_c, v_b and v (unclipped):
+    c_T = omega_T / v_T (0 for a static target), e_theta saturated to +/- e_theta_max."""
+    for j in range(len(e_x)):
+        e_th = min(max(e_theta[j], -e_theta_max), e_theta_max)
+        se, ce = math.sin(e_th), math.cos(e_th)
+        srt = math.sin(e_RT[j])
+        c_T = omega_T[j] / v_T[j] if v_T[j] != 0.0 else 0.0
+        s = se * ce
+        c = (c_T / ce + K_theta * se / ce + (K_d * e_y[j] - K_l * d[j] * srt * ce) / (K_o * ce)
+             + K_RT * srt**2 * s / (s * s + eps**2))
+        c_c[j] = c
+        v_b[j] = K_x * (K_d * e_x[j] + K_l * d[j] * srt * se + K_o * se * c)
+        v[j] = v_T[j] * ce + v_b[j]
 
 
 def lyapunov_value(err: TrackingErrors, gains: LyapunovGains):
