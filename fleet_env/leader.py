@@ -48,6 +48,7 @@ from fleet_env.formation.limits import limits_for_offset, speed_bound
 from fleet_env.formation.targets import path_slopes
 from fleet_env.control.ellipses import inflate, scene_ellipses
 from fleet_env.control.limit_cycle import AvoidanceSelector, LimitCycleConfig, avoidance_command, ellipse_distance
+from fleet_env._jit import kernel
 from fleet_env.control.lyapunov import LyapunovGains, lyapunov_control, tracking_errors
 from fleet_env.scenarios.base import NarrowZone, Scenario
 
@@ -341,25 +342,9 @@ class Leaders:
 
     def _project(self, x: np.ndarray, y: np.ndarray) -> None:
         """Progress: the arc length of the closest point on route segments k .. k + 2 from the last one k
-        (monotone; a later one only if closer by more than 1e-12 m), every copy at once."""
-        R = self.segments.shape[1]
-        if R == 0:
-            return
-        k = self.segment[:, None] + np.arange(3)
-        rows = np.arange(self.n_copies)
-        seg = self.segments[rows[:, None], np.minimum(k, R - 1)]  # (K, 3, 7); NaN rows: no segment
-        ax, ay, dx, dy, length, len2, cum = (seg[..., j] for j in range(7))
-        px, py = x[:, None], y[:, None]
-        t = np.minimum(np.maximum(((px - ax) * dx + (py - ay) * dy) / len2, 0.0), 1.0)
-        dist = np.hypot(ax + t * dx - px, ay + t * dy - py)
-        dist[k >= self.n_segments[:, None]] = np.nan
-        pick, best = np.zeros(self.n_copies, dtype=int), dist[:, 0]
-        for j in (1, 2):
-            better = dist[:, j] < best - 1e-12
-            pick, best = np.where(better, j, pick), np.where(better, dist[:, j], best)
-        progress = cum[rows, pick] + t[rows, pick] * length[rows, pick]
-        empty = self.n_segments == 0
-        self.progress, self.segment = np.where(empty, 0.0, progress), np.where(empty, 0, self.segment + pick)
+        (monotone; a later one only if closer by more than 1e-12 m), every copy at once (:func:`_project`)."""
+        if self.segments.shape[1]:
+            _project(self.segments, self.n_segments, np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(y, dtype=float), self.progress, self.segment)
 
     def _changes(self) -> np.ndarray:
         """The copies (K,) bool whose leader wants the other formation now, where the change can finish
@@ -490,3 +475,26 @@ class Leader:
         """The followers' virtual targets now (eq. (2)-(4))."""
         F, rate, accel, _ = self.formation_state()
         return fm.virtual_targets(self.buffer, v_leader, F, rate, accel)
+
+
+@kernel
+def _project(segments, n_segments, x, y, progress, segment):
+    """:meth:`Leaders._project` in place: for each copy c, among its route segments k .. k + 2 (k =
+    ``segment[c]``; rows (start x, y, direction x, y, length, length^2, cumulative length)) the one whose
+    closest point to (x, y) is nearest (a later one only if nearer by more than 1e-12 m), its index and
+    the arc length of that point; a copy without segments: 0."""
+    R = segments.shape[1]
+    for c in range(len(x)):
+        if n_segments[c] == 0:
+            progress[c], segment[c] = 0.0, 0
+            continue
+        best, pick, at = math.nan, 0, 0.0
+        for j in range(3):
+            k = segment[c] + j
+            r = min(k, R - 1)
+            ax, ay, dx, dy = segments[c, r, 0], segments[c, r, 1], segments[c, r, 2], segments[c, r, 3]
+            t = min(max(((x[c] - ax) * dx + (y[c] - ay) * dy) / segments[c, r, 5], 0.0), 1.0)
+            dist = math.hypot(ax + t * dx - x[c], ay + t * dy - y[c]) if k < n_segments[c] else math.nan
+            if j == 0 or dist < best - 1e-12:  # (NaN: never nearer)
+                best, pick, at = dist, j, segments[c, r, 6] + t * segments[c, r, 4]
+        progress[c], segment[c] = at, segment[c] + pick

@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from fleet_env._jit import kernel
-from fleet_env.vehicle import arc, arc_pose
+from fleet_env.vehicle import arc
 
 
 class Trajectories:
@@ -60,42 +60,17 @@ class Trajectories:
 
     # --------------------------------------------------------------- recording
     def extend(self, kappa, ds) -> None:
-        """Each copy's leader drove ``ds`` (K,) >= 0 metres at curvature ``kappa`` (K,) (every copy at once)."""
-        kappa, ds = np.asarray(kappa, dtype=float).reshape(-1), np.asarray(ds, dtype=float).reshape(-1)
-        bad = ~(np.isfinite(kappa) & np.isfinite(ds) & (ds >= 0.0))
-        if bad.any():
-            c = int(np.flatnonzero(bad)[0])
-            raise ValueError(f"extend needs finite kappa and ds >= 0, got kappa={kappa[c]!r}, ds={ds[c]!r} (copy {c})")
-        moved = np.flatnonzero(ds > 0.0)
-        if not len(moved):
-            return
-        kappa, ds = kappa[moved], ds[moved]
-        hi = self.hi[moved]
-        arc = self.rows[moved, hi - 1, 3] != kappa  # a new arc starts at the head
-        for c in moved[arc & (hi == self.s0.shape[1])].tolist():
-            if self.hi[c] == self.s0.shape[1]:  # (another copy's doubling may have made room)
-                self._make_room(c)
-        new = moved[arc]
-        at = self.hi[new]
-        self.s0[new, at] = self.s_head[new]
-        self.rows[new, at, :3], self.rows[new, at, 3] = self.head[new], kappa[arc]
-        self.hi[new] = at + 1
-        # (same curvature: the last segment simply grows, its end is the head)
-        last = self.hi[moved] - 1
-        start = self.rows[moved, last]
-        s_head = self.s_head[moved] + ds
-        self.s_head[moved] = s_head
-        head = np.empty((len(moved), 3))
-        head[:, 0], head[:, 1], head[:, 2] = arc_pose(start[:, 0], start[:, 1], start[:, 2], kappa, s_head - self.s0[moved, last])
-        self.head[moved] = head
-        # segments wholly behind the kept stretch go: lo moves to the last segment starting before the limit
-        limit, lo, hi = s_head - self.keep[moved], self.lo[moved], self.hi[moved]
+        """Each copy's leader drove ``ds`` (K,) >= 0 metres at curvature ``kappa`` (K,) (every copy at once,
+        in :func:`_extend`; a bad value raises before any copy changes)."""
+        kappa, ds = np.ascontiguousarray(kappa, dtype=float).reshape(-1), np.ascontiguousarray(ds, dtype=float).reshape(-1)
         while True:
-            on = (hi - lo > 1) & (self.s0[moved, np.minimum(lo + 1, self.s0.shape[1] - 1)] <= limit)
-            if not on.any():
-                break
-            lo = lo + on
-        self.lo[moved] = lo
+            code = _extend(self.s0, self.rows, self.lo, self.hi, self.s_head, self.head, self.keep, kappa, ds)
+            if code == _EXTENDED:
+                return
+            if code <= _BAD:
+                c = _BAD - code
+                raise ValueError(f"extend needs finite kappa and ds >= 0, got kappa={kappa[c]!r}, ds={ds[c]!r} (copy {c})")
+            self._make_room(code)  # copy `code` starts an arc with no row left: room first, then the whole step
 
     def _make_room(self, c: int) -> int:
         """Copy ``c``'s rows moved to the front (or every copy's arrays doubled); its new ``hi``."""
@@ -219,3 +194,39 @@ def _query(s0, rows, lo, hi, ids, s, out, kappa):
             x, y, th = arc(rows[c, row, 0], rows[c, row, 1], rows[c, row, 2], k, s[j, q] - s0[c, row])
             out[j, q, 0], out[j, q, 1], out[j, q, 2] = x, y, th
             kappa[j, q] = k
+
+
+_EXTENDED, _BAD = -1, -2  # _extend's codes (besides a copy that needs room)
+
+
+@kernel
+def _extend(s0, rows, lo, hi, s_head, head, keep, kappa, ds):
+    """:meth:`Trajectories.extend` in place; returns ``_EXTENDED``, or before changing anything
+    ``_BAD - c`` for the first copy c with a non-finite kappa or ds or a ds < 0, or the first copy c that
+    starts a new arc with every row of its arrays in use. Per copy that moved (ds > 0): a new segment at
+    the head where the curvature changes (the same curvature: the last segment grows), the head carried
+    along the last segment's arc (:func:`fleet_env.vehicle.arc`), and ``lo`` past the segments wholly more
+    than ``keep`` behind the head."""
+    K, L = s0.shape
+    for c in range(K):
+        if not (math.isfinite(kappa[c]) and math.isfinite(ds[c]) and ds[c] >= 0.0):
+            return _BAD - c
+    for c in range(K):
+        if ds[c] > 0.0 and rows[c, hi[c] - 1, 3] != kappa[c] and hi[c] == L:
+            return c
+    for c in range(K):
+        if not ds[c] > 0.0:
+            continue
+        if rows[c, hi[c] - 1, 3] != kappa[c]:  # a new arc starts at the head
+            at = hi[c]
+            s0[c, at] = s_head[c]
+            rows[c, at, 0], rows[c, at, 1], rows[c, at, 2], rows[c, at, 3] = head[c, 0], head[c, 1], head[c, 2], kappa[c]
+            hi[c] = at + 1
+        last = hi[c] - 1
+        s_head[c] += ds[c]
+        x, y, th = arc(rows[c, last, 0], rows[c, last, 1], rows[c, last, 2], kappa[c], s_head[c] - s0[c, last])
+        head[c, 0], head[c, 1], head[c, 2] = x, y, th
+        limit = s_head[c] - keep[c]
+        while hi[c] - lo[c] > 1 and s0[c, min(lo[c] + 1, L - 1)] <= limit:
+            lo[c] += 1
+    return _EXTENDED
