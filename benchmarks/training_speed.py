@@ -1,5 +1,12 @@
 """Training-side speed: SB3 PPO transitions/s on the SB3 VecEnv and expert demonstrations recorded per second.
 
+PPO runs with ``fleet-env train ppo``'s own settings (``training.ppo.train_ppo``'s defaults: 256 steps per
+row a rollout, 5 epochs of 1,024-sample batches, the ``training.common.POLICY_KWARGS`` network, observations
+and rewards normalised), on ``random:3`` with 64 copies (192 rows), timed after one warm-up rollout and
+update. Beside it, the same learner on a null VecEnv (the same spaces and rows, constant observations, no
+env cost): what SB3 alone does in those settings, so the gap between the two is the env's. Both with
+torch's threads at 1 and at 2 (SB3 steps the env and updates in turn, so its update may take both cores).
+
 Only APIs that exist before and after the batched engine (``training.vec_env.FleetVecEnv``,
 ``training.mixture.parse``, ``training.bc.record``), so the same script measures an older checkout beside
 this one in one run (``--compare DIR`` runs it again with DIR first on the path). Prints figures; asserts
@@ -17,20 +24,79 @@ import sys
 import time
 
 
-def ppo_rate(copies: int, timesteps: int) -> float:
+def _recipe() -> dict:
+    """``fleet-env train ppo``'s PPO settings (its defaults)."""
+    import inspect
+
+    from training.ppo import train_ppo
+
+    d = {k: v.default for k, v in inspect.signature(train_ppo).parameters.items()}
+    return {k: d[k] for k in ("n_steps", "batch_size", "n_epochs", "learning_rate")}
+
+
+class _NullVecEnv:
+    """A VecEnv of ``rows`` rows with ``like``'s spaces that costs nothing: constant observations, zero
+    rewards, no episode end (what SB3's learner alone does)."""
+
+    def __new__(cls, like):
+        from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+        import numpy as np
+
+        class Null(VecEnv):
+            def __init__(self):
+                super().__init__(like.num_envs, like.observation_space, like.action_space)
+                self._obs = np.random.default_rng(0).uniform(-1, 1, (like.num_envs,) + like.observation_space.shape).astype(np.float32)
+                self._rewards, self._dones = np.zeros(like.num_envs, dtype=np.float32), np.zeros(like.num_envs, dtype=bool)
+                self._infos = [{} for _ in range(like.num_envs)]
+
+            def reset(self):
+                return self._obs.copy()
+
+            def step_async(self, actions):
+                pass
+
+            def step_wait(self):
+                return self._obs.copy(), self._rewards.copy(), self._dones.copy(), [{} for _ in self._infos]
+
+            def close(self):
+                pass
+
+            def get_attr(self, name, indices=None):
+                return [None] * self.num_envs
+
+            def set_attr(self, name, value, indices=None):
+                pass
+
+            def env_method(self, name, *args, indices=None, **kwargs):
+                return [None] * self.num_envs
+
+            def env_is_wrapped(self, wrapper_class, indices=None):
+                return [False] * self.num_envs
+
+        return Null()
+
+
+def ppo_rate(copies: int, timesteps: int, threads: int = 1, null: bool = False) -> float:
+    """PPO transitions/s with ``fleet-env train ppo``'s settings on ``copies`` copies of random:3 (or, with
+    ``null``, on a null VecEnv of the same rows)."""
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
+    from training.common import POLICY_KWARGS
     from training.vec_env import FleetVecEnv
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(threads)
     env = FleetVecEnv(copies, "random:3")
+    if null:
+        env = _NullVecEnv(env)
+    env = VecNormalize(VecMonitor(env), norm_obs=True, norm_reward=True, clip_obs=10.0)
     rows = env.num_envs
-    model = PPO("MlpPolicy", env, n_steps=max(16, 2048 // rows), batch_size=256, n_epochs=5, seed=0, device="cpu", verbose=0)
+    model = PPO("MlpPolicy", env, **_recipe(), policy_kwargs=POLICY_KWARGS, seed=0, device="cpu", verbose=0)
     model.learn(rows * model.n_steps)  # warm-up: one rollout and update
-    t0 = time.perf_counter()
+    start, t0 = model.num_timesteps, time.perf_counter()
     model.learn(timesteps, reset_num_timesteps=False)
-    return timesteps / (time.perf_counter() - t0)
+    return (model.num_timesteps - start) / (time.perf_counter() - t0)
 
 
 def env_rate(copies: int, steps: int) -> float:
@@ -62,8 +128,12 @@ def measure() -> dict:
     out = {}
     for copies in (8, 64):
         out[f"SB3 VecEnv random:3, {copies} copies ({3 * copies} rows), random actions: transitions/s"] = env_rate(copies, max(20, 4000 // copies))
-    for copies in (8, 64):
-        out[f"PPO on random:3, {copies} copies ({3 * copies} rows): transitions/s"] = ppo_rate(copies, 3 * copies * max(16, 2048 // (3 * copies)) * 4)
+    r = _recipe()
+    settings = f"n_steps {r['n_steps']}, batch {r['batch_size']}, {r['n_epochs']} epochs"
+    rollout = 3 * 64 * r["n_steps"]
+    for threads in (1, 2):
+        out[f"PPO (train ppo's {settings}), random:3, 64 copies (192 rows), {threads} torch thread(s): transitions/s"] = ppo_rate(64, 2 * rollout, threads)
+        out[f"  the same learner on a null VecEnv (192 rows, no env cost), {threads} thread(s): transitions/s"] = ppo_rate(64, 2 * rollout, threads, null=True)
     record_rate(2)  # warm this process's caches (layout certificates, reconfiguration schedules)
     out["expert demonstrations, random:3, 32 episodes of 300 steps: samples/s"] = record_rate(32)
     out["expert demonstrations, random:3, 256 episodes of 300 steps: samples/s"] = record_rate(256)

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
+from fleet_env._jit import kernel
 from fleet_env.formation.trajectory import Trajectories, TrajectoryBuffer
 from fleet_env.vehicle import wrap_angle
 
@@ -30,15 +32,17 @@ class Targets(NamedTuple):
     velocity: np.ndarray
 
 
+@kernel
 def target_pose(x_L, y_L, theta_L, l):
-    """Eq. (2) on arrays of targets: the leader's pose at s_L + h_i and the lateral
+    """Eq. (2) for targets (floats or arrays that broadcast): the leader's pose at s_L + h_i and the lateral
     offset l_i give x_Ti = x_L - l_i sin(theta_L), y_Ti = y_L + l_i cos(theta_L), theta_Ti = theta_L."""
     return x_L - l * np.sin(theta_L), y_L + l * np.cos(theta_L), theta_L
 
 
+@kernel
 def target_speed(along, kappa, l):
     """Eq. (3)-(4) for a target sliding along the leader's path at ``along`` = v_L + h_i' [m/s] where the
-    path has curvature ``kappa``: (v_Ti, omega_Ti) = (along (1 - l_i kappa), along kappa)."""
+    path has curvature ``kappa``: (v_Ti, omega_Ti) = (along (1 - l_i kappa), along kappa) (floats or arrays)."""
     omega = along * kappa
     return along - l * omega, omega
 
@@ -48,12 +52,26 @@ def lateral_motion(u, l_dot, u_dot, l_ddot):
     (v_L + h_i')(1 - l_i kappa) along the path and ``l_dot`` = l_i' across it heads at beta =
     atan2(l_i', u) from the path, at speed |(u, l_i')|, and beta turns at
     beta' = (u l_i'' - l_i' u') / (u^2 + l_i'^2). Returns ``(speed, beta, beta_dot)``;
-    with l_i' = 0 this is (u, 0, 0), eq. (3)-(4) unchanged."""
-    n2 = np.asarray(u * u + l_dot * l_dot, dtype=float)
-    beta = np.arctan2(l_dot, u)
-    turn = np.broadcast_to(np.asarray(u * l_ddot - l_dot * u_dot, dtype=float), n2.shape)
-    beta_dot = np.divide(turn, n2, out=np.zeros(n2.shape), where=n2 != 0.0)
-    return np.sqrt(n2), beta, beta_dot
+    with l_i' = 0 this is (u, 0, 0), eq. (3)-(4) unchanged (each element by :func:`_lateral`)."""
+    args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (u, l_dot, u_dot, l_ddot)))
+    out = np.empty((3,) + args[0].shape)
+    _lateral_all(*(np.ascontiguousarray(a).reshape(-1) for a in args), out.reshape(3, -1))
+    return out[0], out[1], out[2]
+
+
+@kernel
+def _lateral(u, l_dot, u_dot, l_ddot):
+    """:func:`lateral_motion` for one target: (|(u, l')|, atan2(l', u), (u l'' - l' u') / (u^2 + l'^2)), the
+    last 0 where u = l' = 0."""
+    n2 = u * u + l_dot * l_dot
+    turn = u * l_ddot - l_dot * u_dot
+    return math.sqrt(n2), math.atan2(l_dot, u), turn / n2 if n2 != 0.0 else 0.0
+
+
+@kernel
+def _lateral_all(u, l_dot, u_dot, l_ddot, out):
+    for j in range(len(u)):
+        out[0, j], out[1, j], out[2, j] = _lateral(u[j], l_dot[j], u_dot[j], l_ddot[j])
 
 
 def _motion(along, kappa, l, l_dot, h_ddot, l_ddot, dkappa_ds=0.0):
@@ -116,7 +134,7 @@ def batch_targets(store: Trajectories, copies, v_leader, formation, formation_ra
     F = np.asarray(formation, dtype=float)
     moving = formation_rate is not None and np.any(formation_rate)  # a reconfiguration runs in some copy
     rate = np.zeros_like(F) if formation_rate is None else np.asarray(formation_rate, dtype=float)
-    h, l, l_dot = F[..., 0], F[..., 1], rate[..., 1]
+    h, l_dot = F[..., 0], rate[..., 1]
     sel = slice(None) if copies is None else copies
     k, n = h.shape
     v_leader = np.asarray(v_leader, dtype=float)
@@ -129,28 +147,49 @@ def batch_targets(store: Trajectories, copies, v_leader, formation, formation_ra
         Ft, s_ahead = _preview_path(F, rate, preview[0], v_leader, preview[1])
         points.append(store.s_head[sel][:, None] + np.minimum(s_ahead, 0.0).reshape(k, -1))
     pose, kappa_all = store.query(np.concatenate(points, axis=1) if len(points) > 1 else points[0], copies)
-    leader, kappa = pose[:, :n], kappa_all[:, :n]
-    x, y, _ = target_pose(leader[..., 0], leader[..., 1], leader[..., 2], l)
-    along = v_leader[:, None] + rate[..., 0]
+    kappa = kappa_all[:, :n]
     if moving:
         accel = np.zeros_like(F) if formation_accel is None else np.asarray(formation_accel, dtype=float)
         slope = np.where(sloped, (kappa_all[:, n : 2 * n] - kappa) / np.where(sloped, ahead, 1.0), 0.0)
-        v, omega, beta = _motion(along, kappa, l, l_dot, accel[..., 0], accel[..., 1], slope)
-        th = wrap_angle(leader[..., 2] + beta)
-    else:  # no lateral motion anywhere: _motion with l' = l'' = 0 (beta = 0 forwards, pi backwards)
-        u, omega = target_speed(along, kappa, l)
-        v, back = np.abs(u), u < 0.0
-        th = wrap_angle(leader[..., 2] + np.pi) if back.any() else leader[..., 2]
-        th = np.where(back, th, leader[..., 2])
-    out = np.empty((k, n, 3))
-    out[..., 0], out[..., 1], out[..., 2] = x, y, th
-    velocity = np.empty((k, n, 2))
-    velocity[..., 0], velocity[..., 1] = v * np.cos(th), v * np.sin(th)
-    targets = Targets(pose=out, v=v, omega=omega, kappa=kappa, velocity=velocity)
+    else:
+        accel, slope = rate, rate[..., 0]  # (unread: no lateral motion anywhere)
+    out, v, omega, velocity = np.empty((k, n, 3)), np.empty((k, n)), np.empty((k, n)), np.empty((k, n, 2))
+    _targets(np.ascontiguousarray(pose[:, :n]), np.ascontiguousarray(kappa), np.ascontiguousarray(slope, dtype=float), np.ascontiguousarray(F),
+             np.ascontiguousarray(rate), np.ascontiguousarray(accel, dtype=float), np.ascontiguousarray(v_leader.reshape(-1)), bool(moving),
+             out, v, omega, velocity)
+    targets = Targets(pose=out, v=v, omega=omega, kappa=np.ascontiguousarray(kappa), velocity=velocity)
     if preview is None:
         return targets
     queried = pose[:, (2 if moving else 1) * n :].reshape(Ft.shape[:-1] + (3,))
     return targets, _preview_positions(store, sel, Ft, s_ahead, queried)
+
+
+@kernel
+def _targets(leader, kappa, slope, F, rate, accel, v_leader, moving, pose, v, omega, velocity):
+    """:func:`batch_targets` after its trajectory query, into ``pose`` (k, N, 3), ``v``, ``omega`` (k, N)
+    and ``velocity`` (k, N, 2): eq. (2) at the leader's poses ``leader`` (k, N, 3) at s_L + h_i, eq. (3)-(4)
+    at ``along`` = v_L + h_i' on curvature ``kappa``, and where a reconfiguration runs (``moving``) the
+    lateral motion (:func:`lateral_motion`, u' = h_i''(1 - l_i kappa) - along (l_i' kappa + l_i along dkappa/ds),
+    dkappa/ds = ``slope``); without lateral motion a target moving backwards (u < 0) heads the other way."""
+    k, n = kappa.shape
+    for c in range(k):
+        for i in range(n):
+            l, kap = F[c, i, 1], kappa[c, i]
+            along = v_leader[c] + rate[c, i, 0]
+            pose[c, i, 0], pose[c, i, 1], th = target_pose(leader[c, i, 0], leader[c, i, 1], leader[c, i, 2], l)
+            u, om = target_speed(along, kap, l)
+            if moving:
+                l_dot = rate[c, i, 1]
+                u_dot = accel[c, i, 0] * (1.0 - l * kap) - along * (l_dot * kap + l * along * slope[c, i])
+                speed, beta, beta_dot = _lateral(u, l_dot, u_dot, accel[c, i, 1])
+                th = (th + beta + math.pi) % (2.0 * math.pi) - math.pi
+                om = om + beta_dot
+            else:
+                speed = abs(u)
+                if u < 0.0:
+                    th = (th + math.pi + math.pi) % (2.0 * math.pi) - math.pi
+            pose[c, i, 2], v[c, i], omega[c, i] = th, speed, om
+            velocity[c, i, 0], velocity[c, i, 1] = speed * math.cos(th), speed * math.sin(th)
 
 
 def path_slopes(store: Trajectories, copies, h, sloped, ahead=()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -187,25 +226,53 @@ def batch_preview(store: Trajectories, copies, v_leader, formation, formation_ra
 
 def _preview_path(F, rate, goal, v_leader, times):
     """The formation at each preview time (k, N, P, 2) and the targets' arc lengths ahead of the head
-    (k, N, P)."""
-    t = np.asarray(times, dtype=float)
-    gap = (np.asarray(goal, dtype=float) - F)[:, :, None, :]
-    Ft = F[:, :, None, :] + np.minimum(np.maximum(rate[:, :, None, :] * t[:, None], np.minimum(gap, 0.0)), np.maximum(gap, 0.0))
-    return Ft, Ft[..., 0] + v_leader[:, None, None] * t
+    (k, N, P) (:func:`_preview_formations`)."""
+    F = np.ascontiguousarray(F, dtype=float)
+    k, n = F.shape[:2]
+    t = np.ascontiguousarray(times, dtype=float).reshape(-1)
+    Ft, s = np.empty((k, n, len(t), 2)), np.empty((k, n, len(t)))
+    _preview_formations(F, np.ascontiguousarray(rate, dtype=float), np.ascontiguousarray(np.broadcast_to(goal, F.shape), dtype=float),
+                        np.ascontiguousarray(v_leader, dtype=float).reshape(-1), t, Ft, s)
+    return Ft, s
+
+
+@kernel
+def _preview_formations(F, rate, goal, v_leader, t, Ft, s):
+    """Each target's formation entry moved on by its rate for each time t_p, not past ``goal``:
+    F + min(max(rate t_p, min(goal - F, 0)), max(goal - F, 0)), and its arc length ahead of the head,
+    h(t_p) + v_L t_p."""
+    k, n = F.shape[0], F.shape[1]
+    for c in range(k):
+        for i in range(n):
+            for p in range(len(t)):
+                for j in range(2):
+                    gap = goal[c, i, j] - F[c, i, j]
+                    Ft[c, i, p, j] = F[c, i, j] + min(max(rate[c, i, j] * t[p], min(gap, 0.0)), max(gap, 0.0))
+                s[c, i, p] = Ft[c, i, p, 0] + v_leader[c] * t[p]
 
 
 def _preview_positions(store, sel, Ft, s, queried) -> np.ndarray:
     """Eq. (2) at the previewed arc lengths: on the record where ``s`` <= 0 (``queried``), straight on from
-    the head beyond it."""
-    head = store.head[sel][:, None, None, :]
-    on = s <= 0.0
-    x = np.where(on, queried[..., 0], head[..., 0] + s * np.cos(head[..., 2]))
-    y = np.where(on, queried[..., 1], head[..., 1] + s * np.sin(head[..., 2]))
-    th = np.where(on, queried[..., 2], head[..., 2])
-    l = Ft[..., 1]
+    the head beyond it (:func:`_previewed`)."""
     out = np.empty(Ft.shape)
-    out[..., 0], out[..., 1] = x - l * np.sin(th), y + l * np.cos(th)
+    _previewed(np.ascontiguousarray(store.head[sel]), np.ascontiguousarray(Ft), np.ascontiguousarray(s), np.ascontiguousarray(queried), out)
     return out
+
+
+@kernel
+def _previewed(head, Ft, s, queried, out):
+    """:func:`_preview_positions` into ``out`` (k, N, P, 2): the path's pose at arc length s (the record's
+    ``queried`` where s <= 0, else straight on from the head), offset by l (eq. (2))."""
+    k, n, P = s.shape
+    for c in range(k):
+        for i in range(n):
+            for p in range(P):
+                if s[c, i, p] <= 0.0:
+                    x, y, th = queried[c, i, p, 0], queried[c, i, p, 1], queried[c, i, p, 2]
+                else:
+                    th = head[c, 2]
+                    x, y = head[c, 0] + s[c, i, p] * math.cos(th), head[c, 1] + s[c, i, p] * math.sin(th)
+                out[c, i, p, 0], out[c, i, p, 1], _ = target_pose(x, y, th, Ft[c, i, p, 1])
 
 
 _SLOPE_STEP = 0.5  # [m] dkappa/ds is the curvature's change over this stretch of the path ahead
