@@ -25,10 +25,12 @@ direction m is the paper's rule applied on the path ahead (:func:`path_direction
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from fleet_env._jit import kernel
 from fleet_env._validate import check_declared, declared, documented
 from fleet_env.vehicle import VehicleParams, wrap_angle
 
@@ -118,49 +120,38 @@ def avoidance_command(ellipse, pose, v, m, cfg: LimitCycleConfig, params: Vehicl
     return v, gamma
 
 
-def _bearing(ellipse, target_xy):
-    """sin and cos of the frame centred on the obstacle whose x-axis points at the target."""
-    cx, cy, _, _, _ = _split(ellipse)
-    t = np.asarray(target_xy, dtype=float)
-    a = np.arctan2(t[..., 1] - cy, t[..., 0] - cx)
-    return np.sin(a), np.cos(a)
-
-
 def direction(ellipse, vehicle_xy, target_xy):
-    """Direction rule: +1 (clockwise) if the vehicle is at y >= 0 in the obstacle -> target frame, else -1."""
-    cx, cy, _, _, _ = _split(ellipse)
-    s, c = _bearing(ellipse, target_xy)
-    p = np.asarray(vehicle_xy, dtype=float)
-    return np.where(-s * (p[..., 0] - cx) + c * (p[..., 1] - cy) >= 0, 1, -1)
+    """Direction rule: +1 (clockwise) if the vehicle is at y >= 0 in the obstacle -> target frame, else -1
+    (ellipses (..., 5), points (..., 2), broadcast; :func:`_side`)."""
+    return _sides(ellipse, vehicle_xy, target_xy, 1)
 
 
 def passed(ellipse, vehicle_xy, target_xy):
-    """True once the vehicle is past the obstacle: x > 0 in the obstacle -> target frame."""
-    cx, cy, _, _, _ = _split(ellipse)
-    s, c = _bearing(ellipse, target_xy)
-    p = np.asarray(vehicle_xy, dtype=float)
-    return c * (p[..., 0] - cx) + s * (p[..., 1] - cy) > 0
+    """True once the vehicle is past the obstacle: x > 0 in the obstacle -> target frame (:func:`_side`)."""
+    return _sides(ellipse, vehicle_xy, target_xy, 0)
+
+
+def _sides(ellipse, vehicle_xy, target_xy, which: int):
+    e, p, t = (np.asarray(a, dtype=float) for a in (ellipse, vehicle_xy, target_xy))
+    shape = np.broadcast_shapes(e.shape[:-1], p.shape[:-1], t.shape[:-1])
+    e, p, t = (np.ascontiguousarray(np.broadcast_to(a, shape + a.shape[-1:])).reshape(-1, a.shape[-1]) for a in (e, p, t))
+    out = np.empty(len(e), dtype=np.int64 if which else np.bool_)
+    _sides_all(e, p, t, which, out)
+    return out.reshape(shape)
 
 
 def polyline_hits(ellipses, points) -> np.ndarray:
     """Which ellipses (..., M, 5) any segment of the polylines ``points`` (..., P, 2) intersects (or lies
-    inside): (..., M) bool; one point is a segment of length 0. NaN ellipses are never hit.
-
-    In each ellipse's frame scaled to the unit circle, the point of the segment closest to the centre is
-    inside it.
-    """
-    cx, cy, A, B, om = (a[..., :, None] for a in _split(ellipses))  # (..., M, 1)
-    pts = np.asarray(points, dtype=float)
-    a, b = (pts[..., :-1, :], pts[..., 1:, :]) if pts.shape[-2] > 1 else (pts, pts)
-    x0, y0, x1, y1 = (q[..., None, :] for q in (a[..., 0], a[..., 1], b[..., 0], b[..., 1]))  # (..., 1, S)
-    c, s = np.cos(om), np.sin(om)
-    ax, ay = (c * (x0 - cx) + s * (y0 - cy)) / A, (-s * (x0 - cx) + c * (y0 - cy)) / B
-    bx, by = (c * (x1 - cx) + s * (y1 - cy)) / A, (-s * (x1 - cx) + c * (y1 - cy)) / B
-    dx, dy = bx - ax, by - ay
-    L2 = dx * dx + dy * dy
-    t = np.minimum(np.maximum(np.divide(-(ax * dx + ay * dy), L2, out=np.zeros(L2.shape), where=L2 > 0), 0.0), 1.0)
-    qx, qy = ax + t * dx, ay + t * dy
-    return (qx * qx + qy * qy <= 1.0).any(axis=-1)
+    inside): (..., M) bool; one point is a segment of length 0. NaN ellipses are never hit
+    (:func:`_polyline_hit`)."""
+    e, pts = np.asarray(ellipses, dtype=float), np.asarray(points, dtype=float)
+    lead = np.broadcast_shapes(e.shape[:-2], pts.shape[:-2])
+    M, P = e.shape[-2], pts.shape[-2]
+    e = np.ascontiguousarray(np.broadcast_to(e, lead + (M, 5))).reshape(-1, M, 5)
+    pts = np.ascontiguousarray(np.broadcast_to(pts, lead + (P, 2))).reshape(-1, P, 2)
+    out = np.empty((len(e), M), dtype=np.bool_)
+    _polyline_hits_all(e, pts, out)
+    return out.reshape(lead + (M,))
 
 
 def segment_hits(ellipses, p0, p1) -> np.ndarray:
@@ -170,22 +161,16 @@ def segment_hits(ellipses, p0, p1) -> np.ndarray:
 
 def ellipse_distance(ellipses, p) -> np.ndarray:
     """Approximate distance [m] from points ``p`` (..., 2) to each ellipse's boundary (0 inside), (..., M)
-    for ellipses (..., M, 5)."""
-    p = np.asarray(p, dtype=float)
-    cx, cy, A, B, om = _split(ellipses)
-    return _radial_gap(cx, cy, A, B, om, p[..., 0, None], p[..., 1, None])
-
-
-def _radial_gap(cx, cy, A, B, om, px, py):
-    """Distance to the boundary along the ray from the centre (an upper bound on the true distance)."""
-    c, s = np.cos(om), np.sin(om)
-    dx, dy = px - cx, py - cy
-    xs, ys = c * dx + s * dy, -s * dx + c * dy
-    r = np.hypot(xs, ys)
-    rho = np.sqrt(xs**2 / A**2 + ys**2 / B**2)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        boundary = np.where(rho > 0, r / rho, 0.0)  # radius of the ellipse along the ray to p
-    return np.maximum(r - boundary, 0.0)
+    for ellipses (..., M, 5): along the ray from the centre (an upper bound on the true distance;
+    :func:`_gap`)."""
+    e, p = np.asarray(ellipses, dtype=float), np.asarray(p, dtype=float)
+    M = e.shape[-2]
+    shape = np.broadcast_shapes(e.shape[:-1], p.shape[:-1] + (M,))
+    e = np.ascontiguousarray(np.broadcast_to(e, shape + (5,))).reshape(-1, 5)
+    p = np.ascontiguousarray(np.broadcast_to(p[..., None, :], shape + (2,))).reshape(-1, 2)
+    out = np.empty(len(e))
+    _gaps_all(e, p, out)
+    return out.reshape(shape)
 
 
 _RELEASE_SCALE = 0.85  # the ellipse (semi-axes) the release test uses: hysteresis in space
@@ -196,15 +181,105 @@ def path_direction(ellipse, points):
     obstacle's centre, with the path's end as the target (ellipses (n, 5), paths (n, P, 2)). The vehicle
     then goes round on the side the path passes the obstacle (the paper's rule, vehicle -> target, is
     undecided when a follower tracking well meets an obstacle on its own lane: vehicle, target and
-    obstacle are nearly aligned)."""
-    pts = np.asarray(points, dtype=float)
-    c = np.asarray(ellipse, dtype=float)[:, None, :2]
-    a, b = pts[:, :-1], pts[:, 1:]
-    d = b - a
-    t = np.clip(((c - a) * d).sum(-1) / np.maximum((d * d).sum(-1), 1e-12), 0.0, 1.0)
-    q = a + t[..., None] * d
-    j = np.hypot(*np.moveaxis(q - c, -1, 0)).argmin(axis=1)
-    return direction(ellipse, q[np.arange(len(q)), j], pts[:, -1])
+    obstacle are nearly aligned) (:func:`_path_m`)."""
+    e, pts = np.ascontiguousarray(ellipse, dtype=float).reshape(-1, 5), np.ascontiguousarray(points, dtype=float)
+    out = np.empty(len(e), dtype=np.int64)
+    _path_m_all(e, pts.reshape(len(e), -1, 2), out)
+    return out
+
+
+# ---------------------------------------------------------------------- the geometry, per element
+@kernel
+def _side(cx, cy, px, py, tx, ty):
+    """(along, across): the point (px, py) in the frame centred on the obstacle (cx, cy) whose x axis
+    points at the target (tx, ty)."""
+    a = math.atan2(ty - cy, tx - cx)
+    sn, cs = math.sin(a), math.cos(a)
+    return cs * (px - cx) + sn * (py - cy), -sn * (px - cx) + cs * (py - cy)
+
+
+@kernel
+def _segment_hit(cx, cy, A, B, om, x0, y0, x1, y1):
+    """The segment (x0, y0) -> (x1, y1) meets the ellipse or lies inside it: in the ellipse's frame scaled to
+    the unit circle, its point closest to the centre is inside (False for a NaN ellipse)."""
+    c, s = math.cos(om), math.sin(om)
+    ax, ay = (c * (x0 - cx) + s * (y0 - cy)) / A, (-s * (x0 - cx) + c * (y0 - cy)) / B
+    bx, by = (c * (x1 - cx) + s * (y1 - cy)) / A, (-s * (x1 - cx) + c * (y1 - cy)) / B
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = min(max(-(ax * dx + ay * dy) / L2, 0.0), 1.0) if L2 > 0 else 0.0
+    qx, qy = ax + t * dx, ay + t * dy
+    return qx * qx + qy * qy <= 1.0
+
+
+@kernel
+def _polyline_hit(cx, cy, A, B, om, pts):
+    """Any segment of the polyline ``pts`` (P, 2) meets the ellipse (one point: a segment of length 0)."""
+    if pts.shape[0] == 1:
+        return _segment_hit(cx, cy, A, B, om, pts[0, 0], pts[0, 1], pts[0, 0], pts[0, 1])
+    for j in range(pts.shape[0] - 1):
+        if _segment_hit(cx, cy, A, B, om, pts[j, 0], pts[j, 1], pts[j + 1, 0], pts[j + 1, 1]):
+            return True
+    return False
+
+
+@kernel
+def _gap(cx, cy, A, B, om, px, py):
+    """The distance from (px, py) to the ellipse's boundary along the ray from its centre (0 inside)."""
+    c, s = math.cos(om), math.sin(om)
+    dx, dy = px - cx, py - cy
+    xs, ys = c * dx + s * dy, -s * dx + c * dy
+    r = math.hypot(xs, ys)
+    rho = math.sqrt(xs**2 / A**2 + ys**2 / B**2)
+    if rho != rho:
+        return math.nan
+    boundary = r / rho if rho > 0 else 0.0  # the ellipse's radius along the ray to p
+    return max(r - boundary, 0.0)
+
+
+@kernel
+def _path_m(cx, cy, pts):
+    """:func:`path_direction` for one ellipse centre and one path (P >= 2 points)."""
+    best, qx, qy = math.inf, 0.0, 0.0
+    for j in range(pts.shape[0] - 1):
+        ax, ay = pts[j, 0], pts[j, 1]
+        dx, dy = pts[j + 1, 0] - ax, pts[j + 1, 1] - ay
+        t = min(max(((cx - ax) * dx + (cy - ay) * dy) / max(dx * dx + dy * dy, 1e-12), 0.0), 1.0)
+        x, y = ax + t * dx, ay + t * dy
+        d = math.hypot(x - cx, y - cy)
+        if j == 0 or d < best:
+            best, qx, qy = d, x, y
+    last = pts.shape[0] - 1
+    return 1 if _side(cx, cy, qx, qy, pts[last, 0], pts[last, 1])[1] >= 0 else -1
+
+
+@kernel
+def _sides_all(e, p, t, which, out):
+    for j in range(len(e)):
+        along, across = _side(e[j, 0], e[j, 1], p[j, 0], p[j, 1], t[j, 0], t[j, 1])
+        if which:
+            out[j] = 1 if across >= 0 else -1
+        else:
+            out[j] = along > 0
+
+
+@kernel
+def _polyline_hits_all(e, pts, out):
+    for b in range(e.shape[0]):
+        for k in range(e.shape[1]):
+            out[b, k] = _polyline_hit(e[b, k, 0], e[b, k, 1], e[b, k, 2], e[b, k, 3], e[b, k, 4], pts[b])
+
+
+@kernel
+def _gaps_all(e, p, out):
+    for j in range(len(e)):
+        out[j] = _gap(e[j, 0], e[j, 1], e[j, 2], e[j, 3], e[j, 4], p[j, 0], p[j, 1])
+
+
+@kernel
+def _path_m_all(e, pts, out):
+    for j in range(len(e)):
+        out[j] = _path_m(e[j, 0], e[j, 1], pts[j])
 
 
 class AvoidanceSelector:
@@ -236,49 +311,81 @@ class AvoidanceSelector:
         e = np.asarray(ellipses, dtype=float)
         e = e if e.ndim == 3 else e.reshape(n, -1, 5)
         M = e.shape[1]
-        avoid, around, m = np.zeros(n, dtype=bool), np.full((n, 5), np.nan), self.m[rows].copy()
         if M == 0:  # no obstacle anywhere
             self.reset(rows)
-            return avoid, around, m * 0
-        valid = ~np.isnan(e[..., 0])
-        # within sensing range: the ellipse's bounding circle (radius A) is
-        near = valid & (np.hypot(e[..., 0] - pose[:, :1], e[..., 1] - pose[:, 1:2]) - e[..., 2] <= self.cfg.sensing_range)
-        empty = ~valid.any(axis=1)
-        self.reset(rows[empty])
-        busy = np.flatnonzero(~empty & ((self.active[rows] >= 0) | near.any(axis=1)))  # the others: no change
-        if len(busy):
-            path = None if path is None or np.shape(path)[1] == 0 else np.asarray(path, dtype=float)[busy]
-            ids = None if ids is None else np.asarray(ids)[busy]
-            avoid[busy], around[busy] = self._select(rows[busy], e[busy], valid[busy], near[busy], pose[busy, :2], target[busy], path, ids)
+            return np.zeros(n, dtype=bool), np.full((n, 5), np.nan), np.zeros(n, dtype=int)
+        parts = [pose[:, None, :2], target[:, None]] + ([np.asarray(path, dtype=float)] if path is not None and np.shape(path)[1] else [])
+        line = np.ascontiguousarray(np.concatenate(parts, axis=1))
+        ids = np.broadcast_to(np.arange(M), (n, M)) if ids is None else np.asarray(ids)
+        avoid, around = np.empty(n, dtype=np.bool_), np.empty((n, 5))
+        _select(np.ascontiguousarray(e), np.ascontiguousarray(ids, dtype=np.int64), line, len(parts) == 3, float(self.cfg.sensing_range),
+                int(self.cfg.release_steps), _RELEASE_SCALE, np.ascontiguousarray(rows, dtype=np.int64), self.active, self.m, self.clear_steps,
+                avoid, around)
         return avoid, around, self.m[rows].copy()
 
-    def _select(self, rows, e, valid, near, xy, target, path, ids):
-        """:meth:`select` for the vehicles ``rows`` that have an obstacle near or avoid one."""
-        n, M = e.shape[:2]
-        ids = np.broadcast_to(np.arange(M), (n, M)) if ids is None else ids
-        active, clear_steps = self.active[rows], self.clear_steps[rows]
-        line = np.concatenate([xy[:, None], target[:, None]] + ([path] if path is not None else []), axis=1)
-        hinders = polyline_hits(e, line) & near
-        if path is not None:  # an obstacle the vehicle is past (towards the path's end) is behind it
-            hinders &= ~passed(e, xy[:, None], line[:, -1:])
-        each = np.arange(n)
-        match = (ids == active[:, None]) & valid & (active[:, None] >= 0)
-        found = match.any(axis=1)
-        held = e[each, match.argmax(axis=1)]
-        # released against the ellipse shrunk by _RELEASE_SCALE: a vehicle riding the cycle (rho ~ 1) is
-        # itself on the full ellipse, so every line from it would "hit" it and it would orbit for ever
-        inner = held.copy()
-        inner[:, 2:4] *= _RELEASE_SCALE
-        still = polyline_hits(inner[:, None], line)[:, 0]
-        if path is not None:  # past the obstacle: a target still crossing it is waited for, not circled
-            still &= ~passed(held, xy, line[:, -1])
-        clear = np.where(still, 0, clear_steps + 1)
-        keep = found & (clear < self.cfg.release_steps)
-        start = ~keep & hinders.any(axis=1)
-        pick = np.where(hinders, ellipse_distance(e, xy), np.inf).argmin(axis=1)
-        new = e[each, pick]
-        m_new = path_direction(new, line) if path is not None else direction(new, xy, target)
-        self.active[rows] = np.where(keep, active, np.where(start, ids[each, pick], -1))
-        self.m[rows] = np.where(keep, self.m[rows], np.where(start, m_new, 0))
-        self.clear_steps[rows] = np.where(keep, clear, 0)
-        return keep | start, np.where(keep[:, None], held, new)
+
+@kernel
+def _select(e, ids, line, has_path, sensing_range, release_steps, release_scale, rows, active, m, clear_steps, avoid, around):
+    """:meth:`AvoidanceSelector.select` for vehicles ``rows`` (their state ``active``, ``m``, ``clear_steps``
+    updated in place), with ellipses ``e`` (n, M, 5) (NaN rows: none), their ids (n, M) and each vehicle's
+    polyline ``line`` (n, L, 2): its position, its target, then (``has_path``) the target's path ahead.
+
+    A vehicle with no ellipse forgets; one with no ellipse within ``sensing_range`` that avoids none is left
+    as it is. Otherwise an ellipse near it hinders when the polyline meets it (and, with a path, the vehicle
+    is not past it towards the path's end). The one being avoided (id ``active``) is kept until the
+    polyline has cleared it, shrunk to ``release_scale`` (and, with a path, while the vehicle is not past
+    it), for ``release_steps`` consecutive steps; else avoidance starts round the nearest hindering one
+    (:func:`_gap`), in the direction of :func:`_path_m` (with a path) or the vehicle -> target rule."""
+    n, M, L = e.shape[0], e.shape[1], line.shape[1]
+    for r in range(n):
+        v = rows[r]
+        x, y, tx, ty = line[r, 0, 0], line[r, 0, 1], line[r, L - 1, 0], line[r, L - 1, 1]
+        avoid[r] = False
+        for j in range(5):
+            around[r, j] = math.nan
+        any_valid, any_near = False, False
+        for k in range(M):
+            if e[r, k, 0] == e[r, k, 0]:
+                any_valid = True
+                any_near = any_near or math.hypot(e[r, k, 0] - x, e[r, k, 1] - y) - e[r, k, 2] <= sensing_range
+        if not any_valid:
+            active[v], m[v], clear_steps[v] = -1, 0, 0
+            continue
+        if not (active[v] >= 0 or any_near):
+            continue
+        hinders, pick, best = False, 0, math.inf
+        found, held = False, 0
+        for k in range(M):
+            cx, cy, A, B, om = e[r, k, 0], e[r, k, 1], e[r, k, 2], e[r, k, 3], e[r, k, 4]
+            if cx != cx:
+                continue
+            if not found and active[v] >= 0 and ids[r, k] == active[v]:
+                found, held = True, k
+            if math.hypot(cx - x, cy - y) - A > sensing_range or not _polyline_hit(cx, cy, A, B, om, line[r]):
+                continue
+            if has_path and _side(cx, cy, x, y, tx, ty)[0] > 0:  # past it: behind the vehicle
+                continue
+            hinders = True
+            g = _gap(cx, cy, A, B, om, x, y)
+            if g < best:
+                best, pick = g, k
+        cx, cy, A, B, om = e[r, held, 0], e[r, held, 1], e[r, held, 2], e[r, held, 3], e[r, held, 4]
+        still = _polyline_hit(cx, cy, A * release_scale, B * release_scale, om, line[r])
+        if has_path:  # past the obstacle: a target still crossing it is waited for, not circled
+            still = still and not _side(cx, cy, x, y, tx, ty)[0] > 0
+        clear = 0 if still else clear_steps[v] + 1
+        keep = found and clear < release_steps
+        start = not keep and hinders
+        chosen = held if keep else pick
+        for j in range(5):
+            around[r, j] = e[r, chosen, j]
+        if keep:
+            clear_steps[v] = clear
+        else:
+            if start:
+                active[v] = ids[r, pick]
+                m[v] = _path_m(e[r, pick, 0], e[r, pick, 1], line[r]) if has_path else (1 if _side(e[r, pick, 0], e[r, pick, 1], x, y, tx, ty)[1] >= 0 else -1)
+            else:
+                active[v], m[v] = -1, 0
+            clear_steps[v] = 0
+        avoid[r] = keep or start
