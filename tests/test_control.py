@@ -253,3 +253,15 @@ def test_the_selector_on_many_vehicles_equals_one_selector_each():
         pose[:, 0] += 0.25
         pose[:, 1] += np.where(got[0], 0.1 * got[2], 0.0)  # sidestep while avoiding: a release follows
     assert len(seen) > 10  # most vehicles with obstacles avoided one
+
+
+def test_heading_setpoint_rate_is_the_setpoints_change_along_the_motion():
+    """theta_c' (SPEC 6: the field's Jacobian times the vehicle's velocity) against a central difference of
+    theta_c along the vehicle's straight motion, at points inside, on and outside the cycle."""
+    e = np.array([1.0, -2.0, 3.0, 1.5, 0.4])
+    for x, y, th, m in [(4.0, 1.0, 0.3, 1), (1.0, -0.5, 2.0, -1), (-3.0, -4.0, -1.0, 1), (3.5, -1.0, 1.2, -1)]:
+        v, h = 1.3, 1e-5
+        _, rate = lc.heading_setpoint(e, np.array([x, y, th]), v, m, 1.0)
+        ahead = lc.heading_setpoint(e, np.array([x + v * h * np.cos(th), y + v * h * np.sin(th), th]), v, m, 1.0)[0]
+        behind = lc.heading_setpoint(e, np.array([x - v * h * np.cos(th), y - v * h * np.sin(th), th]), v, m, 1.0)[0]
+        assert float(rate) == pytest.approx(float(np.angle(np.exp(1j * (ahead - behind)))) / (2 * h), rel=1e-5, abs=1e-7)

@@ -32,7 +32,7 @@ import numpy as np
 
 from fleet_env._jit import kernel
 from fleet_env._validate import check_declared, declared, documented
-from fleet_env.vehicle import VehicleParams, wrap_angle
+from fleet_env.vehicle import VehicleParams
 
 
 @documented
@@ -73,8 +73,9 @@ def _local(ellipse, x, y):
     return c * dx + s * dy, -s * dx + c * dy
 
 
+@kernel
 def cycle_field(xs, ys, A, B, m, mu):
-    """The limit-cycle vector field in the ellipse frame (SPEC 6): returns (x_s', y_s')."""
+    """The limit-cycle vector field in the ellipse frame (SPEC 6): returns (x_s', y_s') (floats or arrays)."""
     rho = xs**2 / A**2 + ys**2 / B**2
     return m * (A / B) * ys + mu * xs * (1.0 - rho), -m * (B / A) * xs + mu * ys * (1.0 - rho)
 
@@ -88,13 +89,44 @@ def rho_of(ellipse, x, y):
 
 def heading_setpoint(ellipse, pose, v, m, mu: float):
     """theta_c and its time derivative theta_c' for vehicles at ``pose`` (..., 3) moving at speed ``v``
-    around ``ellipse`` (..., 5) in direction ``m`` (arrays broadcast)."""
-    _, _, A, B, om = _split(ellipse)
-    pose = np.asarray(pose, dtype=float)
-    xs, ys = _local(ellipse, pose[..., 0], pose[..., 1])
+    around ``ellipse`` (..., 5) in direction ``m`` (arrays broadcast; :func:`_setpoint`)."""
+    shape, e, pose, v, m = _cycle_args(ellipse, pose, v, m)
+    out = np.empty((2, len(v)))
+    _setpoints_all(e, pose, v, m, float(mu), out)
+    return out[0].reshape(shape), out[1].reshape(shape)
+
+
+def avoidance_command(ellipse, pose, v, m, cfg: LimitCycleConfig, params: VehicleParams, gamma_max=None):
+    """(v, gamma) that follow the limit cycle around ``ellipse`` (..., 5) (SPEC 6) for vehicles at ``pose``
+    (..., 3) wanting speed ``v``, direction ``m``; v at least ``cfg.v_min`` (:func:`_cycle_command`)."""
+    g_max = np.asarray(params.gamma_max if gamma_max is None else gamma_max, dtype=float)
+    shape, e, pose, v, m = _cycle_args(ellipse, pose, v, m)
+    g_max = np.ascontiguousarray(np.broadcast_to(g_max, shape), dtype=float).reshape(-1)
+    out = np.empty((2, len(v)))
+    _cycle_commands_all(e, pose, v, m, float(cfg.mu), float(cfg.K_p), float(cfg.v_min), float(params.v_max), float(params.wheelbase), g_max, out)
+    return out[0].reshape(shape), out[1].reshape(shape)
+
+
+def _cycle_args(ellipse, pose, v, m):
+    """The common shape of the arguments, and the ellipses (n, 5), poses (n, 3), v (n,), m (n,) broadcast to
+    it, flat and contiguous."""
+    e, pose = np.asarray(ellipse, dtype=float), np.asarray(pose, dtype=float)
+    v, m = np.asarray(v, dtype=float), np.asarray(m, dtype=float)
+    shape = np.broadcast_shapes(e.shape[:-1], pose.shape[:-1], v.shape, m.shape)
+    flat = [np.ascontiguousarray(np.broadcast_to(a, shape + a.shape[-1:])).reshape(-1, a.shape[-1]) for a in (e, pose)]
+    return (shape, flat[0], flat[1], *(np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in (v, m)))
+
+
+@kernel
+def _setpoint(cx, cy, A, B, om, x, y, theta, v, m, mu):
+    """(theta_c, theta_c') of SPEC 6 for one vehicle: the field's heading at the vehicle (in the world
+    frame, wrapped to [-pi, pi)) and its rate along the vehicle's motion at speed v (the field's Jacobian
+    times the vehicle's velocity in the ellipse frame; 0 where the field vanishes)."""
+    c, s = math.cos(om), math.sin(om)
+    dx, dy = x - cx, y - cy
+    xs, ys = c * dx + s * dy, -s * dx + c * dy
     fx, fy = cycle_field(xs, ys, A, B, m, mu)
-    # velocity of the vehicle in the ellipse frame, and the field's Jacobian
-    vx, vy = v * np.cos(pose[..., 2] - om), v * np.sin(pose[..., 2] - om)
+    vx, vy = v * math.cos(theta - om), v * math.sin(theta - om)
     rho = xs**2 / A**2 + ys**2 / B**2
     drx, dry = 2 * xs / A**2, 2 * ys / B**2
     j11 = mu * (1 - rho) - mu * xs * drx
@@ -103,21 +135,32 @@ def heading_setpoint(ellipse, pose, v, m, mu: float):
     j22 = mu * (1 - rho) - mu * ys * dry
     dfx, dfy = j11 * vx + j12 * vy, j21 * vx + j22 * vy
     norm2 = fx * fx + fy * fy
-    theta_c = np.arctan2(fy, fx) + om
+    theta_c = math.atan2(fy, fx) + om
     turn = fx * dfy - fy * dfx
-    dtheta_c = np.divide(turn, norm2, out=np.zeros(np.shape(turn)), where=norm2 > 1e-12)
-    return wrap_angle(theta_c), dtheta_c
+    return (theta_c + math.pi) % (2.0 * math.pi) - math.pi, turn / norm2 if norm2 > 1e-12 else 0.0
 
 
-def avoidance_command(ellipse, pose, v, m, cfg: LimitCycleConfig, params: VehicleParams, gamma_max=None):
-    """(v, gamma) that follow the limit cycle around ``ellipse`` (..., 5) (SPEC 6) for vehicles at ``pose``
-    (..., 3) wanting speed ``v``, direction ``m``; v at least ``cfg.v_min``."""
-    v = np.minimum(np.maximum(np.asarray(v, dtype=float), cfg.v_min), params.v_max)
-    theta_c, dtheta_c = heading_setpoint(ellipse, pose, v, m, cfg.mu)
-    omega = dtheta_c + cfg.K_p * wrap_angle(theta_c - np.asarray(pose, dtype=float)[..., 2])
-    g_max = params.gamma_max if gamma_max is None else gamma_max
-    gamma = np.minimum(np.maximum(np.arctan(params.wheelbase * omega / v), -g_max), g_max)
-    return v, gamma
+@kernel
+def _cycle_command(cx, cy, A, B, om, x, y, theta, v, m, mu, K_p, v_min, v_max, wheelbase, g_max):
+    """(v, gamma) of SPEC 6 for one vehicle: v in [v_min, v_max], omega = theta_c' + K_p wrap(theta_c -
+    theta), gamma = atan(l_b omega / v) within +/- g_max."""
+    v = min(max(v, v_min), v_max)
+    theta_c, dtheta_c = _setpoint(cx, cy, A, B, om, x, y, theta, v, m, mu)
+    omega = dtheta_c + K_p * ((theta_c - theta + math.pi) % (2.0 * math.pi) - math.pi)
+    return v, min(max(math.atan(wheelbase * omega / v), -g_max), g_max)
+
+
+@kernel
+def _setpoints_all(e, pose, v, m, mu, out):
+    for j in range(len(v)):
+        out[0, j], out[1, j] = _setpoint(e[j, 0], e[j, 1], e[j, 2], e[j, 3], e[j, 4], pose[j, 0], pose[j, 1], pose[j, 2], v[j], m[j], mu)
+
+
+@kernel
+def _cycle_commands_all(e, pose, v, m, mu, K_p, v_min, v_max, wheelbase, g_max, out):
+    for j in range(len(v)):
+        out[0, j], out[1, j] = _cycle_command(e[j, 0], e[j, 1], e[j, 2], e[j, 3], e[j, 4], pose[j, 0], pose[j, 1], pose[j, 2], v[j], m[j],
+                                              mu, K_p, v_min, v_max, wheelbase, g_max[j])
 
 
 def direction(ellipse, vehicle_xy, target_xy):
