@@ -6,6 +6,8 @@ and rewards normalised), on ``random:3`` with 64 copies (192 rows), timed after 
 update. Beside it, the same learner on a null VecEnv (the same spaces and rows, constant observations, no
 env cost): what SB3 alone does in those settings, so the gap between the two is the env's. Both with
 torch's threads at 1 and at 2 (SB3 steps the env and updates in turn, so its update may take both cores).
+The SB3 VecEnv alone on ``random:3`` and on the ``all`` mixture with one and four copies per part (each
+part's copies are one vector env: a step costs about one engine step per part, whatever its copies).
 
 Only APIs that exist before and after the batched engine (``training.vec_env.FleetVecEnv``,
 ``training.mixture.parse``, ``training.bc.record``), so the same script measures an older checkout beside
@@ -99,12 +101,12 @@ def ppo_rate(copies: int, timesteps: int, threads: int = 1, null: bool = False) 
     return (model.num_timesteps - start) / (time.perf_counter() - t0)
 
 
-def env_rate(copies: int, steps: int) -> float:
+def env_rate(copies: int, steps: int, scenario: str = "random:3") -> float:
     import numpy as np
 
     from training.vec_env import FleetVecEnv
 
-    env = FleetVecEnv(copies, "random:3")
+    env = FleetVecEnv(copies, scenario)
     env.seed(0)
     env.reset()
     rng = np.random.default_rng(0)
@@ -128,6 +130,9 @@ def measure() -> dict:
     out = {}
     for copies in (8, 64):
         out[f"SB3 VecEnv random:3, {copies} copies ({3 * copies} rows), random actions: transitions/s"] = env_rate(copies, max(20, 4000 // copies))
+    # the 45-part mixture: each part's copies are one vector env, so a step costs ~one engine step per part
+    for copies in (45, 180):
+        out[f"SB3 VecEnv on the 'all' mixture (45 parts), {copies} copies, random actions: transitions/s"] = env_rate(copies, 100, "all")
     r = _recipe()
     settings = f"n_steps {r['n_steps']}, batch {r['batch_size']}, {r['n_epochs']} epochs"
     rollout = 3 * 64 * r["n_steps"]
