@@ -95,6 +95,7 @@ class LearnedPolicy:
         self._mode = self.meta["env"]["action_mode"]
         layout = self.meta["env"].get("observation_layout", {})
         self._own = {name: layout[name][0] for name in ("speed", "steering") if name in layout}
+        self._own_map = None  # (the env's ActionMap, the model's mode's mapping for it): see _converted
 
     def reset(self, seed: int | None = None) -> None:
         pass
@@ -133,7 +134,10 @@ class LearnedPolicy:
             raise ValueError(f"the model at {self._path} acts in action.mode {self._mode!r} and its observation layout "
                              f"names no speed and steering: it cannot act in an env whose mode is {target.mode!r}")
         v_prev, g_prev = obs[:, self._own["speed"]].astype(float), obs[:, self._own["steering"]].astype(float)
-        v, gamma = ActionMap(target.params, target.dt, self._mode).commands(actions, v_prev, g_prev)
+        own = self._own_map
+        if own is None or own[0] is not target:  # the model's mapping for this env's vehicle and step, built once per env mapping
+            own = self._own_map = (target, ActionMap(target.params, target.dt, self._mode))
+        v, gamma = own[1].commands(actions, v_prev, g_prev)
         return target.actions(v, gamma, v_prev, g_prev)
 
 
