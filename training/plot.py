@@ -48,6 +48,15 @@ def _curve(axes, run: Path) -> None:
     axes[1].plot(x, free, "o-", label=label)
 
 
+#: The four panels' (x label, y label, title), left to right.
+_PANELS = (
+    ("transitions", "episode return (per follower)", "PPO"),
+    ("epoch", "MSE to the expert's action", "Behaviour cloning (DAgger rounds follow)"),
+    ("transitions", "mean tracking error [m], contact-free follower-episodes", "PPO: tracking error on evaluation seeds"),
+    ("transitions", "collision-free share of the evaluation episodes", "PPO: collision-free"),
+)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--models", default="models")
@@ -84,24 +93,13 @@ def main() -> None:
             if c.get("algo") == "bc":
                 for i, losses in enumerate(c["losses"]):
                     axes[1].semilogy(np.arange(1, len(losses) + 1) + i * len(losses), losses, label=f"{run.name} round {i}")
-    axes[0].set_xlabel("transitions")
-    axes[0].set_ylabel("episode return (per follower)")
-    axes[0].set_title("PPO")
-    axes[0].legend(fontsize=7)
-    axes[1].set_xlabel("epoch")
-    axes[1].set_ylabel("MSE to the expert's action")
-    axes[1].set_title("Behaviour cloning (DAgger rounds follow)")
-    axes[1].legend(fontsize=7)
-    axes[2].set_xlabel("transitions")
-    axes[2].set_ylabel("mean tracking error [m], contact-free follower-episodes")
+    for ax, (xlabel, ylabel, title) in zip(axes, _PANELS):
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.legend(fontsize=7)
     axes[2].set_yscale("log")
-    axes[2].set_title("PPO: tracking error on evaluation seeds")
-    axes[2].legend(fontsize=7)
-    axes[3].set_xlabel("transitions")
-    axes[3].set_ylabel("collision-free share of the evaluation episodes")
     axes[3].set_ylim(-0.05, 1.05)
-    axes[3].set_title("PPO: collision-free")
-    axes[3].legend(fontsize=7)
     fig.tight_layout()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=110)
