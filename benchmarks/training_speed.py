@@ -10,8 +10,8 @@ The SB3 VecEnv alone on ``random:3`` and on the ``all`` mixture with one and fou
 part's copies are one vector env: a step costs about one engine step per part, whatever its copies).
 
 Only APIs that exist before and after the batched engine (``training.vec_env.FleetVecEnv``,
-``training.mixture.parse``, ``training.bc.record``), so the same script measures an older checkout beside
-this one in one run (``--compare DIR`` runs it again with DIR first on the path). Prints figures; asserts
+``training.mixture.parse``, ``training.bc.record``; the ``all`` mixture's figures are skipped where a
+checkout has no such mixture), so the same script measures an older checkout beside this one in one run (``--compare DIR`` runs it again with DIR first on the path). Prints figures; asserts
 nothing.
 
 Run: python benchmarks/training_speed.py [--compare /path/to/old/checkout]
@@ -88,6 +88,11 @@ def ppo_rate(copies: int, timesteps: int, threads: int = 1, null: bool = False) 
     from training.common import POLICY_KWARGS
     from training.vec_env import FleetVecEnv
 
+    try:  # train ppo's VecNormalize (with its std floor), where the checkout has it
+        from training.common import FlooredVecNormalize as VecNormalize  # noqa: F811
+    except ImportError:
+        pass
+
     torch.set_num_threads(threads)
     env = FleetVecEnv(copies, "random:3")
     if null:
@@ -132,7 +137,10 @@ def measure() -> dict:
         out[f"SB3 VecEnv random:3, {copies} copies ({3 * copies} rows), random actions: transitions/s"] = env_rate(copies, max(20, 4000 // copies))
     # the 45-part mixture: each part's copies are one vector env, so a step costs ~one engine step per part
     for copies in (45, 180):
-        out[f"SB3 VecEnv on the 'all' mixture (45 parts), {copies} copies, random actions: transitions/s"] = env_rate(copies, 100, "all")
+        try:
+            out[f"SB3 VecEnv on the 'all' mixture (45 parts), {copies} copies, random actions: transitions/s"] = env_rate(copies, 100, "all")
+        except ValueError:  # (a checkout from before the 'all' mixture)
+            pass
     r = _recipe()
     settings = f"n_steps {r['n_steps']}, batch {r['batch_size']}, {r['n_epochs']} epochs"
     rollout = 3 * 64 * r["n_steps"]

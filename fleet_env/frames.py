@@ -20,9 +20,11 @@ from fleet_env._jit import kernel
 
 def in_frames(origin: np.ndarray, target: np.ndarray, path: np.ndarray):
     """The targets ``target`` (k, N, 3) and their previewed points ``path`` (k, N, P, 2) in the frames of
-    the poses ``origin`` (k, N, 3): (error (k, N) complex e_x + i e_y, heading error (k, N), path (k, N, P)
+    the poses ``origin`` (k, N, 3) (SPEC 5's e_x, e_y, e_theta; the module docstring): (error (k, N) complex e_x + i e_y, heading error (k, N), path (k, N, P)
     complex, distance (k, N), cos of the heading error (k, N))."""
     k, N = origin.shape[:2]
+    if origin.shape != (k, N, 3) or np.shape(target) != (k, N, 3) or np.ndim(path) != 4 or np.shape(path)[:2] != (k, N) or np.shape(path)[3] != 2:
+        raise ValueError(f"in_frames needs origin and target (k, N, 3) and path (k, N, P, 2), got {origin.shape}, {np.shape(target)}, {np.shape(path)}")
     P = path.shape[2]
     error, path_rel = np.empty((k, N), dtype=complex), np.empty((k, N, P), dtype=complex)
     heading, distance, cos_heading = np.empty((k, N)), np.empty((k, N)), np.empty((k, N))

@@ -113,7 +113,12 @@ def frames_batch(centres: np.ndarray, shapes: np.ndarray, z: np.ndarray, theta: 
     if rot is None:
         rot = np.cos(theta) - 1j * np.sin(theta)
     k, M = centres.shape
-    count = np.full(k, M, dtype=np.int64) if count is None else np.ascontiguousarray(count, dtype=np.int64)
+    if shapes.shape != (k, M, 3) or z.shape[0] != k or np.shape(theta) != z.shape or np.shape(rot) != z.shape:
+        raise ValueError(f"frames_batch needs centres (k, M), shapes (k, M, 3), z, theta and rot (k, N): got {centres.shape}, "
+                         f"{shapes.shape}, {z.shape}, {np.shape(theta)}, {np.shape(rot)}")
+    count = np.full(k, M, dtype=np.int64) if count is None else np.ascontiguousarray(count, dtype=np.int64).reshape(-1)
+    if len(count) != k:
+        raise ValueError(f"frames_batch needs one count per world ({k}), got {len(count)}")
     out = np.empty(z.shape + (M, 5))
     _frames(np.ascontiguousarray(centres, dtype=complex), np.ascontiguousarray(shapes, dtype=float), np.ascontiguousarray(z, dtype=complex),
             np.ascontiguousarray(theta, dtype=float), np.ascontiguousarray(rot, dtype=complex), count, out)

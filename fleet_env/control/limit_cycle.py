@@ -60,19 +60,6 @@ class LimitCycleConfig:
         check_declared(self, "limit_cycle")
 
 
-def _split(ellipse):
-    """The columns (cx, cy, A, B, Omega) of ellipses (..., 5)."""
-    e = np.asarray(ellipse, dtype=float)
-    return e[..., 0], e[..., 1], e[..., 2], e[..., 3], e[..., 4]
-
-
-def _local(ellipse, x, y):
-    cx, cy, _, _, om = _split(ellipse)
-    c, s = np.cos(om), np.sin(om)
-    dx, dy = x - cx, y - cy
-    return c * dx + s * dy, -s * dx + c * dy
-
-
 @kernel
 def cycle_field(xs, ys, A, B, m, mu):
     """The limit-cycle vector field in the ellipse frame (SPEC 6): returns (x_s', y_s') (floats or arrays)."""
@@ -81,10 +68,14 @@ def cycle_field(xs, ys, A, B, m, mu):
 
 
 def rho_of(ellipse, x, y):
-    """rho = x_s^2/A^2 + y_s^2/B^2 of a world point (1 on the ellipse)."""
-    xs, ys = _local(ellipse, x, y)
-    _, _, A, B, _ = _split(ellipse)
-    return xs**2 / A**2 + ys**2 / B**2
+    """rho = x_s^2/A^2 + y_s^2/B^2 of world points (1 on the ellipse; ellipses (..., 5) and points broadcast)."""
+    e, x, y = np.asarray(ellipse, dtype=float), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    shape = np.broadcast_shapes(e.shape[:-1], x.shape, y.shape)
+    e = np.ascontiguousarray(np.broadcast_to(e, shape + (5,))).reshape(-1, 5)
+    x, y = (np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in (x, y))
+    out = np.empty(len(e))
+    _rho_all(e, x, y, out)
+    return out.reshape(shape)[()] if shape == () else out.reshape(shape)
 
 
 def heading_setpoint(ellipse, pose, v, m, mu: float):
@@ -122,9 +113,7 @@ def _setpoint(cx, cy, A, B, om, x, y, theta, v, m, mu):
     """(theta_c, theta_c') of SPEC 6 for one vehicle: the field's heading at the vehicle (in the world
     frame, wrapped to [-pi, pi)) and its rate along the vehicle's motion at speed v (the field's Jacobian
     times the vehicle's velocity in the ellipse frame; 0 where the field vanishes)."""
-    c, s = math.cos(om), math.sin(om)
-    dx, dy = x - cx, y - cy
-    xs, ys = c * dx + s * dy, -s * dx + c * dy
+    xs, ys = _frame(cx, cy, om, x, y)
     fx, fy = cycle_field(xs, ys, A, B, m, mu)
     vx, vy = v * math.cos(theta - om), v * math.sin(theta - om)
     rho = xs**2 / A**2 + ys**2 / B**2
@@ -152,12 +141,14 @@ def _cycle_command(cx, cy, A, B, om, x, y, theta, v, m, mu, K_p, v_min, v_max, w
 
 @kernel
 def _setpoints_all(e, pose, v, m, mu, out):
+    """:func:`_setpoint` of each row, into ``out`` (2, n)."""
     for j in range(len(v)):
         out[0, j], out[1, j] = _setpoint(e[j, 0], e[j, 1], e[j, 2], e[j, 3], e[j, 4], pose[j, 0], pose[j, 1], pose[j, 2], v[j], m[j], mu)
 
 
 @kernel
 def _cycle_commands_all(e, pose, v, m, mu, K_p, v_min, v_max, wheelbase, g_max, out):
+    """:func:`_cycle_command` of each row, into ``out`` (2, n)."""
     for j in range(len(v)):
         out[0, j], out[1, j] = _cycle_command(e[j, 0], e[j, 1], e[j, 2], e[j, 3], e[j, 4], pose[j, 0], pose[j, 1], pose[j, 2], v[j], m[j],
                                               mu, K_p, v_min, v_max, wheelbase, g_max[j])
@@ -175,6 +166,7 @@ def passed(ellipse, vehicle_xy, target_xy):
 
 
 def _sides(ellipse, vehicle_xy, target_xy, which: int):
+    """:func:`direction` (``which`` 1) or :func:`passed` (0) of ellipses and points that broadcast."""
     e, p, t = (np.asarray(a, dtype=float) for a in (ellipse, vehicle_xy, target_xy))
     shape = np.broadcast_shapes(e.shape[:-1], p.shape[:-1], t.shape[:-1])
     e, p, t = (np.ascontiguousarray(np.broadcast_to(a, shape + a.shape[-1:])).reshape(-1, a.shape[-1]) for a in (e, p, t))
@@ -225,13 +217,39 @@ def path_direction(ellipse, points):
     then goes round on the side the path passes the obstacle (the paper's rule, vehicle -> target, is
     undecided when a follower tracking well meets an obstacle on its own lane: vehicle, target and
     obstacle are nearly aligned) (:func:`_path_m`)."""
-    e, pts = np.ascontiguousarray(ellipse, dtype=float).reshape(-1, 5), np.ascontiguousarray(points, dtype=float)
+    e, pts = np.asarray(ellipse, dtype=float).reshape(-1, 5), np.asarray(points, dtype=float)
+    if pts.ndim < 2 or pts.shape[-2] < 2:
+        raise ValueError(f"path_direction needs paths of at least 2 points, got shape {pts.shape}")
+    pts = np.ascontiguousarray(np.broadcast_to(pts, (len(e),) + pts.shape[-2:]))
     out = np.empty(len(e), dtype=np.int64)
-    _path_m_all(e, pts.reshape(len(e), -1, 2), out)
+    _path_m_all(np.ascontiguousarray(e), pts, out)
     return out
 
 
 # ---------------------------------------------------------------------- the geometry, per element
+@kernel
+def _frame(cx, cy, om, x, y):
+    """The point (x, y) in the frame of the ellipse centred at (cx, cy) with orientation om: (x_s, y_s)."""
+    c, s = math.cos(om), math.sin(om)
+    dx, dy = x - cx, y - cy
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+@kernel
+def _rho_all(e, x, y, out):
+    """rho = x_s^2/A^2 + y_s^2/B^2 (SPEC 6) of each point in its ellipse's frame, into ``out``."""
+    for j in range(len(x)):
+        xs, ys = _frame(e[j, 0], e[j, 1], e[j, 4], x[j], y[j])
+        out[j] = xs**2 / e[j, 2] ** 2 + ys**2 / e[j, 3] ** 2
+
+
+@kernel
+def _m(cx, cy, px, py, tx, ty):
+    """The direction rule (SPEC 6): +1 (clockwise) where (px, py) is at y >= 0 in the obstacle -> target
+    frame, else -1."""
+    return 1 if _side(cx, cy, px, py, tx, ty)[1] >= 0 else -1
+
+
 @kernel
 def _side(cx, cy, px, py, tx, ty):
     """(along, across): the point (px, py) in the frame centred on the obstacle (cx, cy) whose x axis
@@ -245,9 +263,9 @@ def _side(cx, cy, px, py, tx, ty):
 def _segment_hit(cx, cy, A, B, om, x0, y0, x1, y1):
     """The segment (x0, y0) -> (x1, y1) meets the ellipse or lies inside it: in the ellipse's frame scaled to
     the unit circle, its point closest to the centre is inside (False for a NaN ellipse)."""
-    c, s = math.cos(om), math.sin(om)
-    ax, ay = (c * (x0 - cx) + s * (y0 - cy)) / A, (-s * (x0 - cx) + c * (y0 - cy)) / B
-    bx, by = (c * (x1 - cx) + s * (y1 - cy)) / A, (-s * (x1 - cx) + c * (y1 - cy)) / B
+    ax, ay = _frame(cx, cy, om, x0, y0)
+    bx, by = _frame(cx, cy, om, x1, y1)
+    ax, ay, bx, by = ax / A, ay / B, bx / A, by / B
     dx, dy = bx - ax, by - ay
     L2 = dx * dx + dy * dy
     t = min(max(-(ax * dx + ay * dy) / L2, 0.0), 1.0) if L2 > 0 else 0.0
@@ -269,14 +287,10 @@ def _polyline_hit(cx, cy, A, B, om, pts):
 @kernel
 def _gap(cx, cy, A, B, om, px, py):
     """The distance from (px, py) to the ellipse's boundary along the ray from its centre (0 inside)."""
-    c, s = math.cos(om), math.sin(om)
-    dx, dy = px - cx, py - cy
-    xs, ys = c * dx + s * dy, -s * dx + c * dy
+    xs, ys = _frame(cx, cy, om, px, py)
     r = math.hypot(xs, ys)
     rho = math.sqrt(xs**2 / A**2 + ys**2 / B**2)
-    if rho != rho:
-        return math.nan
-    boundary = r / rho if rho > 0 else 0.0  # the ellipse's radius along the ray to p
+    boundary = r / rho if rho > 0 else 0.0  # the ellipse's radius along the ray to p (0 where rho is 0 or NaN)
     return max(r - boundary, 0.0)
 
 
@@ -290,24 +304,25 @@ def _path_m(cx, cy, pts):
         t = min(max(((cx - ax) * dx + (cy - ay) * dy) / max(dx * dx + dy * dy, 1e-12), 0.0), 1.0)
         x, y = ax + t * dx, ay + t * dy
         d = math.hypot(x - cx, y - cy)
-        if j == 0 or d < best:
+        if j == 0 or (best == best and (d < best or d != d)):  # (numpy's argmin: the first minimum, or the first NaN)
             best, qx, qy = d, x, y
     last = pts.shape[0] - 1
-    return 1 if _side(cx, cy, qx, qy, pts[last, 0], pts[last, 1])[1] >= 0 else -1
+    return _m(cx, cy, qx, qy, pts[last, 0], pts[last, 1])
 
 
 @kernel
 def _sides_all(e, p, t, which, out):
+    """:func:`_m` (``which`` 1) or past the obstacle (along > 0, ``which`` 0) for each row, into ``out``."""
     for j in range(len(e)):
-        along, across = _side(e[j, 0], e[j, 1], p[j, 0], p[j, 1], t[j, 0], t[j, 1])
         if which:
-            out[j] = 1 if across >= 0 else -1
+            out[j] = _m(e[j, 0], e[j, 1], p[j, 0], p[j, 1], t[j, 0], t[j, 1])
         else:
-            out[j] = along > 0
+            out[j] = _side(e[j, 0], e[j, 1], p[j, 0], p[j, 1], t[j, 0], t[j, 1])[0] > 0
 
 
 @kernel
 def _polyline_hits_all(e, pts, out):
+    """:func:`_polyline_hit` of each ellipse e[b, k] and polyline pts[b], into ``out`` (B, M)."""
     for b in range(e.shape[0]):
         for k in range(e.shape[1]):
             out[b, k] = _polyline_hit(e[b, k, 0], e[b, k, 1], e[b, k, 2], e[b, k, 3], e[b, k, 4], pts[b])
@@ -315,12 +330,14 @@ def _polyline_hits_all(e, pts, out):
 
 @kernel
 def _gaps_all(e, p, out):
+    """:func:`_gap` of each row, into ``out``."""
     for j in range(len(e)):
         out[j] = _gap(e[j, 0], e[j, 1], e[j, 2], e[j, 3], e[j, 4], p[j, 0], p[j, 1])
 
 
 @kernel
 def _path_m_all(e, pts, out):
+    """:func:`_path_m` of each ellipse and path, into ``out``."""
     for j in range(len(e)):
         out[j] = _path_m(e[j, 0], e[j, 1], pts[j])
 
@@ -347,7 +364,8 @@ class AvoidanceSelector:
         self.active[sel], self.m[sel], self.clear_steps[sel] = -1, 0, 0
 
     def select(self, ellipses, pose, target_xy, path=None, ids=None, rows=None):
-        """See the class docstring; ``rows``: which of the n vehicles these are (default all, in order)."""
+        """See the class docstring; ``rows``: which of the n vehicles these are (default all, in order;
+        distinct)."""
         rows = np.arange(self.n) if rows is None else np.asarray(rows, dtype=int).reshape(-1)
         pose, target = np.asarray(pose, dtype=float), np.asarray(target_xy, dtype=float)
         n = len(rows)
@@ -359,7 +377,7 @@ class AvoidanceSelector:
             return np.zeros(n, dtype=bool), np.full((n, 5), np.nan), np.zeros(n, dtype=int)
         parts = [pose[:, None, :2], target[:, None]] + ([np.asarray(path, dtype=float)] if path is not None and np.shape(path)[1] else [])
         line = np.ascontiguousarray(np.concatenate(parts, axis=1))
-        ids = np.broadcast_to(np.arange(M), (n, M)) if ids is None else np.asarray(ids)
+        ids = np.broadcast_to(np.arange(M) if ids is None else np.asarray(ids), (n, M))
         avoid, around = np.empty(n, dtype=np.bool_), np.empty((n, 5))
         _select(np.ascontiguousarray(e), np.ascontiguousarray(ids, dtype=np.int64), line, len(parts) == 3, float(self.cfg.sensing_range),
                 int(self.cfg.release_steps), _RELEASE_SCALE, np.ascontiguousarray(rows, dtype=np.int64), self.active, self.m, self.clear_steps,
@@ -427,7 +445,7 @@ def _select(e, ids, line, has_path, sensing_range, release_steps, release_scale,
         else:
             if start:
                 active[v] = ids[r, pick]
-                m[v] = _path_m(e[r, pick, 0], e[r, pick, 1], line[r]) if has_path else (1 if _side(e[r, pick, 0], e[r, pick, 1], x, y, tx, ty)[1] >= 0 else -1)
+                m[v] = _path_m(e[r, pick, 0], e[r, pick, 1], line[r]) if has_path else _m(e[r, pick, 0], e[r, pick, 1], x, y, tx, ty)
             else:
                 active[v], m[v] = -1, 0
             clear_steps[v] = 0

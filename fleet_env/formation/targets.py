@@ -34,7 +34,7 @@ class Targets(NamedTuple):
 
 @kernel
 def target_pose(x_L, y_L, theta_L, l):
-    """Eq. (2) for targets (floats or arrays that broadcast): the leader's pose at s_L + h_i and the lateral
+    """Eq. (2) for targets (floats or numpy arrays that broadcast): the leader's pose at s_L + h_i and the lateral
     offset l_i give x_Ti = x_L - l_i sin(theta_L), y_Ti = y_L + l_i cos(theta_L), theta_Ti = theta_L."""
     return x_L - l * np.sin(theta_L), y_L + l * np.cos(theta_L), theta_L
 
@@ -42,7 +42,8 @@ def target_pose(x_L, y_L, theta_L, l):
 @kernel
 def target_speed(along, kappa, l):
     """Eq. (3)-(4) for a target sliding along the leader's path at ``along`` = v_L + h_i' [m/s] where the
-    path has curvature ``kappa``: (v_Ti, omega_Ti) = (along (1 - l_i kappa), along kappa) (floats or arrays)."""
+    path has curvature ``kappa``: (v_Ti, omega_Ti) = (along (1 - l_i kappa), along kappa) (floats or numpy
+    arrays)."""
     omega = along * kappa
     return along - l * omega, omega
 
@@ -61,8 +62,8 @@ def lateral_motion(u, l_dot, u_dot, l_ddot):
 
 @kernel
 def _lateral(u, l_dot, u_dot, l_ddot):
-    """:func:`lateral_motion` for one target: (|(u, l')|, atan2(l', u), (u l'' - l' u') / (u^2 + l'^2)), the
-    last 0 where u = l' = 0."""
+    """:func:`lateral_motion` for one target (SPEC 2's reconfiguration extension): (|(u, l')|, atan2(l', u),
+    (u l'' - l' u') / (u^2 + l'^2)), the last 0 where u = l' = 0."""
     n2 = u * u + l_dot * l_dot
     turn = u * l_ddot - l_dot * u_dot
     return math.sqrt(n2), math.atan2(l_dot, u), turn / n2 if n2 != 0.0 else 0.0
@@ -70,18 +71,36 @@ def _lateral(u, l_dot, u_dot, l_ddot):
 
 @kernel
 def _lateral_all(u, l_dot, u_dot, l_ddot, out):
+    """:func:`_lateral` of every element of the flat arrays into ``out`` (3, n)."""
     for j in range(len(u)):
         out[0, j], out[1, j], out[2, j] = _lateral(u[j], l_dot[j], u_dot[j], l_ddot[j])
 
 
 def _motion(along, kappa, l, l_dot, h_ddot, l_ddot, dkappa_ds=0.0):
-    """(v_T, omega_T, beta) of one target or many: eq. (3)-(4) with :func:`lateral_motion`, where
-    u' = h_i''(1 - l_i kappa) - along (l_i' kappa + l_i along dkappa/ds) (the leader's own acceleration is
-    not known here; it enters through the next step's values)."""
+    """(v_T, omega_T, beta) of one target or many (arrays broadcast): :func:`_moving_target` of each."""
+    args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (along, kappa, l, l_dot, h_ddot, l_ddot, dkappa_ds)))
+    out = np.empty((3,) + args[0].shape)
+    _moving_targets_all(*(np.ascontiguousarray(a).reshape(-1) for a in args), out.reshape(3, -1))
+    return out[0], out[1], out[2]
+
+
+@kernel
+def _moving_target(along, kappa, l, l_dot, h_ddot, l_ddot, dkappa_ds):
+    """(v_T, omega_T, beta) of a target sliding along the path at ``along`` = v_L + h_i' and across it at
+    l_i' (SPEC 2's extension of eq. (3)-(4)): :func:`target_speed`'s u and omega, then :func:`_lateral`
+    with u' = h_i''(1 - l_i kappa) - along (l_i' kappa + l_i along dkappa/ds) (the leader's own acceleration
+    is not known here; it enters through the next step's values)."""
     u, omega_path = target_speed(along, kappa, l)
     u_dot = h_ddot * (1.0 - l * kappa) - along * (l_dot * kappa + l * along * dkappa_ds)
-    v, beta, beta_dot = lateral_motion(u, l_dot, u_dot, l_ddot)
+    v, beta, beta_dot = _lateral(u, l_dot, u_dot, l_ddot)
     return v, omega_path + beta_dot, beta
+
+
+@kernel
+def _moving_targets_all(along, kappa, l, l_dot, h_ddot, l_ddot, dkappa_ds, out):
+    """:func:`_moving_target` of every element of the flat arrays into ``out`` (3, n)."""
+    for j in range(len(along)):
+        out[0, j], out[1, j], out[2, j] = _moving_target(along[j], kappa[j], l[j], l_dot[j], h_ddot[j], l_ddot[j], dkappa_ds[j])
 
 
 def target_poses(leader_pose, formation, beta=None) -> np.ndarray:
@@ -169,8 +188,7 @@ def _targets(leader, kappa, slope, F, rate, accel, v_leader, moving, pose, v, om
     """:func:`batch_targets` after its trajectory query, into ``pose`` (k, N, 3), ``v``, ``omega`` (k, N)
     and ``velocity`` (k, N, 2): eq. (2) at the leader's poses ``leader`` (k, N, 3) at s_L + h_i, eq. (3)-(4)
     at ``along`` = v_L + h_i' on curvature ``kappa``, and where a reconfiguration runs (``moving``) the
-    lateral motion (:func:`lateral_motion`, u' = h_i''(1 - l_i kappa) - along (l_i' kappa + l_i along dkappa/ds),
-    dkappa/ds = ``slope``); without lateral motion a target moving backwards (u < 0) heads the other way."""
+    lateral motion (:func:`_moving_target`, dkappa/ds = ``slope``); without lateral motion a target moving backwards (u < 0) heads the other way."""
     k, n = kappa.shape
     for c in range(k):
         for i in range(n):
@@ -179,11 +197,8 @@ def _targets(leader, kappa, slope, F, rate, accel, v_leader, moving, pose, v, om
             pose[c, i, 0], pose[c, i, 1], th = target_pose(leader[c, i, 0], leader[c, i, 1], leader[c, i, 2], l)
             u, om = target_speed(along, kap, l)
             if moving:
-                l_dot = rate[c, i, 1]
-                u_dot = accel[c, i, 0] * (1.0 - l * kap) - along * (l_dot * kap + l * along * slope[c, i])
-                speed, beta, beta_dot = _lateral(u, l_dot, u_dot, accel[c, i, 1])
+                speed, om, beta = _moving_target(along, kap, l, rate[c, i, 1], accel[c, i, 0], accel[c, i, 1], slope[c, i])
                 th = (th + beta + math.pi) % (2.0 * math.pi) - math.pi
-                om = om + beta_dot
             else:
                 speed = abs(u)
                 if u < 0.0:
@@ -238,7 +253,8 @@ def _preview_path(F, rate, goal, v_leader, times):
 
 @kernel
 def _preview_formations(F, rate, goal, v_leader, t, Ft, s):
-    """Each target's formation entry moved on by its rate for each time t_p, not past ``goal``:
+    """The preview's formation (:func:`batch_preview`; finite inputs): each target's entry moved on by its
+    rate for each time t_p, not past ``goal``:
     F + min(max(rate t_p, min(goal - F, 0)), max(goal - F, 0)), and its arc length ahead of the head,
     h(t_p) + v_L t_p."""
     k, n = F.shape[0], F.shape[1]

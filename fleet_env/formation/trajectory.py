@@ -63,6 +63,8 @@ class Trajectories:
         """Each copy's leader drove ``ds`` (K,) >= 0 metres at curvature ``kappa`` (K,) (every copy at once,
         in :func:`_extend`; a bad value raises before any copy changes)."""
         kappa, ds = np.ascontiguousarray(kappa, dtype=float).reshape(-1), np.ascontiguousarray(ds, dtype=float).reshape(-1)
+        if len(kappa) != len(self.s0) or len(ds) != len(self.s0):
+            raise ValueError(f"extend needs one kappa and one ds per copy ({len(self.s0)}), got {len(kappa)} and {len(ds)}")
         while True:
             code = _extend(self.s0, self.rows, self.lo, self.hi, self.s_head, self.head, self.keep, kappa, ds)
             if code == _EXTENDED:
@@ -201,7 +203,7 @@ _EXTENDED, _BAD = -1, -2  # _extend's codes (besides a copy that needs room)
 
 @kernel
 def _extend(s0, rows, lo, hi, s_head, head, keep, kappa, ds):
-    """:meth:`Trajectories.extend` in place; returns ``_EXTENDED``, or before changing anything
+    """:meth:`Trajectories.extend` in place (eq. (1) along each step's arc: :func:`fleet_env.vehicle.arc`); returns ``_EXTENDED``, or before changing anything
     ``_BAD - c`` for the first copy c with a non-finite kappa or ds or a ds < 0, or the first copy c that
     starts a new arc with every row of its arrays in use. Per copy that moved (ds > 0): a new segment at
     the head where the curvature changes (the same curvature: the last segment grows), the head carried
