@@ -265,3 +265,8 @@ def test_heading_setpoint_rate_is_the_setpoints_change_along_the_motion():
         ahead = lc.heading_setpoint(e, np.array([x + v * h * np.cos(th), y + v * h * np.sin(th), th]), v, m, 1.0)[0]
         behind = lc.heading_setpoint(e, np.array([x - v * h * np.cos(th), y - v * h * np.sin(th), th]), v, m, 1.0)[0]
         assert float(rate) == pytest.approx(float(np.angle(np.exp(1j * (ahead - behind)))) / (2 * h), rel=1e-5, abs=1e-7)
+
+
+def test_path_direction_needs_a_path_of_two_points():
+    with pytest.raises(ValueError, match="at least 2 points"):
+        lc.path_direction(np.array([[0.0, 0.0, 2.0, 1.0, 0.0]]), np.array([[[1.0, 1.0]]]))

@@ -237,3 +237,17 @@ def test_queries_over_many_copies_find_what_each_copy_finds():
     store.extend(np.full(K, 0.05), np.full(K, 0.3))
     for a, b in zip(again.query(s), store.query(s)):
         np.testing.assert_array_equal(a, b)
+
+
+def test_extend_refuses_a_wrong_number_of_values_and_changes_nothing():
+    store = fm.Trajectories(2)
+    for c in range(2):
+        store.reset(c, (0.0, 0.0, 0.0), prefill=5.0)
+    before = (store.s_head.copy(), store.head.copy(), store.hi.copy())
+    for kappa, ds in (([0.0], [0.1, 0.1]), ([0.0, 0.0], [0.1]), ([0.0, 0.0, 0.0], [0.1, 0.1, 0.1])):
+        with pytest.raises(ValueError, match="one kappa and one ds per copy"):
+            store.extend(kappa, ds)
+    with pytest.raises(ValueError, match="copy 1"):
+        store.extend([0.0, 0.0], [0.1, -0.1])
+    for a, b in zip(before, (store.s_head, store.head, store.hi)):
+        np.testing.assert_array_equal(a, b)
