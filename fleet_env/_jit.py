@@ -14,8 +14,21 @@
 from __future__ import annotations
 
 import numba
+import numpy as np
 
 
 def kernel(fn):
     """``fn`` compiled (see the module docstring)."""
     return numba.njit(cache=True, error_model="numpy", fastmath=False, parallel=False)(fn)
+
+
+def flat_args(values, own=None):
+    """Arguments of an element-wise kernel: ``values`` broadcast together over their leading axes (value
+    i's last ``own[i]`` axes are its own, a row per element: an ellipse's 5 numbers, a pose's 3; default
+    none), each as a contiguous float array with one row per element. Returns ``(shape, arrays)``: the
+    elements' broadcast shape and the arrays, (n,) or (n, *own axes) with n = prod(shape)."""
+    arrays = [np.asarray(v, dtype=float) for v in values]
+    own = [0] * len(arrays) if own is None else list(own)
+    tails = [a.shape[a.ndim - k:] if k else () for a, k in zip(arrays, own)]
+    shape = np.broadcast_shapes(*(a.shape[: a.ndim - k] for a, k in zip(arrays, own)))
+    return shape, [np.ascontiguousarray(np.broadcast_to(a, shape + t)).reshape((-1,) + t) for a, t in zip(arrays, tails)]

@@ -172,7 +172,6 @@ def _train(args) -> int:
         if args.algo == "rllib":
             from training.rllib import train_rllib
 
-
             config = train_rllib(args.scenario, args.iterations, args.out, args.env_runners, args.address, args.seed,
                                  args.train_batch, args.max_steps, overwrite=args.overwrite, runner_resources=dict(args.runner_resource or []))
         elif args.algo == "ppo":

@@ -23,7 +23,7 @@ import numpy as np
 
 from fleet_env._validate import check_declared, declared, documented, section
 from fleet_env._validate import positive as _positive
-from fleet_env._jit import kernel
+from fleet_env._jit import flat_args, kernel
 
 #: Sample time of the paper's experiment, Sec. VI-A.
 T_S = 0.1  # [s]
@@ -128,9 +128,9 @@ def arc_pose(x, y, theta, kappa, ds):
     broadcast; returns ``(x, y, theta)`` with theta wrapped to [-pi, pi) (scalars for scalar arguments).
     The kernel :func:`arc` computes each element.
     """
-    args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (x, y, theta, kappa, ds)))
-    out = np.empty((3,) + args[0].shape)
-    _arc_all(*(np.ascontiguousarray(a).reshape(-1) for a in args), out.reshape(3, -1))
+    shape, args = flat_args((x, y, theta, kappa, ds))
+    out = np.empty((3,) + shape)
+    _arc_all(*args, out.reshape(3, -1))
     return (out[0], out[1], out[2]) if out.ndim > 1 else (out[0][()], out[1][()], out[2][()])
 
 

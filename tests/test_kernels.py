@@ -104,3 +104,13 @@ def test_ellipses_in_vehicle_frames_by_hand():
     full = frames_batch(centres, shapes, z, theta)
     np.testing.assert_allclose(full[0, 0, 1, :2], [8.0, -8.0], atol=1e-12)
     np.testing.assert_allclose(full[0, 0, 1, 4], -np.pi / 2, atol=1e-12)  # 0 - pi/2: the interval's closed end
+
+
+def test_flat_args_broadcasts_leading_axes_and_keeps_each_values_own():
+    from fleet_env._jit import flat_args
+
+    shape, (e, v, p) = flat_args((np.zeros((3, 1, 5)), 2.0, np.ones((4, 2))), (1, 0, 1))
+    assert shape == (3, 4) and e.shape == (12, 5) and v.shape == (12,) and p.shape == (12, 2)
+    assert all(a.flags.c_contiguous and a.dtype == np.float64 for a in (e, v, p)) and (v == 2.0).all()
+    shape, (x,) = flat_args((1.5,))
+    assert shape == () and x.shape == (1,)

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fleet_env._jit import kernel
+from fleet_env._jit import flat_args, kernel
 from fleet_env._validate import check_declared, declared, documented
 from fleet_env.vehicle import VehicleParams
 
@@ -69,10 +69,7 @@ def cycle_field(xs, ys, A, B, m, mu):
 
 def rho_of(ellipse, x, y):
     """rho = x_s^2/A^2 + y_s^2/B^2 of world points (1 on the ellipse; ellipses (..., 5) and points broadcast)."""
-    e, x, y = np.asarray(ellipse, dtype=float), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    shape = np.broadcast_shapes(e.shape[:-1], x.shape, y.shape)
-    e = np.ascontiguousarray(np.broadcast_to(e, shape + (5,))).reshape(-1, 5)
-    x, y = (np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in (x, y))
+    shape, (e, x, y) = flat_args((ellipse, x, y), (1, 0, 0))
     out = np.empty(len(e))
     _rho_all(e, x, y, out)
     return out.reshape(shape)[()] if shape == () else out.reshape(shape)
@@ -81,7 +78,7 @@ def rho_of(ellipse, x, y):
 def heading_setpoint(ellipse, pose, v, m, mu: float):
     """theta_c and its time derivative theta_c' for vehicles at ``pose`` (..., 3) moving at speed ``v``
     around ``ellipse`` (..., 5) in direction ``m`` (arrays broadcast; :func:`_setpoint`)."""
-    shape, e, pose, v, m = _cycle_args(ellipse, pose, v, m)
+    shape, (e, pose, v, m) = flat_args((ellipse, pose, v, m), (1, 1, 0, 0))
     out = np.empty((2, len(v)))
     _setpoints_all(e, pose, v, m, float(mu), out)
     return out[0].reshape(shape), out[1].reshape(shape)
@@ -90,22 +87,11 @@ def heading_setpoint(ellipse, pose, v, m, mu: float):
 def avoidance_command(ellipse, pose, v, m, cfg: LimitCycleConfig, params: VehicleParams, gamma_max=None):
     """(v, gamma) that follow the limit cycle around ``ellipse`` (..., 5) (SPEC 6) for vehicles at ``pose``
     (..., 3) wanting speed ``v``, direction ``m``; v at least ``cfg.v_min`` (:func:`_cycle_command`)."""
-    g_max = np.asarray(params.gamma_max if gamma_max is None else gamma_max, dtype=float)
-    shape, e, pose, v, m = _cycle_args(ellipse, pose, v, m)
-    g_max = np.ascontiguousarray(np.broadcast_to(g_max, shape), dtype=float).reshape(-1)
+    g_max = params.gamma_max if gamma_max is None else gamma_max
+    shape, (e, pose, v, m, g_max) = flat_args((ellipse, pose, v, m, g_max), (1, 1, 0, 0, 0))
     out = np.empty((2, len(v)))
     _cycle_commands_all(e, pose, v, m, float(cfg.mu), float(cfg.K_p), float(cfg.v_min), float(params.v_max), float(params.wheelbase), g_max, out)
     return out[0].reshape(shape), out[1].reshape(shape)
-
-
-def _cycle_args(ellipse, pose, v, m):
-    """The common shape of the arguments, and the ellipses (n, 5), poses (n, 3), v (n,), m (n,) broadcast to
-    it, flat and contiguous."""
-    e, pose = np.asarray(ellipse, dtype=float), np.asarray(pose, dtype=float)
-    v, m = np.asarray(v, dtype=float), np.asarray(m, dtype=float)
-    shape = np.broadcast_shapes(e.shape[:-1], pose.shape[:-1], v.shape, m.shape)
-    flat = [np.ascontiguousarray(np.broadcast_to(a, shape + a.shape[-1:])).reshape(-1, a.shape[-1]) for a in (e, pose)]
-    return (shape, flat[0], flat[1], *(np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in (v, m)))
 
 
 @kernel
@@ -167,9 +153,7 @@ def passed(ellipse, vehicle_xy, target_xy):
 
 def _sides(ellipse, vehicle_xy, target_xy, which: int):
     """:func:`direction` (``which`` 1) or :func:`passed` (0) of ellipses and points that broadcast."""
-    e, p, t = (np.asarray(a, dtype=float) for a in (ellipse, vehicle_xy, target_xy))
-    shape = np.broadcast_shapes(e.shape[:-1], p.shape[:-1], t.shape[:-1])
-    e, p, t = (np.ascontiguousarray(np.broadcast_to(a, shape + a.shape[-1:])).reshape(-1, a.shape[-1]) for a in (e, p, t))
+    shape, (e, p, t) = flat_args((ellipse, vehicle_xy, target_xy), (1, 1, 1))
     out = np.empty(len(e), dtype=np.int64 if which else np.bool_)
     _sides_all(e, p, t, which, out)
     return out.reshape(shape)
@@ -179,11 +163,8 @@ def polyline_hits(ellipses, points) -> np.ndarray:
     """Which ellipses (..., M, 5) any segment of the polylines ``points`` (..., P, 2) intersects (or lies
     inside): (..., M) bool; one point is a segment of length 0. NaN ellipses are never hit
     (:func:`_polyline_hit`)."""
-    e, pts = np.asarray(ellipses, dtype=float), np.asarray(points, dtype=float)
-    lead = np.broadcast_shapes(e.shape[:-2], pts.shape[:-2])
-    M, P = e.shape[-2], pts.shape[-2]
-    e = np.ascontiguousarray(np.broadcast_to(e, lead + (M, 5))).reshape(-1, M, 5)
-    pts = np.ascontiguousarray(np.broadcast_to(pts, lead + (P, 2))).reshape(-1, P, 2)
+    lead, (e, pts) = flat_args((ellipses, points), (2, 2))
+    M = e.shape[1]
     out = np.empty((len(e), M), dtype=np.bool_)
     _polyline_hits_all(e, pts, out)
     return out.reshape(lead + (M,))
@@ -198,11 +179,7 @@ def ellipse_distance(ellipses, p) -> np.ndarray:
     """Approximate distance [m] from points ``p`` (..., 2) to each ellipse's boundary (0 inside), (..., M)
     for ellipses (..., M, 5): along the ray from the centre (an upper bound on the true distance;
     :func:`_gap`)."""
-    e, p = np.asarray(ellipses, dtype=float), np.asarray(p, dtype=float)
-    M = e.shape[-2]
-    shape = np.broadcast_shapes(e.shape[:-1], p.shape[:-1] + (M,))
-    e = np.ascontiguousarray(np.broadcast_to(e, shape + (5,))).reshape(-1, 5)
-    p = np.ascontiguousarray(np.broadcast_to(p[..., None, :], shape + (2,))).reshape(-1, 2)
+    shape, (e, p) = flat_args((ellipses, np.asarray(p, dtype=float)[..., None, :]), (1, 1))
     out = np.empty(len(e))
     _gaps_all(e, p, out)
     return out.reshape(shape)

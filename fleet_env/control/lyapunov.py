@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fleet_env._jit import kernel
+from fleet_env._jit import flat_args, kernel
 from fleet_env._validate import check_declared, declared, documented
 from fleet_env.vehicle import VehicleParams, clip_commands, wrap_angle
 
@@ -107,11 +107,10 @@ def lyapunov_control(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains, pa
 def _law_arrays(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
     """(c_c, v_b, v = v_T cos(e_theta) + v_b) of the law (SPEC 5) for errors and target motion that
     broadcast together, in :func:`_law`."""
-    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (err.e_x, err.e_y, err.e_theta, err.e_RT, err.d, v_T, omega_T)))
-    shape = arrays[0].shape
+    shape, arrays = flat_args((err.e_x, err.e_y, err.e_theta, err.e_RT, err.d, v_T, omega_T))
     c_c, v_b, v = np.empty(shape), np.empty(shape), np.empty(shape)
     g = gains
-    _law(*(np.ascontiguousarray(a).reshape(-1) for a in arrays), g.K_d, g.K_l, g.K_o, g.K_x, g.K_RT, g.K_theta, g.eps, g.e_theta_max,
+    _law(*arrays, g.K_d, g.K_l, g.K_o, g.K_x, g.K_RT, g.K_theta, g.eps, g.e_theta_max,
          c_c.reshape(-1), v_b.reshape(-1), v.reshape(-1))
     return c_c, v_b, v
 

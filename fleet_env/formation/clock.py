@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from fleet_env._jit import kernel
+from fleet_env._jit import flat_args, kernel
 
 SPATIAL_BANDWIDTH = 1.0  # [1/m] of the clock's filter in arc length (95 % of a change in 4.7 m)
 SIGMA_MAX = 10.0  # the SFR's clock runs at most this much faster than eq. (7)'s (its slow tail)
@@ -59,9 +59,9 @@ def target_curvature(lam, lam_s, rate, rate2, l, kappa, dkappa):
     kappa / (1 - l kappa). It does not depend on the leader's speed, and it is affine in lam_s. Arrays
     broadcast together; the kernel :func:`_curvature` computes each element."""
     rate, rate2 = np.asarray(rate, dtype=float), np.asarray(rate2, dtype=float)
-    args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (lam, lam_s, rate[..., 0], rate[..., 1], rate2[..., 0], rate2[..., 1], l, kappa, dkappa)))
-    out = np.empty(args[0].shape)
-    _curvature_all(*(np.ascontiguousarray(a).reshape(-1) for a in args), out.reshape(-1))
+    shape, args = flat_args((lam, lam_s, rate[..., 0], rate[..., 1], rate2[..., 0], rate2[..., 1], l, kappa, dkappa))
+    out = np.empty(shape)
+    _curvature_all(*args, out.reshape(-1))
     return out
 
 

@@ -7,7 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from fleet_env._jit import kernel
+from fleet_env._jit import flat_args, kernel
 from fleet_env.formation.trajectory import Trajectories, TrajectoryBuffer
 from fleet_env.vehicle import wrap_angle
 
@@ -54,9 +54,9 @@ def lateral_motion(u, l_dot, u_dot, l_ddot):
     atan2(l_i', u) from the path, at speed |(u, l_i')|, and beta turns at
     beta' = (u l_i'' - l_i' u') / (u^2 + l_i'^2). Returns ``(speed, beta, beta_dot)``;
     with l_i' = 0 this is (u, 0, 0), eq. (3)-(4) unchanged (each element by :func:`_lateral`)."""
-    args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (u, l_dot, u_dot, l_ddot)))
-    out = np.empty((3,) + args[0].shape)
-    _lateral_all(*(np.ascontiguousarray(a).reshape(-1) for a in args), out.reshape(3, -1))
+    shape, args = flat_args((u, l_dot, u_dot, l_ddot))
+    out = np.empty((3,) + shape)
+    _lateral_all(*args, out.reshape(3, -1))
     return out[0], out[1], out[2]
 
 
@@ -78,9 +78,9 @@ def _lateral_all(u, l_dot, u_dot, l_ddot, out):
 
 def _motion(along, kappa, l, l_dot, h_ddot, l_ddot, dkappa_ds=0.0):
     """(v_T, omega_T, beta) of one target or many (arrays broadcast): :func:`_moving_target` of each."""
-    args = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (along, kappa, l, l_dot, h_ddot, l_ddot, dkappa_ds)))
-    out = np.empty((3,) + args[0].shape)
-    _moving_targets_all(*(np.ascontiguousarray(a).reshape(-1) for a in args), out.reshape(3, -1))
+    shape, args = flat_args((along, kappa, l, l_dot, h_ddot, l_ddot, dkappa_ds))
+    out = np.empty((3,) + shape)
+    _moving_targets_all(*args, out.reshape(3, -1))
     return out[0], out[1], out[2]
 
 
