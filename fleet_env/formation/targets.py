@@ -159,9 +159,8 @@ def batch_targets(store: Trajectories, copies, v_leader, formation, formation_ra
     v_leader = np.asarray(v_leader, dtype=float)
     points = [store.s_head[sel][:, None] + h]
     if moving:
-        ahead = np.minimum(_SLOPE_STEP, -h)
-        sloped = (l_dot != 0.0) & (ahead > 1e-6)
-        points.append(np.where(sloped, points[0] + ahead, points[0]))
+        ahead, sloped, at = _slope_points(points[0], h, l_dot != 0.0)
+        points.append(at)
     if preview is not None:
         Ft, s_ahead = _preview_path(F, rate, preview[0], v_leader, preview[1])
         points.append(store.s_head[sel][:, None] + np.minimum(s_ahead, 0.0).reshape(k, -1))
@@ -169,7 +168,7 @@ def batch_targets(store: Trajectories, copies, v_leader, formation, formation_ra
     kappa = kappa_all[:, :n]
     if moving:
         accel = np.zeros_like(F) if formation_accel is None else np.asarray(formation_accel, dtype=float)
-        slope = np.where(sloped, (kappa_all[:, n : 2 * n] - kappa) / np.where(sloped, ahead, 1.0), 0.0)
+        slope = _slopes(kappa, kappa_all[:, n : 2 * n], sloped, ahead)
     else:
         accel, slope = rate, rate[..., 0]  # (unread: no lateral motion anywhere)
     out, v, omega, velocity = np.empty((k, n, 3)), np.empty((k, n)), np.empty((k, n)), np.empty((k, n, 2))
@@ -213,14 +212,13 @@ def path_slopes(store: Trajectories, copies, h, sloped, ahead=()) -> tuple[np.nd
     same numbers :func:`batch_targets` uses for beta'; and the curvature ``ahead`` [m] (A,) further on
     along the path each target will run on (k, N, A), no further than the leader's head (the path known)."""
     s = store.s_head[copies][:, None] + h
-    step = np.minimum(_SLOPE_STEP, -h)
-    sloped = sloped & (step > 1e-6)
+    step, sloped, at_step = _slope_points(s, h, sloped)
     n = h.shape[1]
     reach = np.minimum(np.asarray(ahead, dtype=float)[None, None, :], np.maximum(-h, 0.0)[..., None])  # (k, N, A)
-    at = np.concatenate([s, np.where(sloped, s + step, s), (s[..., None] + reach).reshape(len(s), -1)], axis=1)
+    at = np.concatenate([s, at_step, (s[..., None] + reach).reshape(len(s), -1)], axis=1)
     _, kappa_all = store.query(at, copies)
     kappa = kappa_all[:, :n]
-    slope = np.where(sloped, (kappa_all[:, n : 2 * n] - kappa) / np.where(sloped, step, 1.0), 0.0)
+    slope = _slopes(kappa, kappa_all[:, n : 2 * n], sloped, step)
     return kappa, slope, kappa_all[:, 2 * n :].reshape(reach.shape)
 
 
@@ -292,3 +290,17 @@ def _previewed(head, Ft, s, queried, out):
 
 
 _SLOPE_STEP = 0.5  # [m] dkappa/ds is the curvature's change over this stretch of the path ahead
+
+
+def _slope_points(s, h, sloped):
+    """Where dkappa/ds is taken for targets at arc lengths ``s`` (offsets ``h`` <= 0): ``_SLOPE_STEP`` ahead,
+    no further than the leader's head, only where ``sloped`` and that stretch is longer than 1e-6 m. Returns
+    (the stretch, where it is taken, the arc lengths to query: ``s`` elsewhere)."""
+    step = np.minimum(_SLOPE_STEP, -h)
+    sloped = sloped & (step > 1e-6)
+    return step, sloped, np.where(sloped, s + step, s)
+
+
+def _slopes(kappa, kappa_ahead, sloped, step):
+    """dkappa/ds: the curvature's change over each ``step`` where ``sloped``, else 0."""
+    return np.where(sloped, (kappa_ahead - kappa) / np.where(sloped, step, 1.0), 0.0)
