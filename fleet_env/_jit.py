@@ -31,4 +31,7 @@ def flat_args(values, own=None):
     own = [0] * len(arrays) if own is None else list(own)
     tails = [a.shape[a.ndim - k:] if k else () for a, k in zip(arrays, own)]
     shape = np.broadcast_shapes(*(a.shape[: a.ndim - k] for a, k in zip(arrays, own)))
-    return shape, [np.ascontiguousarray(np.broadcast_to(a, shape + t)).reshape((-1,) + t) for a, t in zip(arrays, tails)]
+    # (np.broadcast_to only where a value's shape differs: it costs microseconds a call, and the hot path's
+    # values mostly have the common shape already)
+    return shape, [np.ascontiguousarray(a if a.shape == shape + t else np.broadcast_to(a, shape + t)).reshape((-1,) + t)
+                   for a, t in zip(arrays, tails)]
