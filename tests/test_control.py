@@ -267,6 +267,16 @@ def test_heading_setpoint_rate_is_the_setpoints_change_along_the_motion():
         assert float(rate) == pytest.approx(float(np.angle(np.exp(1j * (ahead - behind)))) / (2 * h), rel=1e-5, abs=1e-7)
 
 
+def test_path_offset_is_where_the_path_passes_across_the_centre_to_its_end():
+    e = np.array([[2.0, 1.0, 1.0, 1.0, 0.0]])
+    straight = np.array([[[0.0, 0.0], [4.0, 0.0], [10.0, 0.0]]])  # passes 1 m right of the centre, heading +x
+    # its closest point (2, 0), across the line centre -> (10, 0): -cos(atan2(-1, 8)) = -8 / sqrt(65)
+    assert lc.path_offset(e, straight)[0] == pytest.approx(-8.0 / math.hypot(8.0, 1.0), abs=1e-12)
+    assert lc.path_direction(e, straight)[0] == -1
+    bent = np.array([[[0.0, 0.0], [2.0, 3.5], [6.0, 3.5]]])  # by (2, 3.5): 2.5 m to the left
+    assert lc.path_offset(e, bent)[0] > 0 and lc.path_direction(e, bent)[0] == 1
+
+
 def test_path_direction_needs_a_path_of_two_points():
     with pytest.raises(ValueError, match="at least 2 points"):
         lc.path_direction(np.array([[0.0, 0.0, 2.0, 1.0, 0.0]]), np.array([[[1.0, 1.0]]]))

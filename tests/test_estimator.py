@@ -10,8 +10,8 @@ import fleet_env
 from baselines.expert import ExpertPolicy
 from fleet_env.conditions import ConditionsConfig
 from fleet_env.control.estimator import TargetEstimator, along_track_gain, arc, kalman_gain
-from fleet_env.control.expert import yield_factor
-from fleet_env.control.perception import MEMORY_S, PRIOR_RADIUS, ScanMemory
+from fleet_env.control.expert import open_side, yield_factor
+from fleet_env.control.perception import MEMORY_S, PRIOR_RADIUS, WEDGE_MAX, ScanMemory, unseen_wedges
 from fleet_env.vehicle import VehicleParams
 
 P = VehicleParams()
@@ -117,6 +117,43 @@ def test_a_box_seen_a_point_at_a_time_is_remembered_and_given_depth():
     for _ in range(int(MEMORY_S / 0.1) + 1):
         ell = mem.update("f", np.full(64, 10.0), np.zeros((0, 2)), 0.0, 0.0)
     assert len(ell) == 0
+
+
+def test_a_hit_stands_for_the_surface_half_way_to_its_neighbouring_beams():
+    bearings = np.linspace(-math.pi, math.pi, 16, endpoint=False)  # 22.5 deg apart
+    ahead = int(np.argmin(np.abs(bearings)))
+    near = unseen_wedges(np.array([2.0]), bearings, np.array([ahead]))  # half-way: +-11.25 deg at 2 m
+    half = math.pi / 16
+    np.testing.assert_allclose(near, 2.0 * np.array([[math.cos(a), math.sin(a)] for a in (-half, -half / 2, half / 2, half)]), atol=1e-12)
+    far = unseen_wedges(np.array([9.0]), bearings, np.array([ahead]))  # 9 tan(11.25 deg) = 1.8 m: capped
+    assert np.abs(far[:, 1]).max() == pytest.approx(WEDGE_MAX) and np.hypot(*far.T) == pytest.approx(9.0)
+    edge = unseen_wedges(np.array([2.0]), np.linspace(-0.5, 0.5, 5), np.array([0]))  # a 1 rad view: the edge's one neighbour
+    assert np.abs(np.arctan2(edge[:, 1], edge[:, 0]) + 0.5).max() == pytest.approx(0.125)
+
+
+def test_an_unseen_part_is_forgotten_once_a_beam_sees_through_it_a_hit_is_not():
+    """A box face 6 m ahead hit by the beam ahead: the hit and 4 points of its unseen wedge, the fit spanning
+    +-6 tan(11.25 deg) across the beam. Then beams turned by half their spacing see to 10 m at +-11.25 deg:
+    the wedge's two outer points are free space now; its inner two (0.59 m from those beams) and the hit stay."""
+    bearings = np.linspace(-math.pi, math.pi, 16, endpoint=False)
+    mem = ScanMemory(bearings, 10.0, 0.1, P)
+    ranges = np.full(16, 10.0)
+    ranges[int(np.argmin(np.abs(bearings)))] = 6.0
+    (_, _, a, b, _), = mem.update("f", ranges, np.zeros((0, 2)), 0.0, 0.0)
+    assert max(a, b) >= 6.0 * math.tan(math.pi / 16)
+    mem.bearings = bearings + math.pi / 16
+    assert len(mem.update("f", np.full(16, 10.0), np.zeros((0, 2)), 0.0, 0.0)) == 1
+    pts, _, solid = mem.points["f"]
+    bearing = np.degrees(np.arctan2(pts[:, 1], pts[:, 0] - P.center_offset))
+    assert solid.tolist() == [True, False, False]
+    np.testing.assert_allclose(np.sort(bearing), [-5.625, 0.0, 5.625], atol=1e-9)
+
+
+def test_the_open_side_is_away_from_the_nearer_vehicle():
+    missing = [20.0, 0.0, 0.0, 0.0]
+    left, right, far_right = [1.0, 3.0, 0.0, 0.0], [0.0, -2.5, 0.0, 0.0], [0.0, -6.0, 0.0, 0.0]
+    got = open_side(np.array([[left, missing], [right, missing], [left, far_right], [missing, missing]]))
+    assert got.tolist() == [-1, 1, -1, 1]  # round on the right, the left, the right (the farther), the left
 
 
 def test_the_points_of_observed_vehicles_are_not_obstacles():

@@ -20,7 +20,8 @@ Everything is computed in each follower's own frame from its observation:
   points on the observed neighbours, clusters them and fits ellipses (SPEC 6's substitute;
   :class:`fleet_env.control.perception.ScanMemory`). Its memory (points and avoidance) is carried between
   steps by dead reckoning with the follower's own (v, gamma) and the shared kinematics
-  (:func:`fleet_env.vehicle.arc_pose`).
+  (:func:`fleet_env.vehicle.arc_pose`). An obstacle its beams place dead ahead, the path passing near
+  its centre, is gone round on the side away from the nearer vehicle (``SIDE_BAND``, :func:`open_side`).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ from fleet_env import unwrap
 from fleet_env import vehicle as vm
 from fleet_env.control.ellipses import inflate
 from fleet_env.control.estimator import TargetEstimator
-from fleet_env.control.limit_cycle import AvoidanceSelector, avoidance_command
+from fleet_env.control.limit_cycle import AvoidanceSelector, avoidance_command, path_offset
 from fleet_env.control.lyapunov import errors_from_frame, lyapunov_control
 from fleet_env.control.perception import ScanMemory, moved_frame
 
@@ -42,6 +43,11 @@ _MATCH_RADIUS = 1.5  # [m] a lidar ellipse within this of a remembered one is th
 #: YIELD_HORIZON seconds (constant relative velocity) is under YIELD_SAFE metres is a danger; the speed
 #: command is then scaled by (d - YIELD_STOP) / (YIELD_SLOW - YIELD_STOP), clipped to [0, 1], d its distance
 YIELD_CONE, YIELD_HORIZON, YIELD_SAFE, YIELD_STOP, YIELD_SLOW = math.radians(75.0), 2.0, 2.2, 1.8, 3.0
+#: the lidar expert: an obstacle whose fitted centre is within SIDE_BAND across the follower's heading and
+#: of the target's path, when its avoidance starts, is gone round on the side away from the nearer vehicle
+#: (:func:`open_side`), not by the paper's rule: a box 5-10 m ahead between the beams at +-22.5 deg is hit
+#: by the one beam ahead only, which places it to within 1-2 m across, so the rule's side is a coin toss
+SIDE_BAND = 1.0
 
 
 class ExpertPolicy:
@@ -139,13 +145,31 @@ class ExpertPolicy:
                 ell[r, : len(e)], ids[r, : len(e)] = inflate(e, margin), i
         origin = np.zeros((k * n, 3))
         target = np.stack([ex, ey], axis=-1)
+        before = self.selector.active[flat_rows]
         avoid, around, m = self.selector.select(ell, origin, target, paths, ids, rows=flat_rows)
+        if ellipses is None:
+            m = self._open_sides(flat_rows, avoid & (self.selector.active[flat_rows] != before), around, m, target, paths, flat)
         if avoid.any():
             va, ga = avoidance_command(around[avoid], origin[avoid], v[avoid], m[avoid], self.lc, self.params)
             v, gamma = np.array(v, dtype=float), np.array(gamma, dtype=float)
             v[avoid], gamma[avoid] = va, ga
         v = v * yield_factor(flat[:, self.layout["neighbours"]].astype(float).reshape(k * n, -1, 4))
         return self.env.action_map.actions(v, gamma, sp, st).reshape(k, n, 2)
+
+    def _open_sides(self, flat_rows, started, around, m, target, paths, flat) -> np.ndarray:
+        """The lidar expert's directions m: where avoidance has ``started`` round an obstacle whose fitted
+        centre is within SIDE_BAND across the heading and of the target's path, the side away from the
+        nearer observed vehicle (:func:`open_side`) instead of the paper's rule; kept in the selector."""
+        undecided = started & (np.abs(around[:, 1]) < SIDE_BAND)
+        if undecided.any():
+            line = np.concatenate([target[:, None], paths], axis=1)[undecided]
+            undecided[undecided] = np.abs(path_offset(around[undecided], line)) < SIDE_BAND
+        if not undecided.any():
+            return m
+        m = np.array(m)
+        m[undecided] = open_side(flat[undecided][:, self.layout["neighbours"]].astype(float).reshape(int(undecided.sum()), -1, 4))
+        self.selector.m[np.asarray(flat_rows)[undecided]] = m[undecided]
+        return m
 
     def _inflated(self, ellipses: np.ndarray, margin: float) -> np.ndarray:
         """The oracle ellipses (k, n, M, 5) inflated by ``margin``. Inflation changes only the semi-axes,
@@ -199,6 +223,16 @@ def yield_factor(neighbours: np.ndarray) -> np.ndarray:
     danger = ahead & (np.abs(d + dv * t) < YIELD_SAFE)
     share = np.clip((np.abs(d) - YIELD_STOP) / (YIELD_SLOW - YIELD_STOP), 0.0, 1.0)
     return np.where(danger, share, 1.0).min(axis=1) if neighbours.shape[1] else np.ones(len(neighbours))
+
+
+def open_side(neighbours: np.ndarray) -> np.ndarray:
+    """The direction m (n,) (+1: round on the left, -1: on the right) towards the side whose nearest
+    observed vehicle (``neighbours`` (n, K, 4) rows (dx, dy, dvx, dvy) in the follower's frame) is the
+    farther; on the left where the two are as near."""
+    d = np.hypot(neighbours[..., 0], neighbours[..., 1])
+    left = np.where(neighbours[..., 1] > 0.0, d, np.inf).min(axis=1, initial=np.inf)
+    right = np.where(neighbours[..., 1] < 0.0, d, np.inf).min(axis=1, initial=np.inf)
+    return np.where(left >= right, 1, -1)
 
 
 def _padded(ellipses: np.ndarray, counts) -> np.ndarray:

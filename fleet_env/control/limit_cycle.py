@@ -193,13 +193,20 @@ def path_direction(ellipse, points):
     obstacle's centre, with the path's end as the target (ellipses (n, 5), paths (n, P, 2)). The vehicle
     then goes round on the side the path passes the obstacle (the paper's rule, vehicle -> target, is
     undecided when a follower tracking well meets an obstacle on its own lane: vehicle, target and
-    obstacle are nearly aligned) (:func:`_path_m`)."""
+    obstacle are nearly aligned): +1 where :func:`path_offset` >= 0, else -1 (:func:`_path_m`)."""
+    return np.where(path_offset(ellipse, points) >= 0, 1, -1)
+
+
+def path_offset(ellipse, points):
+    """Where the path passes each obstacle (n,) [m]: its point closest to the obstacle's centre, across the
+    line from the centre to the path's end (> 0: on the left, seen from the centre towards the end; the
+    side :func:`path_direction` goes round on) (ellipses (n, 5), paths (n, P, 2), P >= 2)."""
     e, pts = np.asarray(ellipse, dtype=float).reshape(-1, 5), np.asarray(points, dtype=float)
     if pts.ndim < 2 or pts.shape[-2] < 2:
         raise ValueError(f"path_direction needs paths of at least 2 points, got shape {pts.shape}")
     pts = np.ascontiguousarray(np.broadcast_to(pts, (len(e),) + pts.shape[-2:]))
-    out = np.empty(len(e), dtype=np.int64)
-    _path_m_all(np.ascontiguousarray(e), pts, out)
+    out = np.empty(len(e))
+    _path_offsets_all(np.ascontiguousarray(e), pts, out)
     return out
 
 
@@ -272,8 +279,8 @@ def _gap(cx, cy, A, B, om, px, py):
 
 
 @kernel
-def _path_m(cx, cy, pts):
-    """:func:`path_direction` for one ellipse centre and one path (P >= 2 points)."""
+def _path_offset(cx, cy, pts):
+    """:func:`path_offset` for one ellipse centre and one path (P >= 2 points)."""
     best, qx, qy = math.inf, 0.0, 0.0
     for j in range(pts.shape[0] - 1):
         ax, ay = pts[j, 0], pts[j, 1]
@@ -284,7 +291,14 @@ def _path_m(cx, cy, pts):
         if j == 0 or (best == best and (d < best or d != d)):  # (numpy's argmin: the first minimum, or the first NaN)
             best, qx, qy = d, x, y
     last = pts.shape[0] - 1
-    return _m(cx, cy, qx, qy, pts[last, 0], pts[last, 1])
+    return _side(cx, cy, qx, qy, pts[last, 0], pts[last, 1])[1]
+
+
+@kernel
+def _path_m(cx, cy, pts):
+    """:func:`path_direction` for one ellipse centre and one path (P >= 2 points): :func:`_m`'s rule on
+    :func:`_path_offset`."""
+    return 1 if _path_offset(cx, cy, pts) >= 0 else -1
 
 
 @kernel
@@ -313,10 +327,10 @@ def _gaps_all(e, p, out):
 
 
 @kernel
-def _path_m_all(e, pts, out):
-    """:func:`_path_m` of each ellipse and path, into ``out``."""
+def _path_offsets_all(e, pts, out):
+    """:func:`_path_offset` of each ellipse and path, into ``out``."""
     for j in range(len(e)):
-        out[j] = _path_m(e[j, 0], e[j, 1], pts[j])
+        out[j] = _path_offset(e[j, 0], e[j, 1], pts[j])
 
 
 class AvoidanceSelector:
