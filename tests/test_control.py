@@ -255,6 +255,23 @@ def test_the_selector_on_many_vehicles_equals_one_selector_each():
     assert len(seen) > 10  # most vehicles with obstacles avoided one
 
 
+def test_the_selector_says_when_an_avoidance_starts_again_round_the_same_obstacle():
+    """A line passing 1 m from the centre of a 1.1 m circle meets it, but not the circle shrunk for the
+    release test: avoidance starts, is kept for ``release_steps`` - 1 steps, then starts again round the
+    same obstacle (``started`` says so each time; a caller's m would otherwise be lost)."""
+    cfg = lc.LimitCycleConfig()
+    sel = lc.AvoidanceSelector(cfg, 1)
+    ell, pose, target = np.array([[[5.0, 1.0, 1.1, 1.1, 0.0]]]), np.zeros((1, 3)), np.array([[10.0, 0.0]])
+    started = []
+    for _ in range(2 * cfg.release_steps):
+        avoid, _, _ = sel.select(ell, pose, target)
+        assert avoid[0] and sel.active[0] == 0
+        started.append(bool(sel.started[0]))
+    assert started == ([True] + [False] * (cfg.release_steps - 1)) * 2
+    sel.reset()
+    assert not sel.started[0]
+
+
 def test_heading_setpoint_rate_is_the_setpoints_change_along_the_motion():
     """theta_c' (SPEC 6: the field's Jacobian times the vehicle's velocity) against a central difference of
     theta_c along the vehicle's straight motion, at points inside, on and outside the cycle."""

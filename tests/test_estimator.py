@@ -147,6 +147,48 @@ def test_an_unseen_part_is_forgotten_once_a_beam_sees_through_it_a_hit_is_not():
     bearing = np.degrees(np.arctan2(pts[:, 1], pts[:, 0] - P.center_offset))
     assert solid.tolist() == [True, False, False]
     np.testing.assert_allclose(np.sort(bearing), [-5.625, 0.0, 5.625], atol=1e-9)
+    mem.bearings = bearings  # the beam ahead again, now reading past the hit: a hit is a surface once seen
+    mem.update("f", np.full(16, 10.0), np.zeros((0, 2)), 0.0, 0.0)
+    pts, _, solid = mem.points["f"]
+    assert solid.tolist() == [True, False, False]
+
+
+def test_wedges_do_not_depend_on_how_the_bearings_are_ordered_or_wrapped():
+    bearings = np.linspace(-math.pi, math.pi, 16, endpoint=False)
+    ahead, ranges = int(np.argmin(np.abs(bearings))), np.array([2.0, 3.0])
+    want = unseen_wedges(ranges, bearings, np.array([ahead, 0]))
+    order = np.random.default_rng(0).permutation(16)  # beam j of the shuffled scan is beam order[j]
+    where = np.argsort(order)
+    np.testing.assert_allclose(unseen_wedges(ranges, bearings[order], where[[ahead, 0]]), want, atol=1e-9)
+    turned = bearings.copy()
+    turned[[0, 3]] += [4.0 * math.pi, -2.0 * math.pi]  # the same directions, written more than a turn apart
+    turned = unseen_wedges(ranges, turned, np.array([ahead, 0]))
+    np.testing.assert_allclose(turned, want, atol=1e-9)
+    assert unseen_wedges(np.array([2.0]), np.array([0.0]), np.array([0])).shape == (0, 2)  # one beam: no neighbours
+
+
+def test_the_lidar_expert_goes_round_an_obstacle_dead_ahead_on_the_open_side_only_when_it_starts():
+    env = fleet_env.parallel_env("paper")
+    expert = ExpertPolicy(env, "lidar")
+    expert.reset(seed=0)
+    L, n = expert.layout, len(expert.agents)
+    flat = np.zeros((n, env.observation_space(env.possible_agents[0]).shape[0]), dtype=np.float32)
+    nb = flat[:, L["neighbours"]].reshape(n, -1, 4)
+    nb[:] = [20.0, 0.0, 0.0, 0.0]  # no vehicle near
+    nb[:, 0] = [0.5, 3.0, 0.0, 0.0]  # one on the left: round on the right
+    flat[:, L["neighbours"]] = nb.reshape(n, -1)
+    rows = list(range(n))
+    ahead = np.array([[7.0, 0.4, 1.5, 1.0, 0.0]] * n)
+    line = np.array([[[0.0, 0.0], [0.5, 0.0], [3.0, 0.0], [9.0, 0.2]]] * n)
+    m = np.ones(n, dtype=int)
+    expert.selector.m[rows], expert.selector.started[rows] = 1, [True, False]
+    got = expert._open_sides(rows, ahead, m, line, flat)
+    assert got.tolist() == [-1, 1] and expert.selector.m[rows].tolist() == [-1, 1]  # only where it started
+    expert.selector.started[rows] = True
+    aside = ahead.copy()
+    aside[:, 1] = 2.5  # off the heading: the paper's rule stands
+    assert expert._open_sides(rows, aside, m, line, flat).tolist() == [1, 1]
+    assert expert._open_sides(rows, ahead, m, line[:, :2], flat).tolist() == [-1, -1]  # no path ahead: the follower -> target line
 
 
 def test_the_open_side_is_away_from_the_nearer_vehicle():

@@ -145,10 +145,9 @@ class ExpertPolicy:
                 ell[r, : len(e)], ids[r, : len(e)] = inflate(e, margin), i
         origin = np.zeros((k * n, 3))
         target = np.stack([ex, ey], axis=-1)
-        before = self.selector.active[flat_rows]
         avoid, around, m = self.selector.select(ell, origin, target, paths, ids, rows=flat_rows)
         if ellipses is None:
-            m = self._open_sides(flat_rows, avoid & (self.selector.active[flat_rows] != before), around, m, target, paths, flat)
+            m = self._open_sides(flat_rows, around, m, np.concatenate([origin[:, None, :2], target[:, None], paths], axis=1), flat)
         if avoid.any():
             va, ga = avoidance_command(around[avoid], origin[avoid], v[avoid], m[avoid], self.lc, self.params)
             v, gamma = np.array(v, dtype=float), np.array(gamma, dtype=float)
@@ -156,14 +155,15 @@ class ExpertPolicy:
         v = v * yield_factor(flat[:, self.layout["neighbours"]].astype(float).reshape(k * n, -1, 4))
         return self.env.action_map.actions(v, gamma, sp, st).reshape(k, n, 2)
 
-    def _open_sides(self, flat_rows, started, around, m, target, paths, flat) -> np.ndarray:
-        """The lidar expert's directions m: where avoidance has ``started`` round an obstacle whose fitted
-        centre is within SIDE_BAND across the heading and of the target's path, the side away from the
-        nearer observed vehicle (:func:`open_side`) instead of the paper's rule; kept in the selector."""
-        undecided = started & (np.abs(around[:, 1]) < SIDE_BAND)
+    def _open_sides(self, flat_rows, around, m, line, flat) -> np.ndarray:
+        """The lidar expert's directions m (the selector's, for the rows ``flat_rows``): where the selector
+        has just started avoiding an obstacle (``around``, in each follower's frame) whose fitted centre is
+        within SIDE_BAND across the heading and of ``line`` (follower, target, the target's path: the
+        selector's), the side away from the nearer observed vehicle (:func:`open_side`) instead of the
+        paper's rule; kept in the selector."""
+        undecided = self.selector.started[flat_rows] & (np.abs(around[:, 1]) < SIDE_BAND)
         if undecided.any():
-            line = np.concatenate([target[:, None], paths], axis=1)[undecided]
-            undecided[undecided] = np.abs(path_offset(around[undecided], line)) < SIDE_BAND
+            undecided[undecided] = np.abs(path_offset(around[undecided], line[undecided])) < SIDE_BAND
         if not undecided.any():
             return m
         m = np.array(m)
@@ -228,7 +228,8 @@ def yield_factor(neighbours: np.ndarray) -> np.ndarray:
 def open_side(neighbours: np.ndarray) -> np.ndarray:
     """The direction m (n,) (+1: round on the left, -1: on the right) towards the side whose nearest
     observed vehicle (``neighbours`` (n, K, 4) rows (dx, dy, dvx, dvy) in the follower's frame) is the
-    farther; on the left where the two are as near."""
+    farther; on the left where the two are as near. A vehicle behind counts too: a neighbour just behind
+    on a side drives on into a detour to that side."""
     d = np.hypot(neighbours[..., 0], neighbours[..., 1])
     left = np.where(neighbours[..., 1] > 0.0, d, np.inf).min(axis=1, initial=np.inf)
     right = np.where(neighbours[..., 1] < 0.0, d, np.inf).min(axis=1, initial=np.inf)

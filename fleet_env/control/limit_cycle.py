@@ -203,7 +203,7 @@ def path_offset(ellipse, points):
     side :func:`path_direction` goes round on) (ellipses (n, 5), paths (n, P, 2), P >= 2)."""
     e, pts = np.asarray(ellipse, dtype=float).reshape(-1, 5), np.asarray(points, dtype=float)
     if pts.ndim < 2 or pts.shape[-2] < 2:
-        raise ValueError(f"path_direction needs paths of at least 2 points, got shape {pts.shape}")
+        raise ValueError(f"path_offset needs paths of at least 2 points, got shape {pts.shape}")
     pts = np.ascontiguousarray(np.broadcast_to(pts, (len(e),) + pts.shape[-2:]))
     out = np.empty(len(e))
     _path_offsets_all(np.ascontiguousarray(e), pts, out)
@@ -342,17 +342,19 @@ class AvoidanceSelector:
     (the target-reaching law acts for the others). ``ids`` (n, M) identify obstacles across steps (oracle:
     the obstacle index, the default; lidar: matched by the caller). State: ``active`` (the id avoided,
     -1: none), ``m``, ``clear_steps``, (n,) each; ``rows`` picks the vehicles a call is for (the others'
-    state stays as it is).
+    state stays as it is). ``started`` (n,): whether the vehicle's last call started an avoidance (round
+    a new obstacle, or the same one again after its release test), whose ``m`` a caller may then set.
     """
 
     def __init__(self, cfg: LimitCycleConfig, n: int = 1):
         self.cfg, self.n = cfg, int(n)
         self.active, self.m, self.clear_steps = np.full(self.n, -1), np.zeros(self.n, dtype=int), np.zeros(self.n, dtype=int)
+        self.started = np.zeros(self.n, dtype=bool)
 
     def reset(self, rows=None) -> None:
         """Forget the obstacle being avoided (of the vehicles ``rows``; default all)."""
         sel = slice(None) if rows is None else rows
-        self.active[sel], self.m[sel], self.clear_steps[sel] = -1, 0, 0
+        self.active[sel], self.m[sel], self.clear_steps[sel], self.started[sel] = -1, 0, 0, False
 
     def select(self, ellipses, pose, target_xy, path=None, ids=None, rows=None):
         """See the class docstring; ``rows``: which of the n vehicles these are (default all, in order;
@@ -372,14 +374,14 @@ class AvoidanceSelector:
         avoid, around = np.empty(n, dtype=np.bool_), np.empty((n, 5))
         _select(np.ascontiguousarray(e), np.ascontiguousarray(ids, dtype=np.int64), line, len(parts) == 3, float(self.cfg.sensing_range),
                 int(self.cfg.release_steps), _RELEASE_SCALE, np.ascontiguousarray(rows, dtype=np.int64), self.active, self.m, self.clear_steps,
-                avoid, around)
+                self.started, avoid, around)
         return avoid, around, self.m[rows].copy()
 
 
 @kernel
-def _select(e, ids, line, has_path, sensing_range, release_steps, release_scale, rows, active, m, clear_steps, avoid, around):
-    """:meth:`AvoidanceSelector.select` for vehicles ``rows`` (their state ``active``, ``m``, ``clear_steps``
-    updated in place), with ellipses ``e`` (n, M, 5) (NaN rows: none), their ids (n, M) and each vehicle's
+def _select(e, ids, line, has_path, sensing_range, release_steps, release_scale, rows, active, m, clear_steps, started, avoid, around):
+    """:meth:`AvoidanceSelector.select` for vehicles ``rows`` (their state ``active``, ``m``, ``clear_steps``,
+    ``started`` updated in place), with ellipses ``e`` (n, M, 5) (NaN rows: none), their ids (n, M) and each vehicle's
     polyline ``line`` (n, L, 2): its position, its target, then (``has_path``) the target's path ahead.
 
     A vehicle with no ellipse forgets; one with no ellipse within ``sensing_range`` that avoids none is left
@@ -392,7 +394,7 @@ def _select(e, ids, line, has_path, sensing_range, release_steps, release_scale,
     for r in range(n):
         v = rows[r]
         x, y, tx, ty = line[r, 0, 0], line[r, 0, 1], line[r, L - 1, 0], line[r, L - 1, 1]
-        avoid[r] = False
+        avoid[r], started[v] = False, False
         for j in range(5):
             around[r, j] = math.nan
         any_valid, any_near = False, False
@@ -435,7 +437,7 @@ def _select(e, ids, line, has_path, sensing_range, release_steps, release_scale,
             clear_steps[v] = clear
         else:
             if start:
-                active[v] = ids[r, pick]
+                active[v], started[v] = ids[r, pick], True
                 m[v] = _path_m(e[r, pick, 0], e[r, pick, 1], line[r]) if has_path else _m(e[r, pick, 0], e[r, pick, 1], x, y, tx, ty)
             else:
                 active[v], m[v] = -1, 0

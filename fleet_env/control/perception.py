@@ -32,6 +32,7 @@ PRIOR_RADIUS = 0.1  # [m] the disc behind each hit point that a fitted obstacle 
 GAP = 1.0  # [m] points closer than this belong to one obstacle
 WEDGE_MAX = 1.5  # [m] the farthest across its beam that a hit stands for an unseen surface
 SEEN_WIDTH = 0.15  # [m] a beam that passes this close to a point, short of its own hit, has seen the point free
+VEHICLE_CLEARANCE = 0.3  # [m] a point within a vehicle's enclosing radius plus this of an observed vehicle is on it
 _DISC = np.exp(1j * np.linspace(0.0, 2.0 * np.pi, 8, endpoint=False))
 
 
@@ -63,7 +64,8 @@ class ScanMemory:
         ranges = np.asarray(ranges, dtype=float)
         nb = np.asarray(neighbours, dtype=float).reshape(-1, 2)
         hits, beams = scan_points(ranges, self.bearings, self.max_range)
-        mine = ~_near(hits, nb, self.params.enclosing_radius + 0.3)  # a hit on an observed vehicle is no obstacle, nor its wedge
+        on_vehicle = self.params.enclosing_radius + VEHICLE_CLEARANCE
+        mine = ~_near(hits, nb, on_vehicle)  # a hit on an observed vehicle is no obstacle, nor its wedge
         hits, beams = hits[mine], beams[mine]
         wedge = unseen_wedges(ranges[beams], self.bearings, beams)
         new = np.concatenate([hits, wedge]) + off
@@ -74,7 +76,7 @@ class ScanMemory:
             keep = (age + self.dt <= MEMORY_S + 1e-9) & (was | ~_seen_through(old - off, ranges, self.bearings))
             old, age, was = old[keep], age[keep] + self.dt, was[keep]
         pts, age, solid = np.concatenate([old, new]), np.concatenate([age, np.zeros(len(new))]), np.concatenate([was, solid])
-        far = ~_near(pts, nb + off, self.params.enclosing_radius + 0.3)  # where an observed vehicle is now (they move)
+        far = ~_near(pts, nb + off, on_vehicle)  # where an observed vehicle is now (they move)
         pts, age, solid = pts[far], age[far], solid[far]
         self.points[key] = (pts, age, solid)
         return np.asarray([self._fit(pts[idx]) for idx in _clusters(pts)], dtype=float).reshape(-1, 5)
@@ -90,14 +92,16 @@ class ScanMemory:
 
 def unseen_wedges(ranges: np.ndarray, bearings: np.ndarray, beams: np.ndarray) -> np.ndarray:
     """Points (4 per hit, (K * 4, 2), sensor frame) standing for what this step's hits ``ranges`` (K,) of the
-    beams ``beams`` (of the scan's ``bearings``) leave unseen: the surface a beam hits may reach half-way
-    to its neighbouring beams (at most ``WEDGE_MAX`` across the beam), at the hit's range. A box between
-    two beams is otherwise a dot that grows, and moves, as the vehicle comes closer."""
-    b = np.sort(np.asarray(bearings, dtype=float))
+    beams ``beams`` (of the scan's ``bearings``, any order) leave unseen: the surface a beam hits may
+    reach half-way to the nearer of its two neighbouring beams, on both sides (at most ``WEDGE_MAX``
+    across the beam), at the hit's range. A box between two beams is otherwise a dot that grows, and
+    moves, as the vehicle comes closer. A scan of one beam has no neighbours: no points."""
+    wrapped = np.mod(np.asarray(bearings, dtype=float), 2.0 * math.pi)
+    b = np.sort(wrapped)
     if len(beams) == 0 or len(b) < 2:
         return np.zeros((0, 2))
     gaps = np.diff(np.concatenate([b, [b[0] + 2.0 * math.pi]]))  # beam j to j + 1, the last to the first (a partial view's widest)
-    half = 0.5 * np.minimum(gaps, np.roll(gaps, 1))[np.searchsorted(b, np.asarray(bearings)[beams])]
+    half = 0.5 * np.minimum(gaps, np.roll(gaps, 1))[np.searchsorted(b, wrapped[beams])]
     half = np.minimum(half, np.arcsin(np.minimum(WEDGE_MAX / np.maximum(ranges, 1e-9), 1.0)))
     ang = np.asarray(bearings)[beams][:, None] + half[:, None] * np.array([-1.0, -0.5, 0.5, 1.0])[None, :]
     r = np.repeat(ranges[:, None], 4, axis=1)
