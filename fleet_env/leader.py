@@ -49,7 +49,7 @@ from fleet_env.formation.targets import path_slopes
 from fleet_env.control.ellipses import inflate, scene_ellipses
 from fleet_env.control.limit_cycle import AvoidanceSelector, LimitCycleConfig, avoidance_command, ellipse_distance
 from fleet_env._jit import kernel
-from fleet_env.control.lyapunov import LyapunovGains, lyapunov_control, tracking_errors
+from fleet_env.control.lyapunov import LyapunovGains, law, pose_errors
 from fleet_env.scenarios.base import NarrowZone, Scenario
 
 _PASS_MARGIN = 2.0  # [m] the rearmost target must clear a narrow zone by this much
@@ -244,46 +244,27 @@ class Leaders:
 
     # ------------------------------------------------------------------ control
     def command(self, pose: np.ndarray, v_prev: np.ndarray, gamma_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(v, gamma) (K,) for the leaders at ``pose`` (K, 3) that drove (v_prev, gamma_prev) (K,) last step."""
-        p, k = self.params, self.scalars
-        x, y = pose[:, 0], pose[:, 1]
-        rows = np.arange(self.n_copies)
-        wp = self._advance_waypoints(x, y)
-        last = self.waypoint == self.n_waypoints - 1
-        stopping = last & (wp[:, 3] == 0.0) & ~self.reconfiguring
-        if stopping.any():
-            gap = np.hypot(wp[:, 0] - x, wp[:, 1] - y)
-            at_rest = (gap < _STOP_DISTANCE) | ((gap < k["threshold"]) & (v_prev < _STOPPED)) | _passed(wp, x, y)
-            self.done |= stopping & at_rest  # at rest at its final waypoint (v_T = 0), or past it: it stops there
+        """(v, gamma) (K,) for the leaders at ``pose`` (K, 3) that drove (v_prev, gamma_prev) (K,) last step:
+        the waypoint law (:func:`_waypoint_law`), then a limit cycle where an obstacle blocks the way, then
+        the limits (:func:`_limited`)."""
+        p, k, g = self.params, self.scalars, self.gains
+        K = self.n_copies
+        pose = np.ascontiguousarray(pose, dtype=float)
+        v_prev, gamma_prev = np.ascontiguousarray(v_prev, dtype=float), np.ascontiguousarray(gamma_prev, dtype=float)
+        wp, v, gamma = np.empty((K, 4)), np.empty(K), np.empty(K)
+        _waypoint_law(self.waypoints, self.n_waypoints, self.waypoint, pose, v_prev, k["threshold"], self.reconfiguring, self.done,
+                      g.K_d, g.K_l, g.K_o, g.K_x, g.K_RT, g.K_theta, g.eps, g.e_theta_max, p.v_max, p.gamma_max, p.wheelbase, wp, v, gamma)
         v_safe = np.minimum(k["v_limit"], speed_bound(self.F[..., 1], self.rate, self.turn_kappas, p.v_max))  # eq. (21), (29): hard bounds
         v_cap = np.minimum(np.minimum(k["speed"], self._zone_caps()), v_safe)  # with the plan's caps
-        err = tracking_errors(pose, wp[:, :3])
-        v, gamma = lyapunov_control(err, wp[:, 3], np.zeros(self.n_copies), self.gains, p)
-        g_max = k["gamma_turn"].copy()  # wider turns keep the targets apart (the scenario's choice)
-        live = rows[~self.done] if self.done.any() else rows
+        avoiding = np.zeros(K, dtype=bool)
+        live = np.flatnonzero(~self.done) if self.done.any() else np.arange(K)
         avoid, ellipse, m = self.selector.select(self.ellipses[live], pose[live], wp[live, :2], rows=live)
         if avoid.any():
             a = live[avoid]
             v[a], gamma[a] = avoidance_command(ellipse[avoid], pose[a], v_cap[a], m[avoid], self.lc, p, gamma_max=k["gamma_limit"][a])
-            g_max[a] = k["gamma_limit"][a]
-        dt = self.dt
-        v = np.maximum(np.minimum(np.minimum(v, v_cap), v_prev + ACCEL * dt), v_prev - DECEL * dt)
-        v = np.where(self.reconfiguring, np.maximum(v, CRAWL), v)  # a running reconfiguration always finishes
-        v = np.minimum(v, v_safe)  # brake harder only where a hard bound needs it
-        gamma = np.minimum(np.minimum(np.maximum(np.maximum(gamma, gamma_prev - STEER_RATE * dt), -g_max), gamma_prev + STEER_RATE * dt), g_max)
-        return np.where(self.done, 0.0, v), np.where(self.done, 0.0, gamma)
-
-    def _advance_waypoints(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Switch to the next waypoint within ``waypoint_threshold`` of the current one or past it (beyond
-        the line through it across its heading) within ``_PASSED_RADIUS``: a leader held to wide turns may
-        miss the threshold circle. The current waypoints (K, 4)."""
-        rows = np.arange(self.n_copies)
-        while True:
-            wp = self.waypoints[rows, self.waypoint]
-            reached = (self.waypoint < self.n_waypoints - 1) & ((np.hypot(x - wp[:, 0], y - wp[:, 1]) < self.scalars["threshold"]) | _passed(wp, x, y))
-            if not reached.any():
-                return wp
-            self.waypoint += reached
+            avoiding[a] = True
+        _limited(v, gamma, v_prev, gamma_prev, v_cap, v_safe, self.reconfiguring, self.done, np.where(avoiding, k["gamma_limit"], k["gamma_turn"]), self.dt)
+        return v, gamma
 
     def _zone_caps(self) -> np.ndarray:
         """Each leader's speed cap before a narrow zone whose narrow formation has not settled
@@ -387,12 +368,6 @@ class Leaders:
         return np.minimum(1.0, self.progress / np.maximum(self.route_length, 1e-9))
 
 
-def _passed(wp: np.ndarray, x, y) -> np.ndarray:
-    """Past the waypoints (K, 4) (beyond the line through each across its heading) within ``_PASSED_RADIUS``."""
-    dx, dy = x - wp[:, 0], y - wp[:, 1]
-    return (np.hypot(dx, dy) < _PASSED_RADIUS) & (np.cos(wp[:, 2]) * dx + np.sin(wp[:, 2]) * dy > 0.0)
-
-
 def _put(arr: np.ndarray, c: int, values: np.ndarray) -> np.ndarray:
     """``arr`` (K, cap, ...) with row c's first rows ``values`` and NaN after them (grown if needed)."""
     m = len(values)
@@ -475,6 +450,54 @@ class Leader:
         """The followers' virtual targets now (eq. (2)-(4))."""
         F, rate, accel, _ = self.formation_state()
         return fm.virtual_targets(self.buffer, v_leader, F, rate, accel)
+
+
+@kernel
+def _waypoint_law(waypoints, n_waypoints, waypoint, pose, v_prev, threshold, reconfiguring, done,
+                  K_d, K_l, K_o, K_x, K_RT, K_theta, eps, e_theta_max, v_max, gamma_max, wheelbase, wp, v, gamma):
+    """Each leader c at ``pose[c]`` tracking its waypoints (rows x, y, theta, v of ``waypoints[c]``, the first
+    ``n_waypoints[c]`` of them): the current one ``waypoint[c]`` advanced past every waypoint within
+    ``threshold[c]`` or past it (beyond the line through it across its heading, within ``_PASSED_RADIUS``:
+    a leader held to wide turns may miss the threshold circle) but the last; ``done[c]`` set once it is at
+    rest at a final waypoint with v = 0 (within ``_STOP_DISTANCE``, or within the threshold below
+    ``_STOPPED``, or past it) outside a reconfiguration; the waypoint into ``wp[c]`` and the Lyapunov law
+    towards it as a static target (SPEC 5, :func:`fleet_env.control.lyapunov.law`; clipped to v in [0,
+    v_max], |gamma| <= gamma_max) into ``v[c]``, ``gamma[c]``."""
+    for c in range(len(pose)):
+        x, y, th = pose[c, 0], pose[c, 1], pose[c, 2]
+        while True:
+            j = waypoint[c]
+            wx, wy, wth, wv = waypoints[c, j, 0], waypoints[c, j, 1], waypoints[c, j, 2], waypoints[c, j, 3]
+            gap = math.hypot(x - wx, y - wy)
+            passed = gap < _PASSED_RADIUS and math.cos(wth) * (x - wx) + math.sin(wth) * (y - wy) > 0.0
+            if j < n_waypoints[c] - 1 and (gap < threshold[c] or passed):
+                waypoint[c] = j + 1
+            else:
+                break
+        if j == n_waypoints[c] - 1 and wv == 0.0 and not reconfiguring[c]:
+            if gap < _STOP_DISTANCE or (gap < threshold[c] and v_prev[c] < _STOPPED) or passed:
+                done[c] = True
+        wp[c, 0], wp[c, 1], wp[c, 2], wp[c, 3] = wx, wy, wth, wv
+        e_x, e_y, e_theta, e_RT, d = pose_errors(x, y, th, wx, wy, wth)
+        c_c, _, vc = law(e_x, e_y, e_theta, e_RT, d, wv, 0.0, K_d, K_l, K_o, K_x, K_RT, K_theta, eps, e_theta_max)
+        v[c] = min(max(vc, 0.0), v_max)
+        gamma[c] = min(max(math.atan(wheelbase * c_c), -gamma_max), gamma_max)
+
+
+@kernel
+def _limited(v, gamma, v_prev, gamma_prev, v_cap, v_safe, reconfiguring, done, gamma_max, dt):
+    """The leaders' (v, gamma) (K,) in place within their limits (the module docstring's point 2): v at
+    most ``v_cap``, accelerating at most ``ACCEL`` and braking at most ``DECEL`` from ``v_prev``, at least
+    ``CRAWL`` while reconfiguring, then at most the hard bound ``v_safe`` (braking harder only where it needs
+    it); gamma within ``STEER_RATE`` of ``gamma_prev`` and +/- ``gamma_max``; 0 and 0 once ``done``."""
+    for c in range(len(v)):
+        vc = max(min(min(v[c], v_cap[c]), v_prev[c] + ACCEL * dt), v_prev[c] - DECEL * dt)
+        if reconfiguring[c]:
+            vc = max(vc, CRAWL)  # a running reconfiguration always finishes
+        vc = min(vc, v_safe[c])
+        g = gamma[c]
+        g = min(min(max(max(g, gamma_prev[c] - STEER_RATE * dt), -gamma_max[c]), gamma_prev[c] + STEER_RATE * dt), gamma_max[c])
+        v[c], gamma[c] = (0.0, 0.0) if done[c] else (vc, g)
 
 
 @kernel

@@ -72,12 +72,11 @@ class TrackingErrors(NamedTuple):
 
 
 def tracking_errors(pose, target_pose) -> TrackingErrors:
-    """Errors of SPEC 5 for (..., 3) vehicle poses and (..., 3) target poses."""
-    pose, target_pose = np.asarray(pose, dtype=float), np.asarray(target_pose, dtype=float)
-    x, y, th = pose[..., 0], pose[..., 1], pose[..., 2]
-    dx, dy = target_pose[..., 0] - x, target_pose[..., 1] - y
-    c, s = np.cos(th), np.sin(th)
-    return errors_from_frame(c * dx + s * dy, c * dy - s * dx, target_pose[..., 2] - th)
+    """Errors of SPEC 5 for (..., 3) vehicle poses and (..., 3) target poses (:func:`pose_errors`)."""
+    shape, (pose, target) = flat_args((pose, target_pose), (1, 1))
+    out = np.empty((5,) + shape)
+    _pose_errors_all(pose, target, out.reshape(5, -1))
+    return TrackingErrors(*out)
 
 
 def errors_e_rt(e_x, e_y, e_theta):
@@ -90,6 +89,25 @@ def errors_from_frame(e_x, e_y, e_theta) -> TrackingErrors:
     e_x, e_y = np.asarray(e_x, dtype=float), np.asarray(e_y, dtype=float)
     e_theta = wrap_angle(np.asarray(e_theta, dtype=float))
     return TrackingErrors(e_x, e_y, e_theta, errors_e_rt(e_x, e_y, e_theta), np.hypot(e_x, e_y))
+
+
+@kernel
+def pose_errors(x, y, th, x_T, y_T, th_T):
+    """(e_x, e_y, e_theta, e_RT, d) of SPEC 5 (the module docstring) for one vehicle at (x, y, th) and its
+    target at (x_T, y_T, th_T); angles wrapped to [-pi, pi) as :func:`fleet_env.vehicle.wrap_angle`."""
+    dx, dy = x_T - x, y_T - y
+    c, s = math.cos(th), math.sin(th)
+    e_x, e_y = c * dx + s * dy, c * dy - s * dx
+    e_theta = (th_T - th + math.pi) % (2.0 * math.pi) - math.pi
+    e_RT = (e_theta - math.atan2(e_y, e_x) + math.pi) % (2.0 * math.pi) - math.pi
+    return e_x, e_y, e_theta, e_RT, math.hypot(e_x, e_y)
+
+
+@kernel
+def _pose_errors_all(pose, target, out):
+    """:func:`pose_errors` for each row of ``pose`` and ``target`` (n, 3), into ``out`` (5, n)."""
+    for j in range(len(pose)):
+        out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = pose_errors(pose[j, 0], pose[j, 1], pose[j, 2], target[j, 0], target[j, 1], target[j, 2])
 
 
 def curvature_command(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
@@ -117,19 +135,24 @@ def _law_arrays(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
 
 @kernel
 def _law(e_x, e_y, e_theta, e_RT, d, v_T, omega_T, K_d, K_l, K_o, K_x, K_RT, K_theta, eps, e_theta_max, c_c, v_b, v):
-    """The law of SPEC 5 (the module docstring) for each vehicle j, into c_c, v_b and v (unclipped):
-    c_T = omega_T / v_T (0 for a static target), e_theta saturated to +/- e_theta_max."""
+    """:func:`law` for each vehicle j, into c_c, v_b and v (unclipped)."""
     for j in range(len(e_x)):
-        e_th = min(max(e_theta[j], -e_theta_max), e_theta_max)
-        se, ce = math.sin(e_th), math.cos(e_th)
-        srt = math.sin(e_RT[j])
-        c_T = omega_T[j] / v_T[j] if v_T[j] != 0.0 else 0.0
-        s = se * ce
-        c = (c_T / ce + K_theta * se / ce + (K_d * e_y[j] - K_l * d[j] * srt * ce) / (K_o * ce)
-             + K_RT * srt**2 * s / (s * s + eps**2))
-        c_c[j] = c
-        v_b[j] = K_x * (K_d * e_x[j] + K_l * d[j] * srt * se + K_o * se * c)
-        v[j] = v_T[j] * ce + v_b[j]
+        c_c[j], v_b[j], v[j] = law(e_x[j], e_y[j], e_theta[j], e_RT[j], d[j], v_T[j], omega_T[j], K_d, K_l, K_o, K_x, K_RT, K_theta, eps, e_theta_max)
+
+
+@kernel
+def law(e_x, e_y, e_theta, e_RT, d, v_T, omega_T, K_d, K_l, K_o, K_x, K_RT, K_theta, eps, e_theta_max):
+    """The law of SPEC 5 (the module docstring) for one vehicle: (c_c, v_b, v) unclipped, with c_T =
+    omega_T / v_T (0 for a static target) and e_theta saturated to +/- e_theta_max."""
+    e_th = min(max(e_theta, -e_theta_max), e_theta_max)
+    se, ce = math.sin(e_th), math.cos(e_th)
+    srt = math.sin(e_RT)
+    c_T = omega_T / v_T if v_T != 0.0 else 0.0
+    s = se * ce
+    c = (c_T / ce + K_theta * se / ce + (K_d * e_y - K_l * d * srt * ce) / (K_o * ce)
+         + K_RT * srt**2 * s / (s * s + eps**2))
+    v_b = K_x * (K_d * e_x + K_l * d * srt * se + K_o * se * c)
+    return c, v_b, v_T * ce + v_b
 
 
 def lyapunov_value(err: TrackingErrors, gains: LyapunovGains):

@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from fleet_env._jit import flat_args, kernel
 from fleet_env.formation.shapes import as_formation
 
 
@@ -99,12 +100,25 @@ def speed_bound(l, rate, kappas, v_max: float):
     """:func:`leader_speed_bound` for many formations at once: lateral offsets ``l`` (..., N), rates
     (..., N, 2) and curvatures ``kappas`` (..., C) (the bound holds for all of them: the minimum); returns
     (...). No argument checks (the hot path). A target on the turn's centre (1 - l kappa = 0) sets no
-    speed bound."""
-    l, rate, kappas = (np.asarray(a, dtype=float) for a in (l, rate, kappas))
-    lateral = np.sqrt(np.maximum(v_max * v_max - rate[..., 1] ** 2, 0.0))  # sqrt(v_max^2 - l_i'^2)
-    gap = np.maximum(np.abs(1.0 - l[..., :, None] * kappas[..., None, :]), 1e-12)  # (..., N, C)
-    best = (lateral[..., None] / gap - rate[..., 0, None]).min(axis=(-2, -1))
-    return np.maximum(best, 0.0)
+    speed bound (:func:`_speed_bounds`)."""
+    shape, (l, rate, kappas) = flat_args((l, rate, kappas), (1, 2, 1))
+    out = np.empty(shape)
+    _speed_bounds(l, rate, kappas, float(v_max), out.reshape(-1))
+    return out if out.ndim else float(out)
+
+
+@kernel
+def _speed_bounds(l, rate, kappas, v_max, out):
+    """Eq. (21) with the targets' velocities (3)-(4) for each formation j (:func:`leader_speed_bound`):
+    out[j] = max(0, min over targets i and curvatures kappa of sqrt(v_max^2 - l_i'^2) / max(|1 - l_i
+    kappa|, 1e-12) - h_i'), for offsets l (n, N), rates (n, N, 2) (h', l') and curvatures (n, C)."""
+    for j in range(len(out)):
+        best = math.inf
+        for i in range(l.shape[1]):
+            lateral = math.sqrt(max(v_max * v_max - rate[j, i, 1] * rate[j, i, 1], 0.0))
+            for k in range(kappas.shape[1]):
+                best = min(best, lateral / max(abs(1.0 - l[j, i] * kappas[j, k]), 1e-12) - rate[j, i, 0])
+        out[j] = max(best, 0.0)
 
 
 def leader_curvature_bound(F, r_c_min: float) -> tuple[float, float]:
