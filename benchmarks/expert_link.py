@@ -6,9 +6,10 @@ Protocol: ``random`` (3 followers) on seeds 91003-91007 and ``paper`` (seed 0), 
 the expert (oracle) on every follower. The command is the expert's own (before the world's actuator
 limits), while the leader drives its route (until it reports ``leader_done``: its stop at the route's
 end is not the link's doing). A reversal is a step whose speed change and the previous step's have
-opposite signs, both larger than 0.01 m/s. Counts are summed over the episodes and followers; the errors
-(the true distance to the target) are the mean and the largest over followers and steps from 20 s on,
-while the leader drives its route too.
+opposite signs, both larger than 0.01 m/s. Counts are summed over the episodes and followers, and split
+into those of the ramp from rest (the first ``RAMP_S`` seconds: every vehicle starts from rest) and
+those after it; the errors (the true distance to the target) are the mean and the largest over
+followers and steps from 20 s on, while the leader drives its route too.
 
     python benchmarks/expert_link.py [--episodes 5]
 """
@@ -34,7 +35,11 @@ CONDITIONS = {
 }
 
 
-def episode(scenario: str, seed: int, conditions: dict) -> tuple[int, int, float, float]:
+RAMP_S = 3.0  # [s] the ramp from rest: the start of every episode
+
+
+def episode(scenario: str, seed: int, conditions: dict) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(reversals, big changes) each (ramp from rest, after it), and the error after 20 s (mean, largest)."""
     env = fleet_env.parallel_env(scenario, conditions=conditions, **({"scenario_options": {"n_followers": 3}} if scenario == "random" else {}))
     expert = ExpertPolicy(env, "oracle")
     obs, infos = env.reset(seed=seed)
@@ -51,9 +56,12 @@ def episode(scenario: str, seed: int, conditions: dict) -> tuple[int, int, float
         errors.append([infos[a]["tracking_error"] for a in agents])
     dv = np.diff(np.asarray(commands), axis=0)
     moved = np.abs(dv) > 0.01
-    reversals = int(np.sum(moved[1:] & moved[:-1] & (np.sign(dv[1:]) != np.sign(dv[:-1]))))
+    reversal = moved[1:] & moved[:-1] & (np.sign(dv[1:]) != np.sign(dv[:-1]))  # at the change dv[t + 1]
+    big = np.abs(dv) > 0.05
+    ramp = int(RAMP_S / env.dt)
+    split = lambda events, first: np.array([events[:first].sum(), events[first:].sum()])  # noqa: E731
     err = np.asarray(errors)[int(20.0 / env.dt):]
-    return reversals, int(np.sum(np.abs(dv) > 0.05)), float(err.mean()), float(err.max())
+    return split(reversal, ramp - 1), split(big, ramp), float(err.mean()), float(err.max())
 
 
 def main() -> None:
@@ -61,11 +69,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=5, help="random seeds from 91003 (default 5), plus paper")
     args = parser.parse_args()
     runs = [("random", 91003 + k) for k in range(args.episodes)] + [("paper", 0)]
-    print("| condition | speed reversals | steps with abs(dv) > 0.05 m/s | error after 20 s: mean, largest [m] |")
+    print(f"| condition | speed reversals: all (first {RAMP_S:g} s + after) | steps with abs(dv) > 0.05 m/s: all (first {RAMP_S:g} s + after) | error after 20 s: mean, largest [m] |")
     print("|---|---|---|---|")
     for name, cond in CONDITIONS.items():
         rows = [episode(sc, seed, cond) for sc, seed in runs]
-        print(f"| {name} | {sum(r[0] for r in rows)} | {sum(r[1] for r in rows)} | {np.mean([r[2] for r in rows]):.3f}, {max(r[3] for r in rows):.3f} |", flush=True)
+        rev, big = sum(r[0] for r in rows), sum(r[1] for r in rows)
+        print(f"| {name} | {rev.sum()} ({rev[0]} + {rev[1]}) | {big.sum()} ({big[0]} + {big[1]}) | {np.mean([r[2] for r in rows]):.3f}, {max(r[3] for r in rows):.3f} |", flush=True)
 
 
 if __name__ == "__main__":
