@@ -159,3 +159,52 @@ def test_paper_formations_clear_d_min_on_every_turn():
     lim = fm.leader_limits(list(sc.formations.values()), sc.vehicle.v_max, sc.vehicle.r_c_min)
     c = curved_clearance(scenario_formations(sc.formations, sc.matrices), lim.kappa_max)
     assert c.distance >= sc.d_min
+
+
+def test_the_leaders_limits_by_hand():
+    """:func:`fleet_env.leader._limited`: speed within the cap, ACCEL and DECEL a step from the last, at least
+    CRAWL while reconfiguring, then at most the hard bound; steering within STEER_RATE a step and the
+    bound; a done leader stands still."""
+    from fleet_env.leader import ACCEL, DECEL, STEER_RATE, _limited
+
+    dt = 0.1
+    v = np.array([2.0, 0.0, 0.1, 0.1, 1.0])
+    gamma = np.array([0.5, -0.5, 0.0, 0.0, 0.2])
+    v_prev, gamma_prev = np.array([0.5, 1.0, 0.1, 0.1, 1.0]), np.array([0.0, 0.0, 0.0, 0.0, 0.1])
+    v_cap, v_safe = np.array([1.2, 1.2, 1.2, 1.2, 1.2]), np.array([5.0, 5.0, 5.0, 0.2, 5.0])
+    reconfiguring = np.array([False, False, True, True, False])
+    done = np.array([False, False, False, False, True])
+    g_max = np.array([0.3, 0.01, 0.3, 0.3, 0.3])
+    _limited(v, gamma, v_prev, gamma_prev, v_cap, v_safe, reconfiguring, done, g_max, dt)
+    np.testing.assert_allclose(v, [0.5 + ACCEL * dt, 1.0 - DECEL * dt, CRAWL, 0.2, 0.0], atol=1e-15)
+    np.testing.assert_allclose(gamma, [STEER_RATE * dt, -0.01, 0.0, 0.0, 0.0], atol=1e-15)
+
+
+def test_the_waypoint_law_by_hand():
+    """:func:`fleet_env.leader._waypoint_law`: the next waypoint within the threshold or past the current
+    one (beyond the line across its heading, within 6 m), never past the last; done at rest at a final
+    waypoint with v = 0 outside a reconfiguration; the law towards the waypoint as a static target."""
+    from fleet_env.control.lyapunov import LyapunovGains, lyapunov_control, tracking_errors
+    from fleet_env.leader import _waypoint_law
+
+    g, p = LyapunovGains(), vm.VehicleParams()
+    wps = np.array([[0.0, 0.0, 0.0, 1.0], [10.0, 0.0, 0.0, 1.0], [20.0, 0.0, 0.0, 0.0]])
+    waypoints = np.repeat(wps[None], 5, axis=0)
+    n = np.full(5, 3)
+    start = np.array([0, 0, 1, 2, 2])
+    pose = np.array([[-1.0, 0.5, 0.1],  # within 2 m of waypoint 0: on to 1
+                     [-3.0, 0.0, 0.0],  # 3 m short of waypoint 0 (threshold 2 m): stays
+                     [12.0, 3.0, 0.0],  # past waypoint 1 (within 6 m, beyond its line): on to 2
+                     [19.9, 0.0, 0.0],  # at the final waypoint at rest: done
+                     [19.9, 0.0, 0.0]])  # the same while reconfiguring: not done
+    waypoint = start.copy()
+    v_prev, threshold = np.zeros(5), np.full(5, 2.0)
+    reconfiguring, done = np.array([False, False, False, False, True]), np.zeros(5, dtype=bool)
+    wp, v, gamma = np.empty((5, 4)), np.empty(5), np.empty(5)
+    _waypoint_law(waypoints, n, waypoint, pose, v_prev, threshold, reconfiguring, done, g.K_d, g.K_l, g.K_o, g.K_x, g.K_RT,
+                  g.K_theta, g.eps, g.e_theta_max, p.v_max, p.gamma_max, p.wheelbase, wp, v, gamma)
+    assert waypoint.tolist() == [1, 0, 2, 2, 2] and done.tolist() == [False, False, False, True, False]
+    np.testing.assert_array_equal(wp, wps[waypoint])
+    want_v, want_g = lyapunov_control(tracking_errors(pose, wp[:, :3]), wp[:, 3], np.zeros(5), g, p)
+    np.testing.assert_array_equal(v, want_v)
+    np.testing.assert_array_equal(gamma, want_g)
