@@ -2,10 +2,12 @@
 asserts nothing.
 
 Protocol: a child process with an empty numba cache (``NUMBA_CACHE_DIR`` a new temporary folder, removed
-after), then one with that cache warm, each timing ``import fleet_env``, the first ``parallel_env`` and its
-reset, and its first ``--steps`` steps under the oracle expert (the lidar, the laws, the selector and the
-estimator are then compiled too); the cold one also lists each kernel's own compile time (numba's
-``numba:compile`` events, a callee's time counted once, in the callee).
+after), then one with that cache warm, each timing the import of ``fleet_env`` and of the expert
+(``baselines.expert``), the first ``parallel_env`` with its expert and their resets, and the first
+``--steps`` steps under the oracle expert (the lidar, the laws, the selector and the estimator are then
+compiled too); the cold one also lists each kernel's own compile time (numba's ``numba:compile`` events, a
+callee's time counted once, in the callee). ``PYTHONPATH=OTHER_CHECKOUT`` measures another checkout's
+kernels with this script.
 
 Run: python benchmarks/compile_cost.py [--scenario paper] [--steps 30] [--top 15]
 """
@@ -74,7 +76,7 @@ def main() -> None:
         return
     with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
         cold, warm = run(cache, args), run(cache, args)
-    print(f"{args.scenario}, oracle expert, {args.steps} steps: import / env + reset / first steps [s]")
+    print(f"{args.scenario}, oracle expert, {args.steps} steps: imports / env, expert and resets / first steps [s]")
     for name, r in (("empty cache", cold), ("warm cache", warm)):
         print(f"  {name:12s} {r['import']:6.2f} {r['reset']:6.2f} {r['steps']:6.2f}")
     kernels = cold["kernels"]

@@ -182,29 +182,39 @@ def test_the_leaders_limits_by_hand():
 
 def test_the_waypoint_law_by_hand():
     """:func:`fleet_env.leader._waypoint_law`: the next waypoint within the threshold or past the current
-    one (beyond the line across its heading, within 6 m), never past the last; done at rest at a final
-    waypoint with v = 0 outside a reconfiguration; the law towards the waypoint as a static target."""
-    from fleet_env.control.lyapunov import LyapunovGains, lyapunov_control, tracking_errors
+    one (beyond the line across its heading, within 6 m), never past the last; done at a final waypoint
+    with v = 0 outside a reconfiguration, when within 0.3 m, within the threshold below 0.05 m/s, or past
+    it; the law towards the waypoint as a static target (SPEC 5's errors written out here in numpy)."""
+    from fleet_env.control.lyapunov import LyapunovGains, errors_from_frame, lyapunov_control
     from fleet_env.leader import _waypoint_law
 
     g, p = LyapunovGains(), vm.VehicleParams()
     wps = np.array([[0.0, 0.0, 0.0, 1.0], [10.0, 0.0, 0.0, 1.0], [20.0, 0.0, 0.0, 0.0]])
-    waypoints = np.repeat(wps[None], 5, axis=0)
-    n = np.full(5, 3)
-    start = np.array([0, 0, 1, 2, 2])
-    pose = np.array([[-1.0, 0.5, 0.1],  # within 2 m of waypoint 0: on to 1
-                     [-3.0, 0.0, 0.0],  # 3 m short of waypoint 0 (threshold 2 m): stays
-                     [12.0, 3.0, 0.0],  # past waypoint 1 (within 6 m, beyond its line): on to 2
-                     [19.9, 0.0, 0.0],  # at the final waypoint at rest: done
-                     [19.9, 0.0, 0.0]])  # the same while reconfiguring: not done
-    waypoint = start.copy()
-    v_prev, threshold = np.zeros(5), np.full(5, 2.0)
-    reconfiguring, done = np.array([False, False, False, False, True]), np.zeros(5, dtype=bool)
-    wp, v, gamma = np.empty((5, 4)), np.empty(5), np.empty(5)
-    _waypoint_law(waypoints, n, waypoint, pose, v_prev, threshold, reconfiguring, done, g.K_d, g.K_l, g.K_o, g.K_x, g.K_RT,
-                  g.K_theta, g.eps, g.e_theta_max, p.v_max, p.gamma_max, p.wheelbase, wp, v, gamma)
-    assert waypoint.tolist() == [1, 0, 2, 2, 2] and done.tolist() == [False, False, False, True, False]
-    np.testing.assert_array_equal(wp, wps[waypoint])
-    want_v, want_g = lyapunov_control(tracking_errors(pose, wp[:, :3]), wp[:, 3], np.zeros(5), g, p)
-    np.testing.assert_array_equal(v, want_v)
-    np.testing.assert_array_equal(gamma, want_g)
+    cases = [  # (pose, start waypoint, v_prev, reconfiguring, final v_T): waypoint and done after the call
+        ([-1.0, 0.5, 0.1], 0, 0.0, False, 0.0, 1, False),  # within 2 m of waypoint 0: on to 1
+        ([-3.0, 0.0, 0.0], 0, 0.0, False, 0.0, 0, False),  # 3 m short of waypoint 0 (threshold 2 m): stays
+        ([12.0, 3.0, 0.0], 1, 0.0, False, 0.0, 2, False),  # past waypoint 1 (within 6 m, beyond its line): on to 2
+        ([19.9, 0.0, 0.0], 2, 0.5, False, 0.0, 2, True),  # within 0.3 m of the final waypoint: done
+        ([19.9, 0.0, 0.0], 2, 0.5, True, 0.0, 2, False),  # the same while reconfiguring: not done
+        ([18.5, 0.0, 0.0], 2, 0.01, False, 0.0, 2, True),  # within the threshold and below 0.05 m/s: done
+        ([18.5, 0.0, 0.0], 2, 0.5, False, 0.0, 2, False),  # ... but driving: not yet
+        ([21.0, 4.0, 0.0], 2, 0.5, False, 0.0, 2, True),  # past the final waypoint: done
+        ([19.9, 0.0, 0.0], 2, 0.0, False, 1.0, 2, False),  # a final waypoint with v_T != 0: never done
+    ]
+    k = len(cases)
+    waypoints = np.repeat(wps[None], k, axis=0)
+    waypoints[:, 2, 3] = [c[4] for c in cases]
+    pose = np.array([c[0] for c in cases])
+    waypoint = np.array([c[1] for c in cases])
+    v_prev, reconfiguring = np.array([c[2] for c in cases]), np.array([c[3] for c in cases])
+    done = np.zeros(k, dtype=bool)
+    wp, v, gamma = np.empty((k, 4)), np.empty(k), np.empty(k)
+    _waypoint_law(waypoints, np.full(k, 3), waypoint, pose, v_prev, np.full(k, 2.0), reconfiguring, done, g.K_d, g.K_l, g.K_o, g.K_x,
+                  g.K_RT, g.K_theta, g.eps, g.e_theta_max, p.v_max, p.gamma_max, p.wheelbase, wp, v, gamma)
+    assert waypoint.tolist() == [c[5] for c in cases] and done.tolist() == [c[6] for c in cases]
+    np.testing.assert_array_equal(wp, waypoints[np.arange(k), waypoint])
+    dx, dy, th = wp[:, 0] - pose[:, 0], wp[:, 1] - pose[:, 1], pose[:, 2]
+    err = errors_from_frame(np.cos(th) * dx + np.sin(th) * dy, np.cos(th) * dy - np.sin(th) * dx, wp[:, 2] - th)
+    want_v, want_g = lyapunov_control(err, wp[:, 3], np.zeros(k), g, p)
+    np.testing.assert_allclose(v, want_v, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(gamma, want_g, rtol=0, atol=1e-12)

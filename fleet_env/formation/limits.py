@@ -101,6 +101,10 @@ def speed_bound(l, rate, kappas, v_max: float):
     (..., N, 2) and curvatures ``kappas`` (..., C) (the bound holds for all of them: the minimum); returns
     (...). No argument checks (the hot path). A target on the turn's centre (1 - l kappa = 0) sets no
     speed bound (:func:`_speed_bounds`)."""
+    l, rate = np.asarray(l, dtype=float), np.asarray(rate, dtype=float)
+    n = np.broadcast_shapes(l.shape[-1:], rate.shape[-2:-1])[0]  # (the targets' axis may broadcast too)
+    if l.shape[-1] != n or rate.shape[-2] != n:
+        l, rate = np.broadcast_to(l, l.shape[:-1] + (n,)), np.broadcast_to(rate, rate.shape[:-2] + (n, 2))
     shape, (l, rate, kappas) = flat_args((l, rate, kappas), (1, 2, 1))
     out = np.empty(shape)
     _speed_bounds(l, rate, kappas, float(v_max), out.reshape(-1))
