@@ -5,6 +5,11 @@ BIN := $(VENV)/bin
 
 .PHONY: demo test test-slow test-rllib test-benchmarl bench clean
 
+# pip byte-compiles what it installs one file at a time; compileall -j 0 writes the same .pyc files on every
+# core (4-5 s less for the demo's install here); a file that does not compile is left as pip would leave it
+PIP_INSTALL = $(1)/bin/python -m pip install --quiet --no-compile
+BYTE_COMPILE = $(1)/bin/python -m compileall -q -j 0 $(1)/lib > /dev/null || true
+
 $(VENV)/.created:
 	@echo "make: a virtual environment in $(VENV)/ (Python's venv, with an upgraded pip)"
 	$(PYTHON) -m venv $(VENV)
@@ -14,14 +19,16 @@ $(VENV)/.created:
 # the demo needs the environment and the render extra only (no torch)
 $(VENV)/.demo: pyproject.toml $(VENV)/.created
 	@echo "make: installing fleet-env with its render extra into $(VENV)/ (numpy, scipy, gymnasium, pettingzoo, pymunk, pygame, pillow: ~300 MB)"
-	$(BIN)/python -m pip install --quiet -e ".[render]"
+	$(call PIP_INSTALL,$(VENV)) -e ".[render]"
+	$(call BYTE_COMPILE,$(VENV))
 	touch $@
 
 $(VENV)/.installed: pyproject.toml $(VENV)/.demo
 	@echo "make: installing torch 2.13.0 (CPU) and every extra but rllib/bench into $(VENV)/ (SB3, TorchRL, Minari, pytest, ...: ~1.1 GB more)"
 	# the pinned torch first: it is the CPU wheel where one is provided locally (no multi-GB CUDA pull)
-	$(BIN)/python -m pip install --quiet "torch==2.13.0"
-	$(BIN)/python -m pip install --quiet -e ".[all]"
+	$(call PIP_INSTALL,$(VENV)) "torch==2.13.0"
+	$(call PIP_INSTALL,$(VENV)) -e ".[all]"
+	$(call BYTE_COMPILE,$(VENV))
 	touch $@
 
 demo: $(VENV)/.demo
