@@ -59,27 +59,41 @@ class ScanMemory:
     def update(self, key, ranges, neighbours, v: float, gamma: float) -> np.ndarray:
         """This step's scan ``ranges`` (B,) and observed neighbours' centres (K, 2) (both relative to the
         footprint centre) after driving (v, gamma) for a step: the obstacles' ellipses (M, 5) in the
-        rear-axle frame."""
-        off = np.array([self.params.center_offset, 0.0])
+        rear-axle frame (the remembered points, then this scan's, less those where a neighbour is now)."""
         ranges = np.asarray(ranges, dtype=float)
         nb = np.asarray(neighbours, dtype=float).reshape(-1, 2)
-        hits, beams = scan_points(ranges, self.bearings, self.max_range)
-        on_vehicle = self.params.enclosing_radius + VEHICLE_CLEARANCE
-        mine = ~_near(hits, nb, on_vehicle)  # a hit on an observed vehicle is no obstacle, nor its wedge
-        hits, beams = hits[mine], beams[mine]
-        wedge = unseen_wedges(ranges[beams], self.bearings, beams)
-        new = np.concatenate([hits, wedge]) + off
-        solid = np.concatenate([np.ones(len(hits), dtype=bool), np.zeros(len(wedge), dtype=bool)])
-        old, age, was = self.points.get(key, (np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool)))
-        if len(old):  # the remembered points in this step's frame, less the unseen ones a beam now sees through
-            old = moved_frame(old, v, gamma, self.dt, self.params)
-            keep = (age + self.dt <= MEMORY_S + 1e-9) & (was | ~_seen_through(old - off, ranges, self.bearings))
-            old, age, was = old[keep], age[keep] + self.dt, was[keep]
-        pts, age, solid = np.concatenate([old, new]), np.concatenate([age, np.zeros(len(new))]), np.concatenate([was, solid])
-        far = ~_near(pts, nb + off, on_vehicle)  # where an observed vehicle is now (they move)
+        old = self._remembered(key, ranges, v, gamma)
+        new = self._arrivals(ranges, nb)
+        pts, age, solid = (np.concatenate([a, b]) for a, b in zip(old, new))
+        far = ~_near(pts, nb + [self.params.center_offset, 0.0], self._on_vehicle())  # where an observed vehicle is now (they move)
         pts, age, solid = pts[far], age[far], solid[far]
         self.points[key] = (pts, age, solid)
         return np.asarray([self._fit(pts[idx]) for idx in _clusters(pts)], dtype=float).reshape(-1, 5)
+
+    def _on_vehicle(self) -> float:
+        """A point within this of an observed vehicle's centre is on it [m]."""
+        return self.params.enclosing_radius + VEHICLE_CLEARANCE
+
+    def _arrivals(self, ranges: np.ndarray, nb: np.ndarray):
+        """This scan's points (rear-axle frame), ages (0) and solidity: the hits off the observed vehicles
+        ``nb`` (sensor frame) and their unseen wedges (:func:`unseen_wedges`)."""
+        hits, beams = scan_points(ranges, self.bearings, self.max_range)
+        mine = ~_near(hits, nb, self._on_vehicle())  # a hit on an observed vehicle is no obstacle, nor its wedge
+        hits, beams = hits[mine], beams[mine]
+        wedge = unseen_wedges(ranges[beams], self.bearings, beams)
+        new = np.concatenate([hits, wedge]) + [self.params.center_offset, 0.0]
+        return new, np.zeros(len(new)), np.concatenate([np.ones(len(hits), dtype=bool), np.zeros(len(wedge), dtype=bool)])
+
+    def _remembered(self, key, ranges: np.ndarray, v: float, gamma: float):
+        """``key``'s points, ages and solidity carried into this step's frame by dead reckoning, aged by a
+        step: less those older than MEMORY_S and the unseen ones a beam of ``ranges`` now sees through."""
+        old, age, was = self.points.get(key, (np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool)))
+        if len(old):
+            old = moved_frame(old, v, gamma, self.dt, self.params)
+            seen = _seen_through(old - [self.params.center_offset, 0.0], ranges, self.bearings)
+            keep = (age + self.dt <= MEMORY_S + 1e-9) & (was | ~seen)
+            old, age, was = old[keep], age[keep] + self.dt, was[keep]
+        return old, age, was
 
     def _fit(self, pts: np.ndarray):
         """The ellipse containing each point's disc of PRIOR_RADIUS behind it (away from the sensor)."""
