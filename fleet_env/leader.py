@@ -263,7 +263,8 @@ class Leaders:
             a = live[avoid]
             v[a], gamma[a] = avoidance_command(ellipse[avoid], pose[a], v_cap[a], m[avoid], self.lc, p, gamma_max=k["gamma_limit"][a])
             avoiding[a] = True
-        _limited(v, gamma, v_prev, gamma_prev, v_cap, v_safe, self.reconfiguring, self.done, np.where(avoiding, k["gamma_limit"], k["gamma_turn"]), self.dt)
+        g_max = np.where(avoiding, k["gamma_limit"], k["gamma_turn"])  # wider turns keep the targets apart (the scenario's choice)
+        _limited(v, gamma, v_prev, gamma_prev, v_cap, v_safe, self.reconfiguring, self.done, g_max, self.dt)
         return v, gamma
 
     def _zone_caps(self) -> np.ndarray:
