@@ -33,7 +33,7 @@ import numpy as np
 
 from fleet_env._jit import flat_args, kernel
 from fleet_env._validate import check_declared, declared, documented
-from fleet_env.vehicle import VehicleParams, clip_commands, wrap_angle
+from fleet_env.vehicle import VehicleParams, clip_commands
 
 
 @documented
@@ -79,28 +79,39 @@ def tracking_errors(pose, target_pose) -> TrackingErrors:
     return TrackingErrors(*out)
 
 
-def errors_e_rt(e_x, e_y, e_theta):
-    """e_RT = wrap(theta_T - atan2(y_T - y, x_T - x)) = wrap(e_theta - atan2(e_y, e_x)) (vehicle frame)."""
-    return wrap_angle(e_theta - np.arctan2(e_y, e_x))
-
-
 def errors_from_frame(e_x, e_y, e_theta) -> TrackingErrors:
-    """Errors from the target's position and heading in the vehicle frame (what a follower observes)."""
-    e_x, e_y = np.asarray(e_x, dtype=float), np.asarray(e_y, dtype=float)
-    e_theta = wrap_angle(np.asarray(e_theta, dtype=float))
-    return TrackingErrors(e_x, e_y, e_theta, errors_e_rt(e_x, e_y, e_theta), np.hypot(e_x, e_y))
+    """Errors from the target's position and heading in the vehicle frame (what a follower observes):
+    :func:`frame_errors`."""
+    shape, arrays = flat_args((e_x, e_y, e_theta))
+    out = np.empty((5,) + shape)
+    _frame_errors_all(*arrays, out.reshape(5, -1))
+    return TrackingErrors(*out)
+
+
+@kernel
+def frame_errors(e_x, e_y, e_theta):
+    """(e_x, e_y, e_theta, e_RT, d) of SPEC 5 from the target's position and heading in the vehicle frame:
+    e_RT = wrap(theta_T - atan2(y_T - y, x_T - x)) = wrap(e_theta - atan2(e_y, e_x)), d = |(e_x, e_y)|,
+    angles wrapped to [-pi, pi) as :func:`fleet_env.vehicle.wrap_angle`."""
+    e_theta = (e_theta + math.pi) % (2.0 * math.pi) - math.pi
+    e_RT = (e_theta - math.atan2(e_y, e_x) + math.pi) % (2.0 * math.pi) - math.pi
+    return e_x, e_y, e_theta, e_RT, math.hypot(e_x, e_y)
+
+
+@kernel
+def _frame_errors_all(e_x, e_y, e_theta, out):
+    """:func:`frame_errors` of each element, into ``out`` (5, n)."""
+    for j in range(len(e_x)):
+        out[0, j], out[1, j], out[2, j], out[3, j], out[4, j] = frame_errors(e_x[j], e_y[j], e_theta[j])
 
 
 @kernel
 def pose_errors(x, y, th, x_T, y_T, th_T):
     """(e_x, e_y, e_theta, e_RT, d) of SPEC 5 (the module docstring) for one vehicle at (x, y, th) and its
-    target at (x_T, y_T, th_T); angles wrapped to [-pi, pi) as :func:`fleet_env.vehicle.wrap_angle`."""
+    target at (x_T, y_T, th_T): the target in the vehicle frame, then :func:`frame_errors`."""
     dx, dy = x_T - x, y_T - y
     c, s = math.cos(th), math.sin(th)
-    e_x, e_y = c * dx + s * dy, c * dy - s * dx
-    e_theta = (th_T - th + math.pi) % (2.0 * math.pi) - math.pi
-    e_RT = (e_theta - math.atan2(e_y, e_x) + math.pi) % (2.0 * math.pi) - math.pi
-    return e_x, e_y, e_theta, e_RT, math.hypot(e_x, e_y)
+    return frame_errors(c * dx + s * dy, c * dy - s * dx, th_T - th)
 
 
 @kernel
