@@ -59,9 +59,13 @@ def episode(scenario: str, seed: int, conditions: dict) -> tuple[np.ndarray, np.
     reversal = moved[1:] & moved[:-1] & (np.sign(dv[1:]) != np.sign(dv[:-1]))  # at the change dv[t + 1]
     big = np.abs(dv) > 0.05
     ramp = int(RAMP_S / env.dt)
-    split = lambda events, first: np.array([events[:first].sum(), events[first:].sum()])  # noqa: E731
     err = np.asarray(errors)[int(20.0 / env.dt):]
-    return split(reversal, ramp - 1), split(big, ramp), float(err.mean()), float(err.max())
+    return _split(reversal, ramp - 1), _split(big, ramp), float(err.mean()), float(err.max())
+
+
+def _split(events: np.ndarray, first: int) -> np.ndarray:
+    """The counts of ``events`` (steps, followers) before step ``first`` and from it on."""
+    return np.array([events[:first].sum(), events[first:].sum()])
 
 
 def main() -> None:

@@ -182,13 +182,14 @@ def test_the_lidar_expert_goes_round_an_obstacle_dead_ahead_on_the_open_side_onl
     line = np.array([[[0.0, 0.0], [0.5, 0.0], [3.0, 0.0], [9.0, 0.2]]] * n)
     m = np.ones(n, dtype=int)
     expert.selector.m[rows], expert.selector.started[rows] = 1, [True, False]
-    got = expert._open_sides(rows, ahead, m, line, flat)
+    target, paths = line[:, 1], line[:, 2:]  # (the follower at the origin, line[:, 0])
+    got = expert._open_sides(rows, ahead, m, target, paths, flat)
     assert got.tolist() == [-1, 1] and expert.selector.m[rows].tolist() == [-1, 1]  # only where it started
     expert.selector.started[rows] = True
     aside = ahead.copy()
     aside[:, 1] = 2.5  # off the heading: the paper's rule stands
-    assert expert._open_sides(rows, aside, m, line, flat).tolist() == [1, 1]
-    assert expert._open_sides(rows, ahead, m, line[:, :2], flat).tolist() == [-1, -1]  # no path ahead: the follower -> target line
+    assert expert._open_sides(rows, aside, m, target, paths, flat).tolist() == [1, 1]
+    assert expert._open_sides(rows, ahead, m, target, paths[:, :0], flat).tolist() == [-1, -1]  # no path ahead: the follower -> target line
 
 
 def test_the_open_side_is_away_from_the_nearer_vehicle():

@@ -147,7 +147,7 @@ class ExpertPolicy:
         target = np.stack([ex, ey], axis=-1)
         avoid, around, m = self.selector.select(ell, origin, target, paths, ids, rows=flat_rows)
         if ellipses is None:
-            m = self._open_sides(flat_rows, around, m, np.concatenate([origin[:, None, :2], target[:, None], paths], axis=1), flat)
+            m = self._open_sides(flat_rows, around, m, target, paths, flat)
         if avoid.any():
             va, ga = avoidance_command(around[avoid], origin[avoid], v[avoid], m[avoid], self.lc, self.params)
             v, gamma = np.array(v, dtype=float), np.array(gamma, dtype=float)
@@ -155,15 +155,16 @@ class ExpertPolicy:
         v = v * yield_factor(flat[:, self.layout["neighbours"]].astype(float).reshape(k * n, -1, 4))
         return self.env.action_map.actions(v, gamma, sp, st).reshape(k, n, 2)
 
-    def _open_sides(self, flat_rows, around, m, line, flat) -> np.ndarray:
+    def _open_sides(self, flat_rows, around, m, target, paths, flat) -> np.ndarray:
         """The lidar expert's directions m (the selector's, for the rows ``flat_rows``): where the selector
         has just started avoiding an obstacle (``around``, in each follower's frame) whose fitted centre is
-        within SIDE_BAND across the heading and of ``line`` (follower, target, the target's path: the
-        selector's), the side away from the nearer observed vehicle (:func:`open_side`) instead of the
-        paper's rule; kept in the selector."""
+        within SIDE_BAND across the heading and of the selector's line (the follower at the origin, its
+        ``target``, the target's ``paths``), the side away from the nearer observed vehicle
+        (:func:`open_side`) instead of the paper's rule; kept in the selector."""
         undecided = self.selector.started[flat_rows] & (np.abs(around[:, 1]) < SIDE_BAND)
         if undecided.any():
-            undecided[undecided] = np.abs(path_offset(around[undecided], line[undecided])) < SIDE_BAND
+            line = np.concatenate([np.zeros((int(undecided.sum()), 1, 2)), target[undecided][:, None], paths[undecided]], axis=1)
+            undecided[undecided] = np.abs(path_offset(around[undecided], line)) < SIDE_BAND
         if not undecided.any():
             return m
         m = np.array(m)
