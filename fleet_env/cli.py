@@ -187,7 +187,7 @@ def _train(args) -> int:
 
             config = train_bc(args.scenario, args.episodes, args.out, args.epochs, args.dagger, args.dagger_episodes,
                               seed=args.seed, batch_size=args.batch_size, learning_rate=args.lr, workers=args.workers,
-                              dataset=args.dataset, overwrite=args.overwrite, **_env_options(args))
+                              dataset=args.dataset, overwrite=args.overwrite, **({'net': args.net} if args.net else {}), **_env_options(args))
             config.pop("losses", None)
     except UsageError as exc:
         print(f"fleet-env train {args.algo}: {exc}", file=sys.stderr)
@@ -294,6 +294,17 @@ def _positive(kind):
     return _number(kind, 0, strict=True)
 
 
+def _widths(text: str) -> tuple[int, ...]:
+    """An argparse type: comma-separated positive layer widths ("256,256")."""
+    try:
+        widths = tuple(int(w) for w in text.split(","))
+    except ValueError:
+        widths = ()
+    if not widths or min(widths) < 1:
+        raise argparse.ArgumentTypeError(f"expected comma-separated positive integers such as 256,256, got {text!r}")
+    return widths
+
+
 def _at_least(minimum, kind=int):
     """An argparse type: a finite number of ``kind`` >= ``minimum`` (argparse names the option in its error)."""
     return _number(kind, minimum, strict=False)
@@ -392,6 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     bc.add_argument("--lr", type=_positive(float), default=1e-3, help="learning rate (cosine decay over each round)")
     bc.add_argument("--workers", type=_positive(int), default=1, help="processes recording episodes")
     bc.add_argument("--seed", type=_at_least(0), default=0, help="seed of the network and of the training seeds")
+    bc.add_argument("--net", type=_widths, default=None, help="the policy network's hidden layer widths, comma-separated (default: training.bc.NET, 256,256)")
     bc.add_argument("--dataset", default=None, help="a Minari dataset id (fleet-env record) to learn from instead of recording")
     _train_options(bc, "out/train/bc")
     rl = algos.add_parser("rllib", help="RLlib PPO, one shared policy, on one machine or a Ray cluster (needs the rllib extra)", formatter_class=fmt)

@@ -1,4 +1,4 @@
-"""Episode metrics per follower and for the fleet, recorded from the ParallelEnv's infos.
+r"""Episode metrics per follower and for the fleet, recorded from the ParallelEnv's infos.
 
 Use::
 

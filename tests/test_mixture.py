@@ -25,3 +25,9 @@ def test_a_recorded_mixture_label_parses_back_to_the_same_parts():
     assert [(p.label, p.kwargs) for p in again] == [(p.label, p.kwargs) for p in parts]
     old = mixture.parse("paper,random N=2,random:3")  # the comma form still reads
     assert [p.label for p in old] == ["paper", "random N=2", "random:3"]
+
+
+def test_one_cell_whose_label_holds_a_comma_is_one_part():
+    (part,) = mixture.parse("lane boxes, no narrow")
+    cell = next(c for c in SUITES["stress"][0] if c.label == "lane boxes, no narrow")
+    assert part.label == cell.label and part.kwargs["scenario_options"] == cell.options

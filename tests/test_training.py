@@ -10,6 +10,7 @@ from stable_baselines3 import PPO  # noqa: E402
 
 import fleet_env  # noqa: E402
 from baselines import make_policy  # noqa: E402
+from fleet_env._validate import UsageError  # noqa: E402
 from fleet_env.metrics import EpisodeRecorder  # noqa: E402
 from training.bc import train_bc  # noqa: E402
 from training.common import POLICY_KWARGS, LearnedPolicy, make_vec_env, save_run  # noqa: E402
@@ -312,3 +313,10 @@ def test_batched_recording_equals_one_env_per_episode():
     np.testing.assert_array_equal(got["obs"], np.asarray(obs))
     np.testing.assert_array_equal(got["actions"], np.asarray(actions))
     assert got["episode"].tolist() == sorted(got["episode"].tolist()) and set(got["episode"]) == set(seeds)
+
+
+@pytest.mark.parametrize("net", [(), (0, 8), (8.5,), [True], "256"])
+def test_train_bc_rejects_a_bad_net_naming_it(tmp_path, net):
+    with pytest.raises(UsageError, match="net must be"):
+        train_bc("paper", 1, tmp_path / "out", net=net)
+    assert not (tmp_path / "out").exists()

@@ -32,6 +32,13 @@ from fleet_env._progress import Progress, run_tasks
 from fleet_env._validate import UsageError
 from training import mixture, run_folder
 from training.common import POLICY_KWARGS, LearnedPolicy, make_vec_env, save_run
+from training.model_files import MAX_LAYERS, MAX_WIDTH
+
+#: The policy network's hidden layer widths (``--net``): wider than PPO's 128 x 128, because BC's
+#: tracking error on held-out layouts fell with width at the same data (random N=4, 20 expert episodes,
+#: 8 held-out: 1.53x the expert at 128 x 128 and 20 epochs, 1.30x at 256 x 256 and 40 epochs, 1.24x at
+#: 512 x 512; docs/training.md).
+NET = (256, 256)
 
 
 def deterministic(env) -> bool:
@@ -142,7 +149,7 @@ def _fit(model, obs_norm: np.ndarray, actions: np.ndarray, epochs: int, batch: i
 
 
 def _train(parts, scenario, episodes, epochs, dagger, dagger_episodes, seed, batch_size, learning_rate, workers, progress, dataset,
-           scratch: Path, env_kwargs: dict):
+           scratch: Path, env_kwargs: dict, net: list[int]):
     """The rounds of :func:`train_bc`: (data, the floored VecNormalize, the model, each round's losses)."""
     from stable_baselines3 import PPO
 
@@ -159,7 +166,8 @@ def _train(parts, scenario, episodes, epochs, dagger, dagger_episodes, seed, bat
     vec.obs_rms.var = data["obs"].var(axis=0).astype(np.float64)
     vec.obs_rms.count = len(data["obs"])
     vec.training = False
-    model = PPO("MlpPolicy", vec, seed=seed, policy_kwargs=POLICY_KWARGS, device="cpu", verbose=0)
+    arch = {"pi": list(net), "vf": list(POLICY_KWARGS["net_arch"]["vf"])}  # (the value head: unused by BC, PPO's for --init-from)
+    model = PPO("MlpPolicy", vec, seed=seed, policy_kwargs={"net_arch": arch}, device="cpu", verbose=0)
 
     def fit(r):
         x = vec._normalize_obs(data["obs"], vec.obs_rms).astype(np.float32)
@@ -190,6 +198,7 @@ def train_bc(
     progress: bool = True,
     dataset: str | None = None,
     overwrite: bool = False,
+    net: tuple[int, ...] = NET,
     **env_kwargs,
 ) -> dict:
     """BC (+ ``dagger`` DAgger rounds) on ``scenario`` (one name or a mixture, :mod:`training.mixture`);
@@ -206,6 +215,9 @@ def train_bc(
         for name, value in (("episodes", episodes), ("epochs", epochs), ("batch_size", batch_size), ("workers", workers)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if (not isinstance(net, (list, tuple)) or not 1 <= len(net) <= MAX_LAYERS
+                or any(isinstance(w, bool) or not isinstance(w, int) or not 1 <= w <= MAX_WIDTH for w in net)):
+            raise ValueError(f"net must be 1 to {MAX_LAYERS} layer widths, each an integer in [1, {MAX_WIDTH}], got {net!r}")
         if isinstance(dagger, bool) or not isinstance(dagger, int) or dagger < 0 or (dagger and dagger_episodes < 1):
             raise ValueError(f"dagger must be an integer >= 0 and dagger_episodes >= 1, got {dagger!r}, {dagger_episodes!r}")
         parts = mixture.parse(scenario, **env_kwargs)
@@ -218,14 +230,14 @@ def train_bc(
     try:
         with run_folder.RaiseOnTerm():
             data, vec, model, rounds = _train(parts, scenario, episodes, epochs, dagger, dagger_episodes, seed, batch_size, learning_rate,
-                                              workers, progress, dataset, scratch, env_kwargs)
+                                              workers, progress, dataset, scratch, env_kwargs, list(net))
     except KeyboardInterrupt:
         raise run_folder.Interrupted(f"interrupted before the end: nothing was written into {out}") from None
     finally:
         with signals_deferred():  # (a second Ctrl-C does not leave the folder half removed)
             shutil.rmtree(scratch, ignore_errors=True)  # our own temporary folder
     config = {"algo": "bc", "scenario": mixture.label(parts), "dataset": dataset, "episodes": episodes, "epochs": epochs, "dagger": dagger,
-              "dagger_episodes": dagger_episodes, "seed": seed, "samples": int(len(data["obs"])),
+              "dagger_episodes": dagger_episodes, "net": list(net), "seed": seed, "samples": int(len(data["obs"])),
               "loss_first": rounds[0][0], "loss_last": rounds[-1][-1], "losses": rounds,
               "env_kwargs": env_kwargs, "seconds": time.perf_counter() - t0}
     out.mkdir(parents=True, exist_ok=True)

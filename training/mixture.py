@@ -121,7 +121,9 @@ def parse(mixture, **common) -> list[Part]:
         labels = [c.label for c in cells]
         parts = [Part(lab, it) for lab, it in zip(labels, items)]
     else:
-        if isinstance(mixture, str):  # (a recorded label joins its parts with ";": a cell label may hold a comma)
+        if isinstance(mixture, str) and mixture.strip() in _suite_labels():  # one cell, whose label may hold a comma
+            items = [mixture.strip()]
+        elif isinstance(mixture, str):  # (a recorded label joins its parts with ";": a cell label may hold a comma)
             items = mixture.split(";") if ";" in mixture else mixture.split(",")
         elif isinstance(mixture, (list, tuple)):
             items = list(mixture)
