@@ -75,13 +75,17 @@ class ActionMap:
     def actions(self, v, gamma, v_prev, gamma_prev) -> np.ndarray:
         """The actions (..., 2) float32 that command (v, gamma) from (``v_prev``, ``gamma_prev``), the
         inverse of :meth:`commands`, clipped to the box: in "rate" mode a command beyond the window gives
-        the window's edge, which is what the actuator limits would have applied."""
+        the window's edge, which is what the actuator limits would have applied. A speed below 0 (a
+        controller that wants to stop harder than a forward-only car can) is not raised to 0 first: its
+        action is the rate toward it, which the floor at 0 turns into the same stop, so an expert's label
+        at rest says how hard it brakes (a learner regressing on labels of exactly 0 there creeps
+        forward on a small bias)."""
         v, gamma = np.asarray(v, dtype=float), np.asarray(gamma, dtype=float)
         p = self.params
         if self.mode == "absolute":
             a0, a1 = 2.0 * v / p.v_max - 1.0, gamma / p.gamma_max
         else:
-            v = np.minimum(np.maximum(v, 0.0), p.v_max)
+            v = np.minimum(v, p.v_max)  # (not raised to 0: see the docstring)
             gamma = np.minimum(np.maximum(gamma, -p.gamma_max), p.gamma_max)
             a0, a1 = (v - np.asarray(v_prev, dtype=float)) / self.dv, (gamma - np.asarray(gamma_prev, dtype=float)) / self.dgamma
         out = np.stack(np.broadcast_arrays(a0, a1), axis=-1).astype(np.float32)

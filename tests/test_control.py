@@ -297,3 +297,13 @@ def test_path_offset_is_where_the_path_passes_across_the_centre_to_its_end():
 def test_path_direction_needs_a_path_of_two_points():
     with pytest.raises(ValueError, match="at least 2 points"):
         lc.path_direction(np.array([[0.0, 0.0, 2.0, 1.0, 0.0]]), np.array([[[1.0, 1.0]]]))
+
+
+def test_the_law_asks_a_car_past_its_resting_target_to_back_up_and_below_zero_keeps_it():
+    # a target at rest 1 m behind, same heading: e_x = -1, e_y = 0, e_theta = 0, so SPEC 5's
+    # v = v_T cos(e_theta) + K_x (K_d e_x + ...) = -K_x K_d; a forward-only car stops (v = 0)
+    err = errors_from_frame(np.array([-1.0]), np.array([0.0]), np.array([0.0]))
+    v, _ = lyapunov_control(err, [0.0], [0.0], G, P)
+    v_kept, _ = lyapunov_control(err, [0.0], [0.0], G, P, below_zero=True)
+    assert v[0] == 0.0
+    assert v_kept[0] == pytest.approx(-G.K_x * G.K_d)

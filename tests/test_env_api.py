@@ -576,3 +576,12 @@ def _state_after_reset():
     env = fleet_env.parallel_env("paper")
     env.reset(seed=0)
     return env.state()
+
+
+def test_the_inverse_of_a_speed_below_zero_is_a_braking_action_with_the_same_command():
+    env = fleet_env.parallel_env("paper")
+    amap, dv = env.action_map, env.action_map.dv
+    a = amap.actions(np.array([-0.1, -1.0, 0.0]), np.zeros(3), np.array([0.0, 0.2, 0.2]), np.zeros(3))
+    np.testing.assert_allclose(a[:, 0], [-0.1 / dv, -1.0, -0.2 / dv], rtol=1e-6)  # the rate toward it, within the box
+    v, _ = amap.commands(a, np.array([0.0, 0.2, 0.2]), np.zeros(3))
+    np.testing.assert_allclose(v, [0.0, 0.0, 0.0], atol=1e-12)  # the floor at 0: each one the stop that v = 0 gives

@@ -131,7 +131,7 @@ class ExpertPolicy:
         sp, st = f["speed"], f["steering"]
         ex, ey, eth, v_t, w_t = self.estimator.estimate(flat_rows, f["e_x"], f["e_y"], np.arctan2(f["sin_e_theta"], f["cos_e_theta"]),
                                                         f["target_speed"], f["target_yaw_rate"], f["broadcast_age"], sp, st)
-        v, gamma = lyapunov_control(errors_from_frame(ex, ey, eth), v_t, w_t, self.gains, self.params)
+        v, gamma = lyapunov_control(errors_from_frame(ex, ey, eth), v_t, w_t, self.gains, self.params, below_zero=True)
         margin = self.params.enclosing_radius + self.lc.margin
         flat = obs.reshape(k * n, -1)
         paths = flat[:, self.layout["target_path"]].astype(float).reshape(k * n, -1, 2)

@@ -127,10 +127,13 @@ def curvature_command(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
     return c_c, v_b
 
 
-def lyapunov_control(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains, params: VehicleParams):
-    """Commands ``(v, gamma)`` of the law, clipped to v in [0, v_max], |gamma| <= gamma_max."""
+def lyapunov_control(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains, params: VehicleParams, below_zero: bool = False):
+    """Commands ``(v, gamma)`` of the law, clipped to v in [0, v_max], |gamma| <= gamma_max; with
+    ``below_zero`` a speed below 0 (the law asking a forward-only car to back up: it stops) is kept, for
+    :meth:`fleet_env.actions.ActionMap.actions` to turn into a braking label."""
     c_c, v_b, v = _law_arrays(err, v_T, omega_T, gains)
-    return clip_commands(v, np.arctan(params.wheelbase * c_c), params)
+    v_c, gamma = clip_commands(v, np.arctan(params.wheelbase * c_c), params)
+    return (np.minimum(v, params.v_max) if below_zero else v_c), gamma
 
 
 def _law_arrays(err: TrackingErrors, v_T, omega_T, gains: LyapunovGains):
