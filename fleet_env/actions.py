@@ -14,7 +14,8 @@
   about +/-0.24 x +/-0.19 of the box around the current command have an effect of their own.
 
 Either way the world applies the actuator limits after the mapping (a no-op for a rate action).
-:meth:`ActionMap.actions` is the inverse (clipped to the box), for controllers that compute (v, gamma).
+:meth:`ActionMap.actions` is the inverse (clipped to the box), for controllers that compute (v, gamma); a
+speed below 0 there is the rate toward it, which the floor at 0 turns into a stop.
 ``docs/design_choices.md`` has the measured comparison behind the default.
 """
 
