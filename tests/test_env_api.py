@@ -584,4 +584,4 @@ def test_the_inverse_of_a_speed_below_zero_is_a_braking_action_with_the_same_com
     a = amap.actions(np.array([-0.1, -1.0, 0.0]), np.zeros(3), np.array([0.0, 0.2, 0.2]), np.zeros(3))
     np.testing.assert_allclose(a[:, 0], [-0.1 / dv, -1.0, -0.2 / dv], rtol=1e-6)  # the rate toward it, within the box
     v, _ = amap.commands(a, np.array([0.0, 0.2, 0.2]), np.zeros(3))
-    np.testing.assert_allclose(v, [0.0, 0.0, 0.0], atol=1e-12)  # the floor at 0: each one the stop that v = 0 gives
+    np.testing.assert_allclose(v, [0.0, 0.0, 0.0], atol=1e-7)  # the floor at 0: the stop (to float32 rounding of a = -v_prev / dv)

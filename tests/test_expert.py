@@ -167,3 +167,19 @@ def test_resetting_copies_that_do_not_exist_names_them():
     obs, infos = venv.reset(seed=0)
     expert.reset(copies=[1])  # a valid subset still resets (and the policy still acts)
     assert expert.act(obs, infos).shape == (2, 2, 2)
+
+
+def test_the_expert_past_its_resting_target_labels_braking_not_zero():
+    """At rest with its target at rest 1 m behind, the law asks for a speed below 0: the expert's action
+    is the rate toward it (a braking label), and its command is the stop that a = 0 gives."""
+    env = fleet_env.parallel_env("paper")
+    obs, infos = env.reset(seed=0)
+    lay = env.observation_layout
+    o = obs["follower_0"].copy()
+    for name, value in (("e_x", -1.0), ("e_y", 0.0), ("sin_e_theta", 0.0), ("cos_e_theta", 1.0), ("target_speed", 0.0),
+                        ("target_yaw_rate", 0.0), ("speed", 0.0), ("steering", 0.0)):
+        o[lay[name]] = value
+    a = ExpertPolicy(env).act({**obs, "follower_0": o}, infos)["follower_0"]
+    assert a[0] < -0.5  # -K_x K_d = -0.5 m/s over the 0.3 m/s window, clipped to -1
+    v, _ = env.action_map.commands(a, 0.0, 0.0)
+    assert v == 0.0

@@ -37,7 +37,7 @@ from training.model_files import MAX_LAYERS, MAX_WIDTH
 #: The policy network's hidden layer widths (``--net``): wider than PPO's 128 x 128, because BC's
 #: tracking error on held-out layouts fell with width at the same data (random N=4, 20 expert episodes,
 #: 8 held-out: 1.53x the expert at 128 x 128 and 20 epochs, 1.30x at 256 x 256 and 40 epochs, 1.24x at
-#: 512 x 512; docs/training.md).
+#: 512 x 512 and 40 epochs: width and epochs changed together; docs/training.md).
 NET = (256, 256)
 
 
