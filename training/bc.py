@@ -32,7 +32,7 @@ from fleet_env._progress import Progress, run_tasks
 from fleet_env._validate import UsageError
 from training import mixture, run_folder
 from training.common import POLICY_KWARGS, LearnedPolicy, make_vec_env, save_run
-from training.model_files import MAX_LAYERS, MAX_WIDTH
+from training.model_files import MAX_LAYERS, MAX_WIDTH, widths_ok
 
 #: The policy network's hidden layer widths (``--net``): wider than PPO's 128 x 128, because BC's
 #: tracking error on held-out layouts fell with width at the same data (random N=4, 20 expert episodes,
@@ -215,8 +215,7 @@ def train_bc(
         for name, value in (("episodes", episodes), ("epochs", epochs), ("batch_size", batch_size), ("workers", workers)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if (not isinstance(net, (list, tuple)) or not 1 <= len(net) <= MAX_LAYERS
-                or any(isinstance(w, bool) or not isinstance(w, int) or not 1 <= w <= MAX_WIDTH for w in net)):
+        if not widths_ok(net) or not net:
             raise ValueError(f"net must be 1 to {MAX_LAYERS} layer widths, each an integer in [1, {MAX_WIDTH}], got {net!r}")
         if isinstance(dagger, bool) or not isinstance(dagger, int) or dagger < 0 or (dagger and dagger_episodes < 1):
             raise ValueError(f"dagger must be an integer >= 0 and dagger_episodes >= 1, got {dagger!r}, {dagger_episodes!r}")

@@ -199,6 +199,13 @@ def load_model(path: str | Path) -> SavedModel:
 MAX_LAYERS, MAX_WIDTH = 8, 4096
 
 
+def widths_ok(widths) -> bool:
+    """Whether ``widths`` is a list (or tuple) of at most :data:`MAX_LAYERS` hidden layer widths, each an
+    integer in [1, :data:`MAX_WIDTH`] (the one rule for a model.json's net_arch and ``train bc --net``)."""
+    return isinstance(widths, (list, tuple)) and len(widths) <= MAX_LAYERS and all(
+        isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= MAX_WIDTH for w in widths)
+
+
 def _check_meta(meta_file: Path, env: dict, arch: dict, action: dict, norm: dict | None) -> None:
     """model.json's parts agree with each other and describe what the loader builds, or ModelFileError."""
     def bad(what: str):
@@ -223,8 +230,7 @@ def _check_meta(meta_file: Path, env: dict, arch: dict, action: dict, norm: dict
         raise bad(f"unknown activation {arch.get('activation')!r}")
     net = arch.get("net_arch")
     layers = [net] if isinstance(net, list) else list(net.values()) if isinstance(net, dict) and set(net) <= {"pi", "vf"} else None
-    if layers is None or not all(isinstance(l, list) and len(l) <= MAX_LAYERS and all(
-            isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= MAX_WIDTH for w in l) for l in layers):
+    if layers is None or not all(isinstance(l, list) and widths_ok(l) for l in layers):
         raise bad(f"net_arch must be a list (or pi/vf lists) of at most {MAX_LAYERS} layer widths in [1, {MAX_WIDTH}], got {net!r}")
     if action.get("shape") != [2] or len(action.get("low", ())) != 2 or len(action.get("high", ())) != 2:
         raise bad("the action must be 2 numbers (the env's (speed, steering) action)")
