@@ -183,3 +183,28 @@ def test_the_expert_past_its_resting_target_labels_braking_not_zero():
     assert a[0] < -0.5  # -K_x K_d = -0.5 m/s over the 0.3 m/s window, clipped to -1
     v, _ = env.action_map.commands(a, 0.0, 0.0)
     assert v == 0.0
+
+
+def test_without_its_noise_filter_the_expert_acts_on_the_observation_as_received():
+    """Under localisation noise, ``noise_filter=False`` gives, at every step, the action of the law on
+    that step's observation alone: the same as the ideal link's expert (no estimator memory) acting on it,
+    while the filtering expert's actions differ (its estimate carries the earlier steps' noise)."""
+    env = fleet_env.parallel_env("paper", conditions={"localisation_position_std": 0.1}, max_steps=120)
+    ideal = fleet_env.parallel_env("paper", max_steps=120)
+    obs, infos = env.reset(seed=4)
+    ideal.reset(seed=4)
+    raw, filtered, memoryless = ExpertPolicy(env, noise_filter=False), ExpertPolicy(env), ExpertPolicy(ideal)
+    gaps = []
+    while env.agents:
+        a = raw.act(obs, infos)
+        for agent in env.agents:
+            np.testing.assert_allclose(a[agent], memoryless.act({agent: obs[agent]}, {agent: infos[agent]})[agent], atol=1e-12)
+        gaps.append(max(np.abs(filtered.act(obs, infos)[x] - a[x]).max() for x in env.agents))
+        obs, _, _, _, infos = env.step(a)
+    assert max(gaps) > 0.05  # the filter does change the actions under this noise
+
+
+def test_the_noise_filter_option_is_checked():
+    env = fleet_env.parallel_env("paper")
+    with pytest.raises(ValueError, match="noise_filter must be True or False, got 'no'"):
+        ExpertPolicy(env, noise_filter="no")

@@ -10,7 +10,8 @@ Everything is computed in each follower's own frame from its observation:
 
 * target reaching from (e_x, e_y, e_theta, v_T, omega_T), predicted over the broadcast's age and filtered
   against the link's noise (:class:`fleet_env.control.estimator.TargetEstimator`; on the ideal link the
-  observation itself);
+  observation itself; ``noise_filter=False`` keeps the prediction and drops the filter, so that the action
+  carries no noise of earlier steps: BC's labels, ``training.bc.NOISE_FILTER``);
 * anticipatory avoidance: an obstacle counts once it cuts the polyline follower -> target -> the target's
   previewed path (the observation's ``target_path``), with the selector's release hysteresis
   (:class:`fleet_env.control.limit_cycle.AvoidanceSelector`);
@@ -26,6 +27,7 @@ Everything is computed in each follower's own frame from its observation:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -48,14 +50,23 @@ YIELD_CONE, YIELD_HORIZON, YIELD_SAFE, YIELD_STOP, YIELD_SLOW = math.radians(75.
 #: (:func:`open_side`), not by the paper's rule: a box 5-10 m ahead between the beams at +-22.5 deg is hit
 #: by the one beam ahead only, which places it to within 1-2 m across, so the rule's side is a coin toss
 SIDE_BAND = 1.0
+#: the ``ConditionsConfig`` noise levels the estimator filters (``noise_filter=False`` sets them to 0 for it)
+NOISE_FIELDS = ("broadcast_position_std", "broadcast_heading_std", "broadcast_speed_std", "localisation_position_std",
+                "localisation_heading_std")
 
 
 class ExpertPolicy:
     """Expert followers for a fleet_env env (or a wrapper of one): the single env, or a vector env."""
 
-    def __init__(self, env, perception: str = "oracle"):
+    def __init__(self, env, perception: str = "oracle", noise_filter: bool = True):
+        """``noise_filter=False``: the target estimate is the prediction over the broadcast's age alone,
+        with the Kalman gains of a noise-free link (:class:`TargetEstimator`): the action then follows the
+        observation it acts on, not the filter's memory of earlier steps' noise (``training.bc``'s labels)."""
         if perception not in ("oracle", "lidar"):
             raise ValueError(f"perception must be 'oracle' or 'lidar', got {perception!r}")
+        if not isinstance(noise_filter, bool):
+            raise ValueError(f"noise_filter must be True or False, got {noise_filter!r}")
+        self.noise_filter = noise_filter
         self.env = unwrap(env)
         self.perception = perception
         self.layout = self.env.observation_layout
@@ -80,7 +91,7 @@ class ExpertPolicy:
         keys = [(c, i) for c in (range(self.n_copies) if copies is None else copies) for i in range(n)]
         if copies is None:
             self.selector = AvoidanceSelector(self.lc, self.n_copies * n)  # row c * N + i: copy c's follower i
-            self.estimator = TargetEstimator(self.n_copies * n, self.env.config.conditions, self.env.dt, self.params.wheelbase, self.params.r_c_min)
+            self.estimator = TargetEstimator(self.n_copies * n, self._link(), self.env.dt, self.params.wheelbase, self.params.r_c_min)
             self._tracks, self._next_id = {}, {}
             self._memory = ScanMemory(self.bearings, self.lidar_cfg.max_range, self.env.dt, self.params)
         else:
@@ -90,6 +101,14 @@ class ExpertPolicy:
             self._tracks[key] = []
             self._memory.forget(key)
             self._next_id[key] = 0
+
+    def _link(self):
+        """The link specification the estimator is tuned to: the env's conditions, without their noise when
+        ``noise_filter`` is off (latency and packet loss kept: the prediction over the broadcast's age)."""
+        cond = self.env.config.conditions
+        if self.noise_filter:
+            return cond
+        return dataclasses.replace(cond, **{name: 0.0 for name in NOISE_FIELDS})
 
     def _split(self, obs: np.ndarray):
         L = self.layout
