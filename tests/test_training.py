@@ -55,7 +55,7 @@ def test_bc_action_error_on_unseen_expert_data_is_small(bc_run):
     from training.bc import _episodes
 
     out, _ = bc_run
-    held_out = _episodes((0, {"scenario": "random", "scenario_options": {"n_followers": 2}}, [777], None, 0))
+    held_out = _episodes((0, {"scenario": "random", "scenario_options": {"n_followers": 2}}, [777], None, 0, False))
     policy = LearnedPolicy(None, out)
     pred = policy.act(held_out["obs"][None])[0]
     env = fleet_env.parallel_env("random", scenario_options={"n_followers": 2})
@@ -292,18 +292,20 @@ def test_a_real_run_keeps_its_best_checkpoint_and_a_second_run_keeps_the_first_o
     assert all(p.read_bytes() == raw for p, raw in first.items())
 
 
-def test_batched_recording_equals_one_env_per_episode():
-    """Demonstrations recorded in a vector env are the samples one env per episode gives, in that order."""
+@pytest.mark.parametrize("conditions", [{}, {"localisation_position_std": 0.1}])
+def test_batched_recording_equals_one_env_per_episode(conditions):
+    """Demonstrations recorded in a vector env are the samples one env per episode gives, in that order,
+    labelled by the expert without its noise filter (training.bc.NOISE_FILTER)."""
     from baselines.expert import ExpertPolicy
-    from training.bc import _episodes
+    from training.bc import NOISE_FILTER, _episodes
 
-    kwargs = {"scenario": "random", "scenario_options": {"n_followers": 2}, "max_steps": 40}
+    kwargs = {"scenario": "random", "scenario_options": {"n_followers": 2}, "max_steps": 40, "conditions": conditions}
     seeds = [11, 12, 13]
-    got = _episodes((0, kwargs, seeds, None, 0))
+    got = _episodes((0, kwargs, seeds, None, 0, NOISE_FILTER))
     obs, actions = [], []
     for s in seeds:
         env = fleet_env.parallel_env(**kwargs)
-        expert = ExpertPolicy(env, "oracle")
+        expert = ExpertPolicy(env, "oracle", noise_filter=False)
         o, i = env.reset(seed=s)
         while env.agents:
             label = expert.act(o, i)
@@ -319,4 +321,10 @@ def test_batched_recording_equals_one_env_per_episode():
 def test_train_bc_rejects_a_bad_net_naming_it(tmp_path, net):
     with pytest.raises(UsageError, match="net must be"):
         train_bc("paper", 1, tmp_path / "out", net=net)
+    assert not (tmp_path / "out").exists()
+
+
+def test_train_bc_rejects_a_bad_noise_filter_naming_it(tmp_path):
+    with pytest.raises(UsageError, match="noise_filter must be True or False, got 0"):
+        train_bc("paper", 1, tmp_path / "out", noise_filter=0)
     assert not (tmp_path / "out").exists()

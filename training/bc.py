@@ -1,12 +1,12 @@
 """Behaviour cloning from the expert, with DAgger rounds, on one scenario or a mixture (``fleet-env train bc``).
 
-Demonstrations: the oracle expert drives ``episodes`` episodes of every seeded part of the mixture (on
-training seeds, :func:`training.mixture.episode_seed`); a fixed layout without noise (``paper``,
-``corridor``, ``slalom``, ``curves`` under the ideal conditions) gives the same episode for every seed, so
-it is recorded once per round. Every follower's (observation, expert action) pair is a sample. Saved as
-``demos.npz`` (arrays ``obs`` (M, D) float32, ``actions`` (M, 2) float32, ``episode`` (M,) the seed,
-``agent`` (M,) the follower index, ``part`` (M,) the mixture part, ``round`` (M,) 0 for the expert's
-episodes, r for DAgger round r).
+Demonstrations: the oracle expert (without its noise filter: :data:`NOISE_FILTER`) drives ``episodes``
+episodes of every seeded part of the mixture (on training seeds, :func:`training.mixture.episode_seed`);
+a fixed layout without noise (``paper``, ``corridor``, ``slalom``, ``curves`` under the ideal conditions)
+gives the same episode for every seed, so it is recorded once per round. Every follower's (observation,
+expert action) pair is a sample. Saved as ``demos.npz`` (arrays ``obs`` (M, D) float32, ``actions``
+(M, 2) float32, ``episode`` (M,) the seed, ``agent`` (M,) the follower index, ``part`` (M,) the mixture
+part, ``round`` (M,) 0 for the expert's episodes, r for DAgger round r).
 
 The network is SB3's PPO ``MlpPolicy`` (same as ``training.ppo``), trained by regression of its mean action
 on the expert's, on observations scaled with the statistics of the expert's own demonstrations (round 0;
@@ -41,6 +41,16 @@ from training.model_files import MAX_LAYERS, MAX_WIDTH, widths_ok
 NET = (256, 256)
 
 
+#: Whether the labelling expert filters the link's and localisation's noise (``ExpertPolicy(noise_filter=...)``).
+#: Off: the label is the expert's law on the observation as received (its prediction over the broadcast's
+#: age kept), which the network sees. The filter's estimate carries the noise of earlier steps, which a
+#: network of one observation cannot know: on random N=1 under the four conditions
+#: (``benchmarks/bc_labels.py``: 8 expert episodes + 2 DAgger rounds of 4 per condition, 12 evaluation-seed
+#: episodes each), BC on the filtered labels was 1.30x / 1.07x / 1.33x / 0.87x the (filtering) expert on the
+#: ideal link / latency / packet loss / localisation noise, on these labels 0.98x / 0.98x / 1.04x / 1.04x.
+NOISE_FILTER = False
+
+
 def deterministic(env) -> bool:
     """Whether every reset of ``env`` gives the same episode under a deterministic policy: a fixed layout,
     the ideal link and localisation, and a noise-free lidar."""
@@ -55,11 +65,12 @@ CHUNK = 256
 
 def _episodes(task) -> dict:
     """Labelled episodes of one part, all at once in a vector env: (part index, env kwargs, seeds, driver
-    run folder or None, round). Samples come out in the order of the seeds, then steps, then followers."""
+    run folder or None, round, the expert's ``noise_filter``). Samples come out in the order of the seeds,
+    then steps, then followers."""
     import fleet_env
     from fleet_env.control.expert import ExpertPolicy
 
-    part, kwargs, seeds, driver_path, rnd = task
+    part, kwargs, seeds, driver_path, rnd, noise_filter = task
     driver = None
     if driver_path is not None:
         import torch
@@ -67,7 +78,7 @@ def _episodes(task) -> dict:
         torch.set_num_threads(1)
         driver = LearnedPolicy(None, driver_path)
     venv = fleet_env.vector_env(len(seeds), autoreset=False, **kwargs)  # (an ended copy is not reset: no layout built for nothing)
-    expert = ExpertPolicy(venv, "oracle")
+    expert = ExpertPolicy(venv, "oracle", noise_filter=noise_filter)
     obs, infos = venv.reset(seed=list(seeds))
     live = np.ones(len(seeds), dtype=bool)  # still in its (recorded) episode
     rows, t = [], 0
@@ -104,7 +115,7 @@ def plan(parts: list, episodes: int, seed: int, first_episode: int = 0) -> list[
 
 
 def record(parts: list, episodes: int, seed: int = 0, driver: str | Path | None = None, rnd: int = 0,
-           first_episode: int = 0, workers: int = 1, progress: bool = True) -> dict:
+           first_episode: int = 0, workers: int = 1, progress: bool = True, noise_filter: bool = NOISE_FILTER) -> dict:
     """Expert-labelled samples of the planned episodes, up to :data:`CHUNK` of a part at a time in one
     vector env (fewer where that leaves a worker idle); ``driver`` (a saved run folder) acts instead of the
     expert when given (DAgger round ``rnd``)."""
@@ -115,7 +126,7 @@ def record(parts: list, episodes: int, seed: int = 0, driver: str | Path | None 
         size = max(1, min(CHUNK, -(-len(mine) // max(1, workers))))
         for k in range(0, len(mine), size):
             chunk = mine[k : k + size]
-            tasks.append((p, chunk[0][1], [t[2] for t in chunk], None if driver is None else str(driver), rnd))
+            tasks.append((p, chunk[0][1], [t[2] for t in chunk], None if driver is None else str(driver), rnd, noise_filter))
     out = run_tasks(_episodes, tasks, workers, "expert episodes" if driver is None else f"DAgger round {rnd}", progress)
     return {k: np.concatenate([o[k] for o in out]) for k in out[0]}
 
@@ -149,7 +160,7 @@ def _fit(model, obs_norm: np.ndarray, actions: np.ndarray, epochs: int, batch: i
 
 
 def _train(parts, scenario, episodes, epochs, dagger, dagger_episodes, seed, batch_size, learning_rate, workers, progress, dataset,
-           scratch: Path, env_kwargs: dict, net: list[int]):
+           scratch: Path, env_kwargs: dict, net: list[int], noise_filter: bool):
     """The rounds of :func:`train_bc`: (data, the floored VecNormalize, the model, each round's losses)."""
     from stable_baselines3 import PPO
 
@@ -158,7 +169,7 @@ def _train(parts, scenario, episodes, epochs, dagger, dagger_episodes, seed, bat
 
         data = load_minari(dataset)
     else:
-        data = record(parts, episodes, seed, workers=workers, progress=progress)
+        data = record(parts, episodes, seed, workers=workers, progress=progress, noise_filter=noise_filter)
     vec = make_vec_env(scenario, len(parts), **env_kwargs)  # for the spaces and the scaling statistics
     if data["obs"].shape[1:] != vec.observation_space.shape:
         raise UsageError(f"the dataset's observations have shape {data['obs'].shape[1:]}, the scenario's {vec.observation_space.shape}")
@@ -177,7 +188,7 @@ def _train(parts, scenario, episodes, epochs, dagger, dagger_episodes, seed, bat
     for r in range(1, dagger + 1):
         driver = scratch / f"round-{r}"  # the learner of the round before drives (a temporary folder)
         save_run(model, vec, driver, {"algo": "bc"})
-        more = record(parts, dagger_episodes, seed, driver, r, episodes + (r - 1) * dagger_episodes, workers, progress)
+        more = record(parts, dagger_episodes, seed, driver, r, episodes + (r - 1) * dagger_episodes, workers, progress, noise_filter)
         data = {k: np.concatenate([data[k], more[k]]) for k in data}
         rounds.append(fit(r))
     return data, vec, model, rounds
@@ -199,6 +210,7 @@ def train_bc(
     dataset: str | None = None,
     overwrite: bool = False,
     net: tuple[int, ...] = NET,
+    noise_filter: bool = NOISE_FILTER,
     **env_kwargs,
 ) -> dict:
     """BC (+ ``dagger`` DAgger rounds) on ``scenario`` (one name or a mixture, :mod:`training.mixture`);
@@ -215,6 +227,8 @@ def train_bc(
         for name, value in (("episodes", episodes), ("epochs", epochs), ("batch_size", batch_size), ("workers", workers)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not isinstance(noise_filter, bool):
+            raise ValueError(f"noise_filter must be True or False, got {noise_filter!r}")
         if not widths_ok(net) or not net:
             raise ValueError(f"net must be 1 to {MAX_LAYERS} layer widths, each an integer in [1, {MAX_WIDTH}], got {net!r}")
         if isinstance(dagger, bool) or not isinstance(dagger, int) or dagger < 0 or (dagger and dagger_episodes < 1):
@@ -229,14 +243,14 @@ def train_bc(
     try:
         with run_folder.RaiseOnTerm():
             data, vec, model, rounds = _train(parts, scenario, episodes, epochs, dagger, dagger_episodes, seed, batch_size, learning_rate,
-                                              workers, progress, dataset, scratch, env_kwargs, list(net))
+                                              workers, progress, dataset, scratch, env_kwargs, list(net), noise_filter)
     except KeyboardInterrupt:
         raise run_folder.Interrupted(f"interrupted before the end: nothing was written into {out}") from None
     finally:
         with signals_deferred():  # (a second Ctrl-C does not leave the folder half removed)
             shutil.rmtree(scratch, ignore_errors=True)  # our own temporary folder
     config = {"algo": "bc", "scenario": mixture.label(parts), "dataset": dataset, "episodes": episodes, "epochs": epochs, "dagger": dagger,
-              "dagger_episodes": dagger_episodes, "net": list(net), "seed": seed, "samples": int(len(data["obs"])),
+              "dagger_episodes": dagger_episodes, "net": list(net), "noise_filter": noise_filter, "seed": seed, "samples": int(len(data["obs"])),
               "loss_first": rounds[0][0], "loss_last": rounds[-1][-1], "losses": rounds,
               "env_kwargs": env_kwargs, "seconds": time.perf_counter() - t0}
     out.mkdir(parents=True, exist_ok=True)
