@@ -31,3 +31,20 @@ def test_one_cell_whose_label_holds_a_comma_is_one_part():
     (part,) = mixture.parse("lane boxes, no narrow")
     cell = next(c for c in SUITES["stress"][0] if c.label == "lane boxes, no narrow")
     assert part.label == cell.label and part.kwargs["scenario_options"] == cell.options
+
+
+def test_a_suite_named_among_other_parts_stands_for_its_parts_and_a_repeated_part_plays_its_own_seeds():
+    from training.bc import plan
+
+    parts = mixture.parse("all; lane boxes, no narrow; random:2")
+    base = mixture.parse("all")
+    assert [(p.label, p.kwargs) for p in parts[:45]] == [(p.label, p.kwargs) for p in base]
+    assert parts[45].label == "lane boxes, no narrow" and parts[45].kwargs == next(p for p in base if p.label == parts[45].label).kwargs
+    assert parts[46].label == "random:2" and len(parts) == 47
+    assert [p.label for p in mixture.parse(mixture.label(parts))] == [p.label for p in parts]
+    assert [p.label for p in mixture.parse("standard, random:3")] == [c.label for c in SUITES["standard"][0]] + ["random:3"]
+    seeds = {}
+    for p, _, seed in plan(parts, 2, 0):
+        seeds.setdefault(parts[p].label, []).append(seed)
+    twice = seeds["lane boxes, no narrow"]
+    assert len(twice) == 4 and len(set(twice)) == 4  # the cell's two parts, two episodes each, four layouts

@@ -10,7 +10,10 @@ or of a mixture of suites:
 * ``"all"``: everything the benchmark measures, each suite cell under each of its suite's conditions
   (``standard`` and ``counts`` x ideal, latency, packet loss, localisation noise; ``stress`` x ideal): 45
   parts labelled ``"cell | condition"`` (``"random N=2 | latency 0.3 s"``; the ideal ones by the cell's
-  label alone).
+  label alone);
+* a suite's or a named mixture's name as one part among others stands for its parts:
+  ``"all; lane boxes, no narrow"`` is the 45 parts and that cell once more (46 parts; a part named twice
+  plays its own training seeds each time, so it weighs twice).
 
 A model trained on a suite's scenarios has seen every kind of layout it measures: the ``random`` ones on
 other seeds, while the fixed layouts (``paper``, ``corridor``, ``slalom``, ``curves``) ignore the seed, so
@@ -79,6 +82,19 @@ def _mixture_parts(name: str) -> list[Part]:
     return list(parts.values())
 
 
+def _expand(item, common: dict) -> list[Part]:
+    """The parts one item of a mixture stands for: a named mixture's or a suite's (a suite cell's own
+    ``max_steps``, the tiny suite's, unless ``common`` gives one), else the one part it names."""
+    name = item.strip() if isinstance(item, str) else None
+    if name in MIXTURES:
+        return _mixture_parts(name)
+    if name in SUITES:
+        cells, _ = SUITES[name]
+        return [Part(c.label, {"scenario": c.scenario, "scenario_options": dict(c.options),
+                               **({"max_steps": c.max_steps} if c.max_steps and "max_steps" not in common else {})}) for c in cells]
+    return [_parse_item(item)]
+
+
 def _parse_item(item) -> Part:
     if not isinstance(item, (str, dict)):  # a built Scenario or a spec object with build(rng)
         name = getattr(getattr(item, "scenario", item), "name", type(item).__name__)
@@ -112,26 +128,17 @@ def parse(mixture, **common) -> list[Part]:
     ``reward``, ...) go to every part. Unknown scenarios and options fail here, naming the part."""
     from fleet_env.parallel import FleetParallelEnv
 
-    if isinstance(mixture, str) and mixture.strip() in MIXTURES:
-        parts = _mixture_parts(mixture.strip())
-    elif isinstance(mixture, str) and mixture.strip() in SUITES:
-        cells, _ = SUITES[mixture.strip()]
-        # a cell's own max_steps (the tiny suite's) unless the caller gives one
-        items = [{"scenario": c.scenario, "scenario_options": dict(c.options), **({"max_steps": c.max_steps} if c.max_steps and "max_steps" not in common else {})} for c in cells]
-        labels = [c.label for c in cells]
-        parts = [Part(lab, it) for lab, it in zip(labels, items)]
-    else:
-        if isinstance(mixture, str) and mixture.strip() in _suite_labels():  # one cell, whose label may hold a comma
-            items = [mixture.strip()]
-        elif isinstance(mixture, str):  # (a recorded label joins its parts with ";": a cell label may hold a comma)
-            items = mixture.split(";") if ";" in mixture else mixture.split(",")
-        elif isinstance(mixture, (list, tuple)):
-            items = list(mixture)
-        else:  # one dict, Scenario or spec
-            items = [mixture]
-        if not items:
-            raise ValueError("a mixture needs at least one scenario")
-        parts = [_parse_item(it) for it in items]
+    if isinstance(mixture, str) and (mixture.strip() in _suite_labels() or mixture.strip() in MIXTURES or mixture.strip() in SUITES):
+        items = [mixture.strip()]  # one name (a cell's label may hold a comma)
+    elif isinstance(mixture, str):  # (a recorded label joins its parts with ";": a cell label may hold a comma)
+        items = mixture.split(";") if ";" in mixture else mixture.split(",")
+    elif isinstance(mixture, (list, tuple)):
+        items = list(mixture)
+    else:  # one dict, Scenario or spec
+        items = [mixture]
+    if not items:
+        raise ValueError("a mixture needs at least one scenario")
+    parts = [part for it in items for part in _expand(it, common)]
     parts = [Part(p.label, {**common, **p.kwargs}) for p in parts]
     sizes = {}
     for p in parts:
