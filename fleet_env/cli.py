@@ -280,7 +280,8 @@ def _env_options(args) -> dict:
 def _train_options(parser, out: str) -> None:
     """The options every ``train`` algorithm has."""
     parser.add_argument("--scenario", default="standard", help="scenario or mixture: NAME, NAME:N (random with N followers), "
-                        "comma-separated parts (paper,random:2,random:4,random:6,corridor,slalom,curves) or a suite name (standard)")
+                        "comma- or semicolon-separated parts (paper,random:2,random:4,random:6,corridor,slalom,curves), a suite name "
+                        "(standard) or 'all'; a suite's name among other parts stands for its parts ('all; lane boxes, no narrow')")
     parser.add_argument("--threads", type=_positive(int), default=None, help="torch threads (default: torch's own choice)")
     parser.add_argument("--max-steps", type=_positive(int), default=None, help="cut every episode after this many steps (default: each scenario's horizon)")
     parser.add_argument("--action-mode", choices=["rate", "absolute"], default=None, help="the env's action mapping (fleet_env.actions; default rate)")

@@ -10,8 +10,8 @@ Everything is computed in each follower's own frame from its observation:
 
 * target reaching from (e_x, e_y, e_theta, v_T, omega_T), predicted over the broadcast's age and filtered
   against the link's noise (:class:`fleet_env.control.estimator.TargetEstimator`; on the ideal link the
-  observation itself; ``noise_filter=False`` keeps the prediction and drops the filter, so that the action
-  carries no noise of earlier steps: BC's labels, ``training.bc.NOISE_FILTER``);
+  observation itself; ``noise_filter=False`` keeps the prediction and drops the noise filter, whose estimate
+  carries the noise of earlier steps: BC's labels, ``training.bc.NOISE_FILTER``);
 * anticipatory avoidance: an obstacle counts once it cuts the polyline follower -> target -> the target's
   previewed path (the observation's ``target_path``), with the selector's release hysteresis
   (:class:`fleet_env.control.limit_cycle.AvoidanceSelector`);
@@ -60,8 +60,9 @@ class ExpertPolicy:
 
     def __init__(self, env, perception: str = "oracle", noise_filter: bool = True):
         """``noise_filter=False``: the target estimate is the prediction over the broadcast's age alone,
-        with the Kalman gains of a noise-free link (:class:`TargetEstimator`): the action then follows the
-        observation it acts on, not the filter's memory of earlier steps' noise (``training.bc``'s labels)."""
+        with the Kalman gains of a noise-free link (:class:`TargetEstimator`; with them it follows the trend of
+        the broadcasts' speed, as on a link without speed noise): the action follows the observation it acts
+        on, not the filter's memory of earlier steps' noise (``training.bc``'s labels)."""
         if perception not in ("oracle", "lidar"):
             raise ValueError(f"perception must be 'oracle' or 'lidar', got {perception!r}")
         if not isinstance(noise_filter, bool):
