@@ -39,10 +39,11 @@ METRICS = ("mean_tracking_error", "max_tracking_error", "min_vehicle_distance", 
            "target_curvature", "target_speed")
 
 
-def run_episodes(policy: str, cell: Cell, condition: str, episodes: list[int]) -> list[dict]:
+def run_episodes(policy: str, cell: Cell, condition: str, episodes: list[int], seed_base: int = BENCHMARK_SEED_BASE) -> list[dict]:
     """Seeded episodes ``episodes`` of one cell, played together in a vector env (copy j: episode
-    ``episodes[j]``, seed ``BENCHMARK_SEED_BASE + episodes[j]``, as one env reset with that seed); returns
-    each episode's fleet metrics."""
+    ``episodes[j]``, seed ``seed_base + episodes[j]``, as one env reset with that seed; the benchmark's
+    seeds by default, ``EVAL_SEEDS.start`` for a study that must not look at them); returns each
+    episode's fleet metrics."""
     import fleet_env
     from fleet_env.metrics import EpisodeRecorder
     from fleet_env.rollout import make_policy
@@ -51,7 +52,7 @@ def run_episodes(policy: str, cell: Cell, condition: str, episodes: list[int]) -
     kwargs = {"scenario_options": dict(cell.options), "conditions": dict(CONDITIONS[condition])}
     if cell.max_steps:
         kwargs["max_steps"] = cell.max_steps
-    seeds = [BENCHMARK_SEED_BASE + k for k in episodes]
+    seeds = [seed_base + k for k in episodes]
     venv = fleet_env.vector_env(len(seeds), cell.scenario, autoreset=False, **kwargs)
     pol = make_policy(policy, venv)
     obs, infos = venv.reset(seed=seeds)

@@ -121,3 +121,17 @@ def test_the_summary_states_whether_every_target_was_attainable():
     assert "is 0.950 (bound 1: holds)" in md and "v_T / v_max 0.500 (bound 1: holds)" in md
     eps.append(dict(_episode("p", 0.1, True), target_curvature=1.3))
     assert "is 1.300 (bound 1: FAILS)" in bm.summary_markdown({"table": bm.aggregate(eps), "episodes": eps})
+
+
+def test_run_episodes_plays_other_seeds_when_told():
+    """``seed_base`` moves the episodes off the benchmark's seeds (a study on evaluation seeds): episode 0
+    is then reset with that seed, another layout than the benchmark's episode 0."""
+    from fleet_env.benchmark import BENCHMARK_SEED_BASE, run_episodes
+    from fleet_env.seeds import EVAL_SEEDS
+    from fleet_env.suites import SUITES
+
+    cell = next(c for c in SUITES["tiny"][0] if c.label == "random N=2")
+    (ours,) = run_episodes("expert", cell, "ideal", [0], seed_base=EVAL_SEEDS.start)
+    (bench,) = run_episodes("expert", cell, "ideal", [0])
+    assert ours["seed"] == EVAL_SEEDS.start and bench["seed"] == BENCHMARK_SEED_BASE
+    assert ours["min_vehicle_distance"] != bench["min_vehicle_distance"]
